@@ -1,0 +1,96 @@
+"""Steps per second of FingerSim.step against the scikit-fem + spsolve baseline, on one core.
+
+    PYTHONPATH=src/finger_sim python benchmarks/bench_step.py [--law neo_hookean] [--nodes 500] [--steps 400]
+"""
+import os
+
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "finger_sim"))
+
+import numba  # noqa: E402
+import scipy  # noqa: E402
+import skfem  # noqa: E402
+
+from finger_sim.config import FingerConfig  # noqa: E402
+from finger_sim.model import FingerSim  # noqa: E402
+from skfem_finger import SkfemFinger  # noqa: E402
+
+
+def trajectory(n):
+    k = np.arange(n)
+    return 25e3 * (1.0 - np.cos(2.0 * np.pi * k / 200.0))
+
+
+def cpu_model():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name:"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return platform.processor() or platform.machine()
+
+
+def run(step, iterations, pressures):
+    """(steps/s, mean iterations per step) over the pressures, after one warm-up step."""
+    step(0.0)
+    its = 0
+    t0 = time.perf_counter()
+    for p in pressures:
+        step(float(p))
+        its += iterations()
+    dt = time.perf_counter() - t0
+    return len(pressures) / dt, its / len(pressures), dt
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--law", default="neo_hookean", choices=["neo_hookean", "corotational"])
+    ap.add_argument("--nodes", type=int, default=500)
+    ap.add_argument("--steps", type=int, default=400,
+                    help="steps of ours (default two pressure periods of 200 steps)")
+    ap.add_argument("--skfem-steps", type=int, default=None,
+                    help="steps of the baseline (default steps // 2: one period, the same mean load)")
+    a = ap.parse_args()
+    n_ours = a.steps
+    n_ref = a.skfem_steps or max(a.steps // 2, 1)
+    rows = []
+    n_nodes = None
+    for mode in ("linearized", "newton"):
+        cfg = FingerConfig().replace(**{"solver.mode": mode, "material.law": a.law, "mesh_nodes": a.nodes})
+        sim = FingerSim(cfg)
+        n_nodes = sim.model.mesh.n_nodes
+        ref = SkfemFinger(sim.model)
+        ours = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_ours))
+        # the baseline follows the same trajectory from rest, over fewer steps
+        base = run(ref.step, lambda: ref.iterations, trajectory(n_ref))
+        rows.append((mode, ours, base))
+
+    print(f"finger: law {a.law}, {n_nodes} nodes ({a.nodes} asked), dt {cfg.solver.dt} s, "
+          f"pressure 25 kPa (1 - cos(2 pi k / 200)); ours {n_ours} steps, scikit-fem {n_ref} steps")
+    print(f"machine: {cpu_model()} ({platform.machine()}), 1 thread; Python {platform.python_version()}, "
+          f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}, "
+          f"scikit-fem {skfem.__version__}")
+    print()
+    print("| implementation | mode | steps/s | Newton iterations/step | speedup of ours |")
+    print("|---|---|---:|---:|---:|")
+    for mode, ours, base in rows:
+        print(f"| finger_sim (numba + qdldl) | {mode} | {ours[0]:.1f} | {ours[1]:.2f} | {ours[0] / base[0]:.1f}x |")
+        print(f"| scikit-fem + spsolve | {mode} | {base[0]:.1f} | {base[1]:.2f} | 1x |")
+
+
+if __name__ == "__main__":
+    main()

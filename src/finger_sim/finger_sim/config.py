@@ -1,0 +1,166 @@
+"""Every physical and numerical setting of the finger, with its unit and range, in one place."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import ConfigError
+from .geometry import FingerGeometry
+from .materials import LAWS
+
+
+@dataclass(frozen=True)
+class MaterialConfig:
+    law: str = "neo_hookean"
+    """'neo_hookean' (default; stays valid at large bending) or 'corotational'."""
+    young: float = 0.55e6
+    """Young's modulus of the silicone [Pa]."""
+    poisson: float = 0.45
+    density: float = 1070.0
+    """[kg/m^3], both materials."""
+    limiting_stiffness_ratio: float = 30.0
+    """Young's modulus of the strain-limiting layer over the silicone's."""
+    limiting_poisson: float = 0.3
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    dt: float = 0.05
+    """Control period [s]: one call of step() advances by dt."""
+    substeps: int = 1
+    """Implicit Euler steps per control period."""
+    mode: str = "newton"
+    """'newton' (iterate to tolerance) or 'linearized' (one linear solve per substep, as SOFA's EulerImplicit)."""
+    newton_rtol: float = 1e-6
+    """Residual norm over external force norm at convergence."""
+    newton_atol: float = 1e-9
+    """Residual norm [N] that counts as converged whatever the load."""
+    max_iterations: int = 25
+    rayleigh_mass: float = 0.1
+    """Rayleigh damping, mass coefficient alpha [1/s] (SOFA tutorial: 0.1)."""
+    rayleigh_stiffness: float = 0.01
+    """Rayleigh damping, stiffness coefficient beta [s], on the material tangent at the start of
+    each substep. The SOFA tutorial uses 0.1; under pressure our plane-strain finger is about 40
+    times softer than its material tangent, so 0.1 would give a 4 s step response (docs/simulator.md)."""
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    p_max: float = 25e3
+    """Largest accepted chamber gauge pressure [Pa]; commands are clamped to [0, p_max]."""
+    max_rate: float = 0.0
+    """Largest pressure change per second [Pa/s]; 0 disables the rate limit."""
+
+
+@dataclass(frozen=True)
+class FingerConfig:
+    geometry: FingerGeometry = field(default_factory=FingerGeometry)
+    mesh_nodes: int = 500
+    """Target node count of the mesh (the mesher lands within 5 %)."""
+    mesh_min_angle: float = 30.0
+    """Smallest triangle angle [deg] the mesher guarantees."""
+    material: MaterialConfig = field(default_factory=MaterialConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    gravity: tuple[float, float] = (0.0, 0.0)
+    """Body acceleration [m/s^2] in the section's plane; (0, -9.81) hangs the finger flat."""
+
+    def __post_init__(self):
+        _check(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> "FingerConfig":
+        """Build from nested plain data (a YAML file); unknown or mistyped keys raise ConfigError naming them."""
+        return _from_dict(cls, data or {}, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> "FingerConfig":
+        """Copy with dotted-path changes, e.g. replace(**{"solver.dt": 0.01})."""
+        data = self.to_dict()
+        for path, value in changes.items():
+            node = data
+            *parents, leaf = path.split(".")
+            for p in parents:
+                if not isinstance(node.get(p), dict):
+                    raise ConfigError(f"unknown setting '{path}'")
+                node = node[p]
+            if leaf not in node:
+                raise ConfigError(f"unknown setting '{path}'")
+            node[leaf] = value
+        return FingerConfig.from_dict(data)
+
+
+def _from_dict(cls, data, prefix):
+    if not isinstance(data, dict):
+        raise ConfigError(f"setting '{prefix.rstrip('.')}' must be a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if key not in fields:
+            raise ConfigError(f"unknown setting '{name}' (known: {', '.join(sorted(fields))})")
+        default = fields[key].default
+        if default is dataclasses.MISSING:
+            default = fields[key].default_factory()
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = _from_dict(type(default), value, name + ".")
+        else:
+            kwargs[key] = _coerce(name, value, default)
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{prefix.rstrip('.') or 'finger'}: {exc}") from None
+
+
+def _coerce(name, value, default):
+    if isinstance(default, bool) or isinstance(default, str):
+        if type(value) is not type(default):
+            raise ConfigError(f"setting '{name}' must be a {type(default).__name__}, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"setting '{name}' must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"setting '{name}' must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+            raise ConfigError(f"setting '{name}' must be a list of {len(default)} numbers, got {value!r}")
+        return tuple(_coerce(f"{name}[{i}]", v, d) for i, (v, d) in enumerate(zip(value, default)))
+    return value
+
+
+def _check(c: FingerConfig):
+    def need(ok, name, value, what):
+        if not ok:
+            raise ConfigError(f"setting '{name}' = {value!r} is out of range: {what}")
+
+    import math
+    m, s, lim = c.material, c.solver, c.limits
+    need(m.law in LAWS, "material.law", m.law, f"one of {sorted(LAWS)}")
+    need(math.isfinite(m.young) and m.young > 0, "material.young", m.young, "> 0 Pa")
+    need(-1.0 < m.poisson < 0.5, "material.poisson", m.poisson, "in (-1, 0.5)")
+    need(-1.0 < m.limiting_poisson < 0.5, "material.limiting_poisson", m.limiting_poisson, "in (-1, 0.5)")
+    need(math.isfinite(m.density) and m.density > 0, "material.density", m.density, "> 0 kg/m^3")
+    need(math.isfinite(m.limiting_stiffness_ratio) and m.limiting_stiffness_ratio > 0,
+         "material.limiting_stiffness_ratio", m.limiting_stiffness_ratio, "> 0")
+    need(math.isfinite(s.dt) and 0 < s.dt <= 1.0, "solver.dt", s.dt, "in (0, 1] s")
+    need(1 <= s.substeps <= 1000, "solver.substeps", s.substeps, "in [1, 1000]")
+    need(s.mode in ("newton", "linearized"), "solver.mode", s.mode, "'newton' or 'linearized'")
+    need(0 < s.newton_rtol < 1, "solver.newton_rtol", s.newton_rtol, "in (0, 1)")
+    need(s.newton_atol > 0, "solver.newton_atol", s.newton_atol, "> 0 N")
+    need(1 <= s.max_iterations <= 1000, "solver.max_iterations", s.max_iterations, "in [1, 1000]")
+    need(s.rayleigh_mass >= 0, "solver.rayleigh_mass", s.rayleigh_mass, ">= 0 1/s")
+    need(s.rayleigh_stiffness >= 0, "solver.rayleigh_stiffness", s.rayleigh_stiffness, ">= 0 s")
+    need(math.isfinite(lim.p_max) and lim.p_max > 0, "limits.p_max", lim.p_max, "> 0 Pa")
+    need(math.isfinite(lim.max_rate) and lim.max_rate >= 0, "limits.max_rate", lim.max_rate, ">= 0 Pa/s (0: off)")
+    need(50 <= c.mesh_nodes <= 200_000, "mesh_nodes", c.mesh_nodes, "in [50, 200000]")
+    need(10.0 <= c.mesh_min_angle <= 33.0, "mesh_min_angle", c.mesh_min_angle, "in [10, 33] deg")
+    need(all(math.isfinite(g) for g in c.gravity), "gravity", c.gravity, "finite")

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>finger_sim</name>
+  <version>0.1.0</version>
+  <description>FEM simulation of a pneumatic soft finger (plane-strain linear triangles, corotational and Neo-Hookean laws, follower pressure, implicit Euler) whose output is the tip angle.</description>
+  <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- numba, triangle and qdldl are not in rosdep: they come from PyPI (see the README) -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

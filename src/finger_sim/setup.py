@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = "finger_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "matplotlib", "PyYAML"],
+    zip_safe=True,
+    maintainer="Soft-finger control stack maintainers",
+    maintainer_email="maintainers@soft-finger.invalid",
+    description="FEM simulation of a pneumatic soft finger whose output is the tip angle.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "finger_ramp = finger_sim.ramp:main",
+        ],
+    },
+)

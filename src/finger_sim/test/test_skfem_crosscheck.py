@@ -1,0 +1,39 @@
+"""finger_sim against an independent scikit-fem + spsolve implementation (benchmarks/skfem_finger.py)."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("skfem")
+
+BENCH = Path(__file__).resolve().parents[3] / "benchmarks"
+if not (BENCH / "skfem_finger.py").is_file():
+    pytest.skip(f"no {BENCH / 'skfem_finger.py'} (installed package outside the repository)", allow_module_level=True)
+if str(BENCH) not in sys.path:
+    sys.path.insert(0, str(BENCH))
+
+import skfem_finger  # noqa: E402
+
+from finger_sim.config import FingerConfig  # noqa: E402
+from finger_sim.model import FingerSim  # noqa: E402
+
+
+@pytest.mark.parametrize("mode", ["newton", "linearized"])
+@pytest.mark.parametrize("law", ["neo_hookean", "corotational"])
+def test_tip_angle_matches_skfem(law, mode):
+    cfg = FingerConfig().replace(**{"mesh_nodes": 300, "material.law": law, "solver.mode": mode})
+    ours = FingerSim(cfg)
+    ref = skfem_finger.SkfemFinger(ours.model)
+    n = 30
+    ours_angles, ref_angles = [], []
+    for k in range(n):
+        p = 40e3 * (k + 1) / n
+        ours_angles.append(ours.step(p).observation.tip_angle)
+        ref_angles.append(ref.step(p))
+        if mode == "newton":
+            assert ours.last.newton_iterations == ref.iterations
+    ours_angles, ref_angles = np.array(ours_angles), np.array(ref_angles)
+    assert ours_angles[-1] > 0.3  # the finger really bends
+    np.testing.assert_allclose(ours_angles, ref_angles, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ours.state.x, ref.positions(), rtol=0, atol=1e-10)
