@@ -5,6 +5,10 @@ parameters and the lumped node masses of a ``FingerModel``); the physics is writ
 here as scikit-fem weak forms (internal force and tangent of both material laws), the
 follower pressure with numpy / scipy.sparse, and the backward-Euler Newton loop of
 ``FingerModel._implicit_euler`` with ``scipy.sparse.linalg.spsolve`` for every linear solve.
+The Newton steps are kept by the same line search: an Armijo backtracking on the incremental
+potential (strain energy as a scikit-fem Functional, the inertia, damping, pressure and gravity
+terms with numpy / scipy) while far from the solution, else halving only to keep the
+Neo-Hookean elements uninverted.
 
 Unknown: the displacement u of the P1 vector basis, x = X + u, F = I + grad u (plane strain,
 out-of-plane stretch 1). All forces are multiplied by the section depth.
@@ -16,7 +20,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
-from skfem import Basis, BilinearForm, ElementTriP1, ElementVector, LinearForm, MeshTri
+from skfem import Basis, BilinearForm, ElementTriP1, ElementVector, Functional, LinearForm, MeshTri
 from skfem.helpers import ddot, det, grad, identity, inv, transpose
 
 # ---- material laws on arrays of F with shape (2, 2, n_elements, n_quadrature_points) ------
@@ -42,6 +46,12 @@ def _polar_rotation(F):
     return R, Rp, r
 
 
+def neo_hookean_psi(F, mu, lam):
+    """psi = mu/2 (I1 - 3) - mu ln J + lam/2 (ln J)^2, I1 = |F|^2 + 1 (plane strain); needs J > 0."""
+    lnJ = np.log(det(F))
+    return 0.5 * mu * (ddot(F, F) - 2.0) - mu * lnJ + 0.5 * lam * lnJ ** 2
+
+
 def neo_hookean_P(F, mu, lam):
     """P = mu F + (lam ln J - mu) F^-T."""
     FinvT = transpose(inv(F))
@@ -54,6 +64,13 @@ def neo_hookean_dP(F, dF, mu, lam):
     FinvT = transpose(inv(F))
     lnJ = np.log(det(F))
     return mu * dF + lam * ddot(FinvT, dF) * FinvT - (lam * lnJ - mu) * _mm(_mm(FinvT, transpose(dF)), FinvT)
+
+
+def corotational_psi(F, mu, lam):
+    """psi = mu |S - I|^2 + lam/2 tr(S - I)^2 with F = R S: |S - I| = |F - R|, tr S = tr(R^T F)."""
+    R, _, r = _polar_rotation(F)
+    D = F - R
+    return mu * ddot(D, D) + 0.5 * lam * (r - 2.0) ** 2
 
 
 def corotational_P(F, mu, lam):
@@ -72,8 +89,8 @@ def corotational_dP(F, dF, mu, lam):
 
 
 LAWS = {
-    "neo_hookean": (neo_hookean_P, neo_hookean_dP),
-    "corotational": (corotational_P, corotational_dP),
+    "neo_hookean": (neo_hookean_psi, neo_hookean_P, neo_hookean_dP),
+    "corotational": (corotational_psi, corotational_P, corotational_dP),
 }
 
 
@@ -92,8 +109,12 @@ class SkfemFinger:
         # per-element Lame parameters as fields at the quadrature points
         self.mu = np.repeat(np.asarray(model.elements.mu, float)[:, None], nqp, axis=1)
         self.lam = np.repeat(np.asarray(model.elements.lam, float)[:, None], nqp, axis=1)
-        P, dP = LAWS[c.material.law]
+        psi, P, dP = LAWS[c.material.law]
         depth = self.depth
+
+        @Functional
+        def strain_energy(w):
+            return depth * psi(deformation_gradient(w), w["mu"], w["lam"])
 
         @LinearForm
         def internal_force(v, w):
@@ -103,7 +124,8 @@ class SkfemFinger:
         def tangent(du, v, w):
             return depth * ddot(dP(deformation_gradient(w), grad(du), w["mu"], w["lam"]), grad(v))
 
-        self._force_form, self._tangent_form = internal_force, tangent
+        self._energy_form, self._force_form, self._tangent_form = strain_energy, internal_force, tangent
+        self.neo = c.material.law == "neo_hookean"
         self.n_nodes = n = m.n_nodes
         self.n_dofs = self.basis.N
         # dof of (node i, component k) is nodal_dofs[k, i]
@@ -161,6 +183,21 @@ class SkfemFinger:
     def _fields(self, x):
         return dict(u=self.basis.interpolate(x - self.X), mu=self.mu, lam=self.lam)
 
+    def strain_energy(self, x) -> float:
+        """W(x) [J]; inf for the Neo-Hookean law once an element is inverted (J <= 0)."""
+        if self.neo and not self.min_J(x) > 0.0:
+            return math.inf
+        return float(self._energy_form.assemble(self.basis, **self._fields(x)))
+
+    def chamber_area(self, x) -> float:
+        """Sum of the shoelace areas of the chamber loops [m^2]."""
+        xy = x[self.dof]
+        total = 0.0
+        for loop in self.loops:
+            a, b = xy[loop], xy[np.roll(loop, -1)]
+            total += 0.5 * float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
+        return total
+
     def internal_force(self, x):
         return self._force_form.assemble(self.basis, **self._fields(x))
 
@@ -200,8 +237,15 @@ class SkfemFinger:
         return self.tip_angle()
 
     def _implicit_euler(self, x_n, v_n, p, h):
+        """One backward-Euler substep: Newton on the incremental potential
+
+            E(x) = |dx|^2_M (1/h^2 + alpha/h)/2 - dx.M v_n/h + dx.K_n dx beta/(2h) + W(x) - p depth A(x) - dx.f_g,
+
+        dx = x - x_n, whose gradient is the residual r and whose Hessian the Newton matrix.
+        """
         s = self.config.solver
         alpha, beta = s.rayleigh_mass, s.rayleigh_stiffness
+        newton = s.mode == "newton"
         fr = self.free
         M_coef = self.mass * (1.0 / h ** 2 + alpha / h)
         inertia_rhs = self.mass * v_n / h
@@ -209,12 +253,21 @@ class SkfemFinger:
         x = x_n.copy()
         K_damp = None
         ref = None
-        neo = self.config.material.law == "neo_hookean"
+
+        def potential(y):
+            W = self.strain_energy(y)
+            if not np.isfinite(W):
+                return math.inf
+            dx = y - x_n
+            E = 0.5 * np.dot(M_coef * dx, dx) - np.dot(inertia_rhs + self.f_grav, dx) + W
+            E -= p * self.depth * self.chamber_area(y)
+            return E + 0.5 * np.dot(dx, K_damp @ dx)
+
         for it in range(1, s.max_iterations + 1):
             g = self.internal_force(x)
             K = self.stiffness(x)
             if K_damp is None:
-                K_damp = (beta / h) * K
+                K_damp = (beta / h) * K  # beta K(x_n) v = beta/h K(x_n) dx
             f_p = self.pressure_force(x, p)
             dx = x - x_n
             r = (M_coef * dx - inertia_rhs + g - f_p - self.f_grav + K_damp @ dx)[fr]
@@ -223,20 +276,34 @@ class SkfemFinger:
             rnorm = np.linalg.norm(r)
             if not np.isfinite(rnorm):
                 raise RuntimeError(f"non-finite residual at p = {p:.6g} Pa")
-            if s.mode == "newton" and (rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref):
+            if newton and (rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref):
                 return x, it - 1
             A = (sp.diags(M_coef) + K_damp + K + K_p).tocsr()[fr][:, fr].tocsc()
             du = spsolve(A, -r)
-            x = x.copy()
-            x[fr] += du
-            if neo:  # halve an update that would invert an element
-                for _ in range(20):
-                    if self.min_J(x) > 0.0:
-                        break
-                    du = 0.5 * du
-                    x = x.copy()
-                    x[fr] -= du
-            if s.mode == "linearized":
+            if not np.all(np.isfinite(du)):
+                raise RuntimeError(f"linear solve failed at p = {p:.6g} Pa")
+            x = self._line_search(x, du, r, potential, far=newton and rnorm > 1e-3 * ref)
+            if x is None:
+                raise RuntimeError(f"no Newton step reduces the energy at p = {p:.6g} Pa (iteration {it})")
+            if not newton:
                 return x, 1
         raise RuntimeError(f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
                            f"(residual {rnorm:.3g} N)")
+
+    def _line_search(self, x, du, r, potential, far):
+        """x + t du, t = 1, 1/2, ... (30 tries): Armijo decrease of E when far from the solution
+        and du is a descent direction, otherwise only no inverted Neo-Hookean element."""
+        slope = float(np.dot(r, du))
+        check_energy = far and slope < 0.0
+        E0 = potential(x) if check_energy else 0.0
+        t = 1.0
+        for _ in range(30):
+            trial = x.copy()
+            trial[self.free] += t * du
+            if check_energy:
+                if potential(trial) <= E0 + 1e-4 * t * slope:
+                    return trial
+            elif not self.neo or self.min_J(trial) > 0.0:
+                return trial
+            t *= 0.5
+        return None

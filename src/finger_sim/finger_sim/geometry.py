@@ -239,3 +239,26 @@ def _loop(edges: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     if _polygon_area(nodes[loop]) < 0:
         loop = loop[::-1]
     return loop
+
+
+def build_rectangle_mesh(length: float, height: float, target_nodes: int, min_angle: float = 30.0) -> Mesh:
+    """A plain clamped strip, for verification against beam theory: no chambers, one material."""
+    corners = np.array([(0.0, 0.0), (length, 0.0), (length, height), (0.0, height)])
+    pslg = dict(vertices=corners, segments=np.array([(0, 1), (1, 2), (2, 3), (3, 0)]))
+    max_area = length * height / (2.0 * target_nodes)
+    for _ in range(12):
+        out = triangle.triangulate(pslg, f"pq{min_angle:g}a{max_area:.15f}Q")
+        n = len(out["vertices"])
+        if abs(n - target_nodes) <= 0.05 * target_nodes:
+            break
+        max_area *= (n / target_nodes) ** 1.2
+    nodes = np.asarray(out["vertices"], dtype=float)
+    tris = np.asarray(out["triangles"], dtype=np.int64)
+    nodes, tris, _ = _renumber(nodes, tris, np.zeros((0, 2), np.int64))
+    tris = _counter_clockwise(nodes, tris)
+    tol = 1e-9 * length
+    clamped = np.flatnonzero(np.abs(nodes[:, 0]) < tol)
+    tip = np.flatnonzero(np.abs(nodes[:, 0] - length) < tol)
+    tip = tip[np.argsort(nodes[tip, 1])]
+    return Mesh(nodes, tris, np.full(len(tris), SOFT), (), clamped, tip,
+                dict(target_nodes=target_nodes, n_nodes=len(nodes), n_triangles=len(tris)))

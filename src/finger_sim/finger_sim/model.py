@@ -90,6 +90,9 @@ class StepResult:
     """Smallest element area ratio after the step (1 at rest; <= 0 is inverted)."""
 
 
+STATIC_RTOL = 1e-10  # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
+
+
 class FingerModel:
     """Geometry, mesh, materials and solver settings, built once; holds no state."""
 
@@ -110,7 +113,8 @@ class FingerModel:
         self.node_mass = node_mass
         self.mass_free = np.repeat(node_mass, 2)[pat.dof_of_free]
         # pressure stiffness: constant entries, scaled by -p * depth at each assembly
-        r, cl, v = (np.concatenate(a) for a in zip(*map(pressure.area_hessian_entries, m.chambers)))
+        entries = [pressure.area_hessian_entries(loop) for loop in m.chambers] or [(np.zeros(0, int),) * 2 + (np.zeros(0),)]
+        r, cl, v = (np.concatenate(a) for a in zip(*entries))
         fr, fc = pat.free_of_dof[r], pat.free_of_dof[cl]
         keep = (fr >= 0) & (fc >= 0) & (fr <= fc)
         self._area_slots = assembly.find_slots(pat, fr[keep], fc[keep])
@@ -226,26 +230,30 @@ class FingerModel:
     def equilibrium(self, state: FingerState, pressure_pa: float, max_steps: int = 5000) -> FingerState:
         """Static equilibrium g(x) = f_p(x) under a pressure: the quasi-static pressure-angle curve.
 
-        A plain Newton from rest overshoots: under pressure the bending mode is far softer than
-        the tangent at rest suggests. So the path is first relaxed by backward-Euler steps with
-        the velocity dropped after each (pseudo-transient continuation, the damping acting as a
-        trust region), then finished by a static Newton to the solver's tolerance.
+        Static Newton with the energy line search first; if it fails (under pressure the bending
+        mode is far softer than the tangent at rest suggests, and a large jump overshoots), the
+        path is relaxed by backward-Euler steps with the velocity dropped after each
+        (pseudo-transient continuation, the damping acting as a trust region), then finished by
+        a static Newton to the solver's tolerance.
         """
         self.check_state(state)
         p = float(pressure_pa)
-        h = max(self.config.solver.rayleigh_stiffness, 1e-3)
         zero = np.zeros_like(state.x)
-        x = state.x
-        for _ in range(max_steps):
-            x_new, _ = self._implicit_euler(state, x, zero, p, h, newton=True)
-            moved = np.abs(x_new - x).max()
-            x = x_new
-            if moved < 1e-7 * self.config.geometry.length:
-                break
-        x, _ = self._implicit_euler(state, x, zero, p, None, newton=True)
+        try:
+            x, _ = self._implicit_euler(state, state.x, zero, p, None, newton=True, rtol=STATIC_RTOL)
+        except NewtonDivergenceError:
+            h = max(self.config.solver.rayleigh_stiffness, 1e-3)
+            x = state.x
+            for _ in range(max_steps):
+                x_new, _ = self._implicit_euler(state, x, zero, p, h, newton=True)
+                moved = np.abs(x_new - x).max()
+                x = x_new
+                if moved < 1e-7 * self.config.geometry.length:
+                    break
+            x, _ = self._implicit_euler(state, x, zero, p, None, newton=True, rtol=STATIC_RTOL)
         return FingerState(x, zero.copy(), p, state.time, state.step, self.id)
 
-    def _implicit_euler(self, state0, x_n, v_n, p, h, newton=None):
+    def _implicit_euler(self, state0, x_n, v_n, p, h, newton=None, rtol=None):
         """Positions after one backward-Euler substep of length h (h=None: static equilibrium).
 
         The substep minimises the incremental potential
@@ -257,6 +265,7 @@ class FingerModel:
         c, pat = self.config, self.pattern
         s = c.solver
         newton = s.mode == "newton" if newton is None else newton
+        rtol = s.newton_rtol if rtol is None else rtol
         free = pat.dof_of_free
         mass = self.mass_free
         f_grav = (self.node_mass[:, None] * np.asarray(c.gravity)[None, :]).ravel()[free]
@@ -300,7 +309,7 @@ class FingerModel:
             if not np.isfinite(rnorm):
                 raise NewtonDivergenceError(f"non-finite residual at p = {p:.6g} Pa", state0.copy(), p,
                                             dict(iteration=it))
-            if newton and (rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref):
+            if newton and (rnorm <= s.newton_atol or rnorm <= rtol * ref):
                 return x, it - 1
             data[pat.diag_slot] += diag_coef
             if K_damp is not None:
@@ -319,7 +328,7 @@ class FingerModel:
                 return x, 1
         raise NewtonDivergenceError(
             f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
-            f"(residual {rnorm:.3g} N against tolerance {max(s.newton_atol, s.newton_rtol * ref):.3g} N)",
+            f"(residual {rnorm:.3g} N against tolerance {max(s.newton_atol, rtol * ref):.3g} N)",
             state0.copy(), p, dict(residual=rnorm, iterations=s.max_iterations))
 
     def _line_search(self, x, step, r, potential, far):

@@ -22,7 +22,9 @@ from finger_sim.model import FingerSim  # noqa: E402
 @pytest.mark.parametrize("mode", ["newton", "linearized"])
 @pytest.mark.parametrize("law", ["neo_hookean", "corotational"])
 def test_tip_angle_matches_skfem(law, mode):
-    cfg = FingerConfig().replace(**{"mesh_nodes": 300, "material.law": law, "solver.mode": mode})
+    # 40 kPa is past the default limits.p_max (25 kPa): raise the limit so the ramp is not clamped
+    cfg = FingerConfig().replace(**{"mesh_nodes": 300, "material.law": law, "solver.mode": mode,
+                                    "limits.p_max": 50e3})
     ours = FingerSim(cfg)
     ref = skfem_finger.SkfemFinger(ours.model)
     n = 30
