@@ -28,10 +28,9 @@ from finger_sim.model import FingerSim  # noqa: E402
 from skfem_finger import SkfemFinger  # noqa: E402
 
 
-def trajectory(n, p_max):
-    """0 -> p_max -> 0 every 200 steps: the whole accepted range, never clamped."""
+def trajectory(n):
     k = np.arange(n)
-    return 0.5 * p_max * (1.0 - np.cos(2.0 * np.pi * k / 200.0))
+    return 25e3 * (1.0 - np.cos(2.0 * np.pi * k / 200.0))
 
 
 def cpu_model():
@@ -75,14 +74,13 @@ def main():
         sim = FingerSim(cfg)
         n_nodes = sim.model.mesh.n_nodes
         ref = SkfemFinger(sim.model)
-        p_max = cfg.limits.p_max
-        ours = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_ours, p_max))
+        ours = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_ours))
         # the baseline follows the same trajectory from rest, over fewer steps
-        base = run(ref.step, lambda: ref.iterations, trajectory(n_ref, p_max))
+        base = run(ref.step, lambda: ref.iterations, trajectory(n_ref))
         rows.append((mode, ours, base))
 
     print(f"finger: law {a.law}, {n_nodes} nodes ({a.nodes} asked), dt {cfg.solver.dt} s, "
-          f"pressure {p_max / 2e3:g} kPa (1 - cos(2 pi k / 200)), peak limits.p_max; ours {n_ours} steps, scikit-fem {n_ref} steps")
+          f"pressure 25 kPa (1 - cos(2 pi k / 200)) clamped to limits.p_max = {cfg.limits.p_max / 1e3:g} kPa; ours {n_ours} steps, scikit-fem {n_ref} steps")
     print(f"machine: {cpu_model()} ({platform.machine()}), 1 thread; Python {platform.python_version()}, "
           f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}, "
           f"scikit-fem {skfem.__version__}")

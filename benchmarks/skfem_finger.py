@@ -109,6 +109,11 @@ class SkfemFinger:
         # per-element Lame parameters as fields at the quadrature points
         self.mu = np.repeat(np.asarray(model.elements.mu, float)[:, None], nqp, axis=1)
         self.lam = np.repeat(np.asarray(model.elements.lam, float)[:, None], nqp, axis=1)
+        # the energy differences below this are round-off (element terms cancel to ~eps * sum V mu)
+        areas = 0.5 * np.abs(np.linalg.det(np.stack([model.mesh.nodes[model.mesh.triangles[:, 1]] - model.mesh.nodes[model.mesh.triangles[:, 0]],
+                                                      model.mesh.nodes[model.mesh.triangles[:, 2]] - model.mesh.nodes[model.mesh.triangles[:, 0]]], axis=2)))
+        volume = areas * model.config.geometry.depth
+        self.energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(volume * (model.elements.mu + model.elements.lam)))
         psi, P, dP = LAWS[c.material.law]
         depth = self.depth
 
@@ -292,18 +297,23 @@ class SkfemFinger:
 
     def _line_search(self, x, du, r, potential, far):
         """x + t du, t = 1, 1/2, ... (30 tries): Armijo decrease of E when far from the solution
-        and du is a descent direction, otherwise only no inverted Neo-Hookean element."""
+        and the expected decrease is above E's round-off; otherwise (or if Armijo never passes)
+        the full step, halved only to keep Neo-Hookean elements uninverted."""
         slope = float(np.dot(r, du))
-        check_energy = far and slope < 0.0
-        E0 = potential(x) if check_energy else 0.0
+        if far and -slope > self.energy_resolution:
+            E0 = potential(x)
+            t = 1.0
+            for _ in range(30):
+                trial = x.copy()
+                trial[self.free] += t * du
+                if potential(trial) <= E0 + 1e-4 * t * slope:
+                    return trial
+                t *= 0.5
         t = 1.0
         for _ in range(30):
             trial = x.copy()
             trial[self.free] += t * du
-            if check_energy:
-                if potential(trial) <= E0 + 1e-4 * t * slope:
-                    return trial
-            elif not self.neo or self.min_J(trial) > 0.0:
+            if not self.neo or self.min_J(trial) > 0.0:
                 return trial
             t *= 0.5
         return None

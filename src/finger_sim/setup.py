@@ -20,6 +20,7 @@ setup(
     entry_points={
         "console_scripts": [
             "finger_ramp = finger_sim.ramp:main",
+            "finger_characterize = finger_sim.characterize:main",
         ],
     },
 )

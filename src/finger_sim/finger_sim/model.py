@@ -124,6 +124,8 @@ class FingerModel:
         self._base_centre = np.array([0.0, 0.5 * c.geometry.height])
         self._rest_tip_dir = m.nodes[self._tip_top] - m.nodes[self._tip_bottom]
         self._solver = None
+        # energies below this are round-off: the element terms of E cancel to ~eps * sum V mu
+        self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
         self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + repr(c.to_dict()).encode()).hexdigest()[:16]
 
     # ---- state -------------------------------------------------------------------------
@@ -332,23 +334,32 @@ class FingerModel:
             state0.copy(), p, dict(residual=rnorm, iterations=s.max_iterations))
 
     def _line_search(self, x, step, r, potential, far):
-        """x + t step with t halved until E decreases enough (far from the solution) or no element inverts.
+        """x + t step, t halved until E decreases enough (Armijo) and no Neo-Hookean element inverts.
 
-        Close to the solution the energy differences drown in round-off and full steps are taken;
-        the Neo-Hookean law still needs every element uninverted.
+        The energy test is used only far from the solution and while the expected decrease
+        stands clear of the round-off of E (whose terms cancel to about eps * sum V mu); near the
+        solution, or if no trial passes it, the full step guarded against inversion is taken.
         """
-        e, free = self.elements, self.pattern.dof_of_free
         slope = float(np.dot(r, step))
-        check_energy = far and slope < 0.0
-        E0 = potential(x) if check_energy else 0.0
+        if far and -slope > self._energy_resolution:
+            E0 = potential(x)
+            t = 1.0
+            for _ in range(30):
+                trial = x.copy()
+                trial.ravel()[self.pattern.dof_of_free] += t * step
+                if potential(trial) <= E0 + 1e-4 * t * slope:
+                    return trial
+                t *= 0.5
+        return self._uninverted(x, step)
+
+    def _uninverted(self, x, step):
+        """x + t step with t halved until no element is inverted (the Neo-Hookean energy needs J > 0)."""
+        e, free = self.elements, self.pattern.dof_of_free
         t = 1.0
         for _ in range(30):
             trial = x.copy()
             trial.ravel()[free] += t * step
-            if check_energy:
-                if potential(trial) <= E0 + 1e-4 * t * slope:
-                    return trial
-            elif self.law == COROTATIONAL_LAW or assembly.min_jacobian(trial, e.tris, e.grad) > 0.0:
+            if self.law == COROTATIONAL_LAW or assembly.min_jacobian(trial, e.tris, e.grad) > 0.0:
                 return trial
             t *= 0.5
         return None
