@@ -258,6 +258,11 @@ class SkfemFinger:
         x = x_n.copy()
         K_damp = None
         ref = None
+        if newton:  # start from the constant-velocity predictor unless it inverts an element
+            predictor = x_n + h * v_n
+            if self.min_J(predictor) > 0.0:
+                x = predictor
+            K_damp = (beta / h) * self.stiffness(x_n)  # beta K(x_n) v = beta/h K(x_n) dx
 
         def potential(y):
             W = self.strain_energy(y)

@@ -120,10 +120,13 @@ class FingerModel:
         self._area_slots = assembly.find_slots(pat, fr[keep], fc[keep])
         self._area_vals = v[keep]
         self._chambers = m.chambers
+        self._loop_nodes = np.concatenate(m.chambers) if m.chambers else np.zeros(0, np.int64)
+        self._loop_start = np.cumsum([0] + [len(c) for c in m.chambers]).astype(np.int64)
         self._tip_bottom, self._tip_top = m.tip_face[0], m.tip_face[-1]
         self._base_centre = np.array([0.0, 0.5 * c.geometry.height])
         self._rest_tip_dir = m.nodes[self._tip_top] - m.nodes[self._tip_bottom]
         self._solver = None
+        self._converged_tangent = (None, None)  # (x, K(x)) of the last converged substep
         # energies below this are round-off: the element terms of E cancel to ~eps * sum V mu
         self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
         self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + repr(c.to_dict()).encode()).hexdigest()[:16]
@@ -169,8 +172,7 @@ class FingerModel:
     def pressure_force(self, x, p):
         """Follower force (n, 2) of gauge pressure p on every chamber wall."""
         f = np.zeros_like(x)
-        for loop in self._chambers:
-            pressure.add_area_gradient(x, loop, p * self.config.geometry.depth, f)
+        pressure.add_total_area_gradient(x, self._loop_nodes, self._loop_start, p * self.config.geometry.depth, f)
         return f
 
     def add_pressure_stiffness(self, data, p):
@@ -288,18 +290,28 @@ class FingerModel:
             if not np.isfinite(W):
                 return np.inf
             E = 0.5 * np.dot(diag_coef * dx, dx) - np.dot(inertia_rhs + f_grav, dx) + W
-            E -= p * self.config.geometry.depth * sum(pressure.cavity_area(x, loop) for loop in self._chambers)
+            E -= p * self.config.geometry.depth * pressure.total_area(x, self._loop_nodes, self._loop_start)
             if K_damp is not None:
                 E += 0.5 * np.dot(dx, assembly.sym_matvec(pat.indptr, pat.indices, K_damp, dx, damp_force))
             return E
 
-        x = x_n.copy()
+        # Newton starts from the constant-velocity predictor (where it inverts nothing), and
+        # takes K(x_n) from the previous substep's last assembly; one linearised step starts at x_n.
+        x = x_n
+        if newton and h is not None:
+            x = x_n + h * v_n
+            if not assembly.min_jacobian(x, self.elements.tris, self.elements.grad) > 0.0:
+                x = x_n
+            if beta > 0:
+                cached_x, cached_K = self._converged_tangent
+                same = cached_x is not None and np.array_equal(cached_x, x_n)
+                K_damp = (beta / h) * (cached_K if same else self.internal_force(x_n)[1])
         ref = None
         rnorm = np.inf
         for it in range(1, s.max_iterations + 1):
             g, data, mj = self.internal_force(x)
-            if K_damp is None:
-                K_damp = (beta / h) * data if beta > 0 else None  # beta K(x_n) v = beta/h K(x_n) dx
+            if K_damp is None and h is not None and beta > 0:
+                K_damp = (beta / h) * data  # x is x_n here
             f_p = self.pressure_force(x, p).ravel()[free]
             dx = (x - x_n).ravel()[free]
             r = diag_coef * dx - inertia_rhs + g.ravel()[free] - f_p - f_grav
@@ -312,6 +324,7 @@ class FingerModel:
                 raise NewtonDivergenceError(f"non-finite residual at p = {p:.6g} Pa", state0.copy(), p,
                                             dict(iteration=it))
             if newton and (rnorm <= s.newton_atol or rnorm <= rtol * ref):
+                self._converged_tangent = (x, data)
                 return x, it - 1
             data[pat.diag_slot] += diag_coef
             if K_damp is not None:

@@ -33,6 +33,21 @@ def add_area_gradient(x, loop, scale, force):
         force[loop[k], 1] += 0.5 * scale * (x[prv, 0] - x[nxt, 0])
 
 
+@nb.njit(cache=True)
+def total_area(x, loop_nodes, loop_start):
+    """Sum of the cavity areas of the loops stored back to back (loop i is loop_nodes[start[i]:start[i+1]])."""
+    s = 0.0
+    for i in range(len(loop_start) - 1):
+        s += cavity_area(x, loop_nodes[loop_start[i]:loop_start[i + 1]])
+    return s
+
+
+@nb.njit(cache=True)
+def add_total_area_gradient(x, loop_nodes, loop_start, scale, force):
+    for i in range(len(loop_start) - 1):
+        add_area_gradient(x, loop_nodes[loop_start[i]:loop_start[i + 1]], scale, force)
+
+
 def area_hessian_entries(loop: np.ndarray):
     """The non-zero entries (dof_i, dof_j, value) of d2A/dx2, both triangles, for one loop."""
     rows, cols, vals = [], [], []
