@@ -28,9 +28,10 @@ from finger_sim.model import FingerSim  # noqa: E402
 from skfem_finger import SkfemFinger  # noqa: E402
 
 
-def trajectory(n):
+def trajectory(n, p_max=25e3):
+    """A 10 s raised cosine over the whole pressure range, 0 -> p_max -> 0, repeated."""
     k = np.arange(n)
-    return 25e3 * (1.0 - np.cos(2.0 * np.pi * k / 200.0))
+    return 0.5 * p_max * (1.0 - np.cos(2.0 * np.pi * k / 200.0))
 
 
 def cpu_model():
@@ -80,7 +81,7 @@ def main():
         rows.append((mode, ours, base))
 
     print(f"finger: law {a.law}, {n_nodes} nodes ({a.nodes} asked), dt {cfg.solver.dt} s, "
-          f"pressure 25 kPa (1 - cos(2 pi k / 200)) clamped to limits.p_max = {cfg.limits.p_max / 1e3:g} kPa; ours {n_ours} steps, scikit-fem {n_ref} steps")
+          f"pressure 12.5 kPa (1 - cos(2 pi k / 200)), 0 to limits.p_max = {cfg.limits.p_max / 1e3:g} kPa; ours {n_ours} steps, scikit-fem {n_ref} steps")
     print(f"machine: {cpu_model()} ({platform.machine()}), 1 thread; Python {platform.python_version()}, "
           f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}, "
           f"scikit-fem {skfem.__version__}")

@@ -64,6 +64,23 @@ def main(argv=None) -> int:
     deg = np.degrees
     print(f"# finger characterisation (default config, p_max = {p_max / 1e3:g} kPa)\n")
 
+    # 0. the default mesh
+    mesh = FingerModel(base).mesh
+    fig, ax = plt.subplots(figsize=(10, 2.6))
+    ax.tripcolor(mesh.nodes[:, 0] * 1e3, mesh.nodes[:, 1] * 1e3, mesh.triangles, facecolors=mesh.region.astype(float),
+                 cmap="Pastel1", alpha=0.6)
+    ax.triplot(mesh.nodes[:, 0] * 1e3, mesh.nodes[:, 1] * 1e3, mesh.triangles, lw=0.4, color="k")
+    for loop in mesh.chambers:
+        ax.plot(*(mesh.nodes[np.r_[loop, loop[0]]] * 1e3).T, "r-", lw=1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title(f"default mesh: {mesh.n_nodes} nodes, {len(mesh.triangles)} triangles; chamber walls red, "
+                 "limiting layer at the bottom", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out / "mesh.png", dpi=110)
+    plt.close(fig)
+
     # 1. static curves, beyond p_max to show where each law stands
     pressures = np.arange(1, 29) * 1.25e3
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -128,7 +145,7 @@ def main(argv=None) -> int:
     fig.tight_layout()
     fig.savefig(args.out / "mesh_convergence.png", dpi=120)
     plt.close(fig)
-    print(f"\nwrote {args.out}/static_curve.png, step_response.png, mesh_convergence.png")
+    print(f"\nwrote {args.out}/mesh.png, static_curve.png, step_response.png, mesh_convergence.png")
     return 0
 
 
