@@ -164,13 +164,7 @@ def build_mesh(geometry: FingerGeometry, target_nodes: int = 500, min_angle: flo
                                   [g.length / 2, (yl + g.spine) / 2, SOFT, 0.0]]))
     # A quality mesh has about two triangles per node, but the thin walls add nodes of their
     # own: correct the area bound a few times until the node count is within 5 % of the target.
-    max_area = solid_area / (2.0 * target_nodes)
-    for _ in range(12):
-        out = triangle.triangulate(pslg, f"pq{min_angle:g}a{max_area:.15f}AQ")
-        n = len(out["vertices"])
-        if abs(n - target_nodes) <= 0.05 * target_nodes:
-            break
-        max_area *= (n / target_nodes) ** 1.5
+    out = _triangulate_to_target(pslg, f"pq{min_angle:g}AQ", solid_area / (2.0 * target_nodes), target_nodes, 1.5)
     nodes = np.asarray(out["vertices"], dtype=float)
     tris = np.asarray(out["triangles"], dtype=np.int64)
     region = np.asarray(out["triangle_attributes"][:, 0]).round().astype(np.int64)
@@ -179,14 +173,30 @@ def build_mesh(geometry: FingerGeometry, target_nodes: int = 500, min_angle: flo
 
     nodes, tris, seg = _renumber(nodes, tris, seg)
     tris = _counter_clockwise(nodes, tris)
-    tol = 1e-9 * g.length
-    clamped = np.flatnonzero(np.abs(nodes[:, 0]) < tol)
-    tip = np.flatnonzero(np.abs(nodes[:, 0] - g.length) < tol)
-    tip = tip[np.argsort(nodes[tip, 1])]
+    clamped, tip = _end_faces(nodes, g.length)
     chambers = tuple(_loop(seg[seg_mark == _CHAMBER0 + i], nodes) for i in range(g.n_chambers))
-    info = dict(target_nodes=target_nodes, max_area=max_area, min_angle=min_angle,
+    info = dict(target_nodes=target_nodes, min_angle=min_angle,
                 n_nodes=len(nodes), n_triangles=len(tris))
     return Mesh(nodes, tris, region, chambers, clamped, tip, info)
+
+
+def _triangulate_to_target(pslg, switches, max_area, target_nodes, exponent):
+    """Triangulate, correcting the area bound until the node count is within 5 % of the target."""
+    for _ in range(12):
+        out = triangle.triangulate(pslg, f"{switches}a{max_area:.15f}")
+        n = len(out["vertices"])
+        if abs(n - target_nodes) <= 0.05 * target_nodes:
+            break
+        max_area *= (n / target_nodes) ** exponent
+    return out
+
+
+def _end_faces(nodes, length):
+    """Nodes on the clamped base x = 0, and on the tip face x = length sorted by y."""
+    tol = 1e-9 * length
+    clamped = np.flatnonzero(np.abs(nodes[:, 0]) < tol)
+    tip = np.flatnonzero(np.abs(nodes[:, 0] - length) < tol)
+    return clamped, tip[np.argsort(nodes[tip, 1])]
 
 
 def _polygon_area(p: np.ndarray) -> float:
@@ -245,20 +255,11 @@ def build_rectangle_mesh(length: float, height: float, target_nodes: int, min_an
     """A plain clamped strip, for verification against beam theory: no chambers, one material."""
     corners = np.array([(0.0, 0.0), (length, 0.0), (length, height), (0.0, height)])
     pslg = dict(vertices=corners, segments=np.array([(0, 1), (1, 2), (2, 3), (3, 0)]))
-    max_area = length * height / (2.0 * target_nodes)
-    for _ in range(12):
-        out = triangle.triangulate(pslg, f"pq{min_angle:g}a{max_area:.15f}Q")
-        n = len(out["vertices"])
-        if abs(n - target_nodes) <= 0.05 * target_nodes:
-            break
-        max_area *= (n / target_nodes) ** 1.2
+    out = _triangulate_to_target(pslg, f"pq{min_angle:g}Q", length * height / (2.0 * target_nodes), target_nodes, 1.2)
     nodes = np.asarray(out["vertices"], dtype=float)
     tris = np.asarray(out["triangles"], dtype=np.int64)
     nodes, tris, _ = _renumber(nodes, tris, np.zeros((0, 2), np.int64))
     tris = _counter_clockwise(nodes, tris)
-    tol = 1e-9 * length
-    clamped = np.flatnonzero(np.abs(nodes[:, 0]) < tol)
-    tip = np.flatnonzero(np.abs(nodes[:, 0] - length) < tol)
-    tip = tip[np.argsort(nodes[tip, 1])]
+    clamped, tip = _end_faces(nodes, length)
     return Mesh(nodes, tris, np.full(len(tris), SOFT), (), clamped, tip,
                 dict(target_nodes=target_nodes, n_nodes=len(nodes), n_triangles=len(tris)))
