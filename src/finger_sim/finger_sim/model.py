@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +43,10 @@ class FingerState:
         return FingerState(self.x.copy(), self.v.copy(), self.pressure, self.time, self.step, self.model_id)
 
     def save(self, path) -> None:
-        np.savez(path, x=self.x, v=self.v, pressure=self.pressure, time=self.time, step=self.step,
-                 model_id=self.model_id)
+        """Write an .npz archive to exactly this path (numpy would append .npz to a bare name)."""
+        with open(path, "wb") as f:
+            np.savez(f, x=self.x, v=self.v, pressure=self.pressure, time=self.time, step=self.step,
+                     model_id=self.model_id)
 
     @classmethod
     def load(cls, path) -> "FingerState":
