@@ -49,6 +49,20 @@ def mesh_convergence(config: FingerConfig, p: float, node_counts) -> list[tuple[
     return rows
 
 
+def _finish(fig, ax, path, xlabel, ylabel, title):
+    """Label, grid and legend a one-axes figure, save it and free it."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="finger_characterize", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("docs/figures"))
@@ -97,14 +111,8 @@ def main(argv=None) -> int:
         print(f"| {pressures[k] / 1e3:.1f} | {deg(nh[0][k]):.2f} | {deg(nh[1][k]):.2f} | {nh[2][k]:.3f} | "
               f"{deg(cr[0][k]):.2f} | {deg(cr[1][k]):.2f} | {cr[2][k]:.3f} |")
     ax.axvline(p_max / 1e3, color="k", lw=0.8, ls=":", label="default p_max")
-    ax.set_xlabel("chamber pressure [kPa]")
-    ax.set_ylabel("angle [deg]")
-    ax.set_title("static pressure-angle curve (500-node mesh)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(args.out / "static_curve.png", dpi=120)
-    plt.close(fig)
+    _finish(fig, ax, args.out / "static_curve.png", "chamber pressure [kPa]", "angle [deg]",
+            "static pressure-angle curve (500-node mesh)")
 
     # 2. step responses and their time-step error
     n = 60
@@ -119,14 +127,8 @@ def main(argv=None) -> int:
             ax.plot(t, deg(theta), label=f"{p / 1e3:g} kPa, {sub} substep{'s' if sub > 1 else ''}")
             print(f"| {p / 1e3:g} kPa | {sub} | {deg(theta[4]):.2f} | {deg(theta[9]):.2f} | {deg(theta[19]):.2f} | "
                   f"{deg(theta[-1]):.2f} | {rise:.2f} |")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("tip angle θ [deg]")
-    ax.set_title("step response, control period 0.05 s")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(args.out / "step_response.png", dpi=120)
-    plt.close(fig)
+    _finish(fig, ax, args.out / "step_response.png", "time [s]", "tip angle θ [deg]",
+            "step response, control period 0.05 s")
 
     # 3. mesh convergence of the static angle at p_max / 2
     counts = [n for n in (250, 500, 1000, 2000, 4000, 8000, 16000, 32000) if n <= args.max_nodes]

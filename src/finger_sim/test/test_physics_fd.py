@@ -59,6 +59,14 @@ def _full(model, data):
     return A + A.T - np.diag(np.diag(A))
 
 
+def _plus_minus(x, free, dx):
+    """x moved by +dx and by -dx on the free dofs: the two points of a central difference."""
+    xp, xm = x.copy(), x.copy()
+    xp.ravel()[free] += dx
+    xm.ravel()[free] -= dx
+    return xp, xm
+
+
 def _perturbed(model, rng, scale=2e-4):
     return model.mesh.nodes + scale * rng.standard_normal(model.mesh.nodes.shape)
 
@@ -74,9 +82,7 @@ def test_internal_force_and_tangent(law):
     h = 1e-8
     for _ in range(3):
         d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = x.copy(), x.copy()
-        xp.ravel()[free] += h * d
-        xm.ravel()[free] -= h * d
+        xp, xm = _plus_minus(x, free, h * d)
         # the force is the gradient of the energy
         fd_energy = (model.strain_energy(xp) - model.strain_energy(xm)) / (2 * h)
         assert fd_energy == pytest.approx(g.ravel()[free] @ d, rel=1e-5)
@@ -103,9 +109,7 @@ def test_pressure_load_and_its_stiffness(coarse_model):
     h = 1e-8
     for _ in range(3):
         d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = x.copy(), x.copy()
-        xp.ravel()[free] += h * d
-        xm.ravel()[free] -= h * d
+        xp, xm = _plus_minus(x, free, h * d)
         assert (work(xp) - work(xm)) / (2 * h) == pytest.approx(f @ d, rel=1e-6)
         fd = -(model.pressure_force(xp, p) - model.pressure_force(xm, p)).ravel()[free] / (2 * h)
         np.testing.assert_allclose(Kp @ d, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
