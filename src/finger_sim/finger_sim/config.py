@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,7 +143,6 @@ def _check(c: FingerConfig):
         if not ok:
             raise ConfigError(f"setting '{name}' = {value!r} is out of range: {what}")
 
-    import math
     m, s, lim = c.material, c.solver, c.limits
     need(m.law in LAWS, "material.law", m.law, f"one of {sorted(LAWS)}")
     need(math.isfinite(m.young) and m.young > 0, "material.young", m.young, "> 0 Pa")

@@ -121,7 +121,6 @@ class FingerModel:
         keep = (fr >= 0) & (fc >= 0) & (fr <= fc)
         self._area_slots = assembly.find_slots(pat, fr[keep], fc[keep])
         self._area_vals = v[keep]
-        self._chambers = m.chambers
         self._loop_nodes = np.concatenate(m.chambers) if m.chambers else np.zeros(0, np.int64)
         self._loop_start = np.cumsum([0] + [len(c) for c in m.chambers]).astype(np.int64)
         self._tip_bottom, self._tip_top = m.tip_face[0], m.tip_face[-1]
@@ -151,7 +150,7 @@ class FingerModel:
         omega = -(d[0] * dv[1] - d[1] * dv[0]) / (d @ d)
         tip = 0.5 * (x[self._tip_top] + x[self._tip_bottom])
         chord = tip - self._base_centre
-        volume = self.config.geometry.depth * sum(pressure.cavity_area(x, loop) for loop in self._chambers)
+        volume = self.config.geometry.depth * pressure.total_area(x, self._loop_nodes, self._loop_start)
         return Observation(state.time, theta, omega, -math.atan2(chord[1], chord[0]), tip, volume, state.pressure)
 
     def min_J(self, state: FingerState) -> float:
