@@ -15,9 +15,11 @@ echo "bootstrap: installing pinned dependencies into .venv (first run: about a m
 "${pip[@]}" install -c constraints.txt -r requirements.txt
 packages=()
 for pkg in src/*/; do
-  [ -f "$pkg/setup.py" ] && packages+=(-e "$pkg")
+  [ -f "$pkg/setup.py" ] && packages+=("$pkg")
 done
-"${pip[@]}" install -c constraints.txt --no-deps "${packages[@]}"
+# A regular (not editable) install: editable installs skip data_files, and `ros2 run` needs the
+# lib/<package>/<executable> shims and the share/ files. Run the bootstrap again after editing src/.
+"${pip[@]}" install -c constraints.txt --no-deps --force-reinstall "${packages[@]}"
 # compile the numba kernels once now rather than in the user's first run
 .venv/bin/python -c 'import finger_sim; finger_sim.FingerSim(finger_sim.FingerConfig().replace(mesh_nodes=100)).step(1.0)'
 echo "bootstrap: ready (.venv)"

@@ -9,6 +9,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("lib/" + package_name, ["lib_shims/finger_sim", "lib_shims/reference_publisher"]),
     ],
     install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "matplotlib", "PyYAML"],
     zip_safe=True,
@@ -21,6 +22,8 @@ setup(
         "console_scripts": [
             "finger_ramp = finger_sim.ramp:main",
             "finger_characterize = finger_sim.characterize:main",
+            "finger_sim = finger_sim.sim_node:main",
+            "reference_publisher = finger_sim.reference_node:main",
         ],
     },
 )

@@ -18,11 +18,13 @@ class MaterialConfig:
     young: float = 0.55e6
     """Young's modulus of the silicone [Pa]."""
     poisson: float = 0.45
+    """Poisson's ratio of the silicone."""
     density: float = 1070.0
     """[kg/m^3], both materials."""
     limiting_stiffness_ratio: float = 30.0
     """Young's modulus of the strain-limiting layer over the silicone's."""
     limiting_poisson: float = 0.3
+    """Poisson's ratio of the strain-limiting layer."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,7 @@ class SolverConfig:
     newton_atol: float = 1e-9
     """Residual norm [N] that counts as converged whatever the load."""
     max_iterations: int = 25
+    """Newton iterations per substep before NewtonDivergenceError."""
     rayleigh_mass: float = 0.1
     """Rayleigh damping, mass coefficient alpha [1/s] (SOFA tutorial: 0.1)."""
     rayleigh_stiffness: float = 0.01
@@ -164,3 +167,54 @@ def _check(c: FingerConfig):
     need(50 <= c.mesh_nodes <= 200_000, "mesh_nodes", c.mesh_nodes, "in [50, 200000]")
     need(10.0 <= c.mesh_min_angle <= 33.0, "mesh_min_angle", c.mesh_min_angle, "in [10, 33] deg")
     need(all(math.isfinite(g) for g in c.gravity), "gravity", c.gravity, "finite")
+
+
+#: bounds of the numeric settings, for interfaces that declare them (ROS parameter descriptors);
+#: _check is the authority, these only mirror it
+RANGES = {
+    "mesh_nodes": (50, 200_000), "mesh_min_angle": (10.0, 33.0),
+    "material.young": (1.0, 1e10), "material.poisson": (-0.99, 0.499), "material.density": (1.0, 1e5),
+    "material.limiting_stiffness_ratio": (1e-3, 1e4), "material.limiting_poisson": (-0.99, 0.499),
+    "solver.dt": (1e-5, 1.0), "solver.substeps": (1, 1000), "solver.newton_rtol": (1e-14, 0.1),
+    "solver.newton_atol": (1e-15, 1.0), "solver.max_iterations": (1, 1000),
+    "solver.rayleigh_mass": (0.0, 1e3), "solver.rayleigh_stiffness": (0.0, 10.0),
+    "limits.p_max": (1.0, 1e7), "limits.max_rate": (0.0, 1e9),
+}
+CHOICES = {"material.law": tuple(LAWS), "solver.mode": ("newton", "linearized")}
+
+
+def setting_table(config: FingerConfig | None = None) -> list[tuple[str, Any, str]]:
+    """(dotted name, default value, description) of every setting, from the field docstrings."""
+    config = config or FingerConfig()
+    rows = []
+
+    def walk(obj, prefix):
+        docs = _field_docs(type(obj))
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                walk(value, f"{prefix}{f.name}.")
+            else:
+                rows.append((f"{prefix}{f.name}", value, docs.get(f.name, "")))
+
+    walk(config, "")
+    return rows
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The string literal under each annotated field of a dataclass (its attribute docstring)."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError):
+        return {}
+    body = tree.body[0].body
+    docs = {}
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs

@@ -29,6 +29,7 @@ class FingerGeometry:
     base_length: float = 0.010
     """Solid segment at the clamp before the first chamber box."""
     n_chambers: int = 7
+    """Number of chamber boxes."""
     pitch: float = 0.012
     """Distance between the starts of neighbouring chamber boxes."""
     slit_width: float = 0.002

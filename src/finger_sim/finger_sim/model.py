@@ -90,8 +90,11 @@ class StepResult:
     """Total over the substeps."""
     min_J: float
     """Smallest element area ratio after the step (1 at rest; <= 0 is inverted)."""
+    refinements: int = 0
+    """Substeps that Newton could not solve whole and that were split in two (0 normally)."""
 
 
+MAX_REFINEMENT = 4  # a failing substep is halved at most four times (1/16 of it)
 STATIC_RTOL = 1e-10  # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
@@ -207,12 +210,11 @@ class FingerModel:
         p, why = self.limit(requested, state.pressure)
         s = self.config.solver
         h = s.dt / s.substeps
-        x, v, iterations = state.x, state.v, 0
+        x, v, iterations, refinements = state.x, state.v, 0, 0
         for _ in range(s.substeps):
-            x_new, its = self._implicit_euler(state, x, v, p, h)
-            v = (x_new - x) / h
-            x = x_new
+            x, v, its, splits = self._substep(state, x, v, p, h)
             iterations += its
+            refinements += splits
         new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id)
         mj = self.min_J(new)
         if not mj > 0.0:
@@ -220,7 +222,19 @@ class FingerModel:
                 f"element inverted (min J = {mj:.3g}) at p = {p:.6g} Pa, t = {new.time:.4g} s: "
                 f"the {self.config.material.law} law or the mesh is past its validity",
                 state.copy(), p, dict(min_J=mj))
-        return StepResult(new, self.observe(new), requested, p, why, iterations, mj)
+        return StepResult(new, self.observe(new), requested, p, why, iterations, mj, refinements)
+
+    def _substep(self, state0, x, v, p, h, depth=0):
+        """One backward-Euler substep; if Newton fails, the substep is done as two halves (up to 1/16)."""
+        try:
+            x_new, its = self._implicit_euler(state0, x, v, p, h)
+            return x_new, (x_new - x) / h, its, 0
+        except NewtonDivergenceError:
+            if depth >= MAX_REFINEMENT:
+                raise
+        x1, v1, i1, r1 = self._substep(state0, x, v, p, h / 2, depth + 1)
+        x2, v2, i2, r2 = self._substep(state0, x1, v1, p, h / 2, depth + 1)
+        return x2, v2, i1 + i2, 1 + r1 + r2
 
     def _solve(self, data, rhs):
         """LDL^T of the system matrix; the ordering and symbolic analysis are done once per model."""
@@ -332,10 +346,13 @@ class FingerModel:
                 data += K_damp
             self.add_pressure_stiffness(data, p)
             step = self._solve(data, -r)
+            far = newton and rnorm > 1e-3 * ref
+            if far and not np.dot(r, step) < 0.0:
+                step = self._descent_step(data, r)
             if not np.all(np.isfinite(step)):
                 raise NewtonDivergenceError(f"linear solve failed at p = {p:.6g} Pa (singular tangent)",
                                             state0.copy(), p, dict(iteration=it))
-            x = self._line_search(x, step, r, potential, far=newton and rnorm > 1e-3 * ref)
+            x = self._line_search(x, step, r, potential, far=far)
             if x is None:
                 raise NewtonDivergenceError(
                     f"no Newton step reduces the energy at p = {p:.6g} Pa (iteration {it}, residual {rnorm:.3g} N)",
@@ -346,6 +363,21 @@ class FingerModel:
             f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
             f"(residual {rnorm:.3g} N against tolerance {max(s.newton_atol, rtol * ref):.3g} N)",
             state0.copy(), p, dict(residual=rnorm, iterations=s.max_iterations))
+
+    def _descent_step(self, data, r):
+        """A descent direction where the tangent is indefinite (the pressure softens past the stiffness).
+
+        Levenberg-Marquardt: the diagonal is raised by a growing multiple of itself until the
+        solve points downhill; the plain gradient step is the last resort.
+        """
+        diag = np.abs(data[self.pattern.diag_slot])
+        for mu in (1e-2, 1e-1, 1.0, 10.0, 100.0):
+            shifted = data.copy()
+            shifted[self.pattern.diag_slot] += mu * diag
+            step = self._solve(shifted, -r)
+            if np.dot(r, step) < 0.0:
+                return step
+        return -r / diag.max()
 
     def _line_search(self, x, step, r, potential, far):
         """x + t step, t halved until E decreases enough (Armijo) and no Neo-Hookean element inverts.

@@ -1,0 +1,1 @@
+"""Bring-up of the soft-finger graph: run descriptions and the process launcher (no rclpy here)."""

@@ -1,0 +1,420 @@
+"""Start the nodes of a `RunSpec` as processes, supervise them, and stop them all, leaving no orphans.
+
+There is no ``ros2`` CLI and no ``launch`` package in the pip installation, so this is the project's
+launcher. Each node runs as its own process in its own process group (``start_new_session``), with
+``--ros-args -r __node:=NAME -r __ns:=NAMESPACE --params-file ... -r from:=to``. Its stdout and stderr
+are printed line by line, prefixed ``[name] ``, and the last lines are kept for error messages.
+
+The run ends when the ``ends_with`` node exits with code 0; any other exit (a non-zero code, or any
+other node exiting at all) stops the graph and raises `LaunchError` naming the node, its code and its
+last output. Stopping sends SIGINT to every process group, then SIGTERM, then SIGKILL, and waits
+until no live process is left in any group (grandchildren included). On Linux each child also gets
+``PR_SET_PDEATHSIG = SIGTERM``, so it dies if the launcher is killed with SIGKILL. No rclpy here.
+
+    with Launcher(load_run_spec("config/runs/pi_default.yaml")) as launcher:
+        launcher.run(timeout=120)          # 0, or raises LaunchError
+"""
+from __future__ import annotations
+
+import collections
+import ctypes
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import IO, Mapping, Sequence
+
+import yaml
+
+from .run_spec import NodeSpec, RunSpec, RunSpecError, check_params_file, load_run_spec, node_fqn
+
+__all__ = ["LaunchError", "Terminated", "Launcher", "find_executable", "node_command", "write_params_file",
+           "params_files_for"]
+
+
+class LaunchError(RuntimeError):
+    """The graph could not be started, a node failed or left early, the run timed out or was stopped.
+
+    `node`, `returncode` and `output` (its last lines) are set when a particular node is to blame.
+    """
+
+    def __init__(self, message: str, node: str | None = None, returncode: int | None = None,
+                 output: Sequence[str] = ()):
+        super().__init__(message)
+        self.node = node
+        self.returncode = returncode
+        self.output = list(output)
+
+
+class Terminated(KeyboardInterrupt):
+    """The launcher received SIGTERM during `Launcher.run`; like Ctrl-C, everything was stopped first."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__(f"received {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+# ------------------------------------------------------------------------------------------ commands
+
+def find_executable(package: str, executable: str, env: Mapping[str, str] | None = None) -> Path:
+    """``<prefix>/lib/<package>/<executable>`` for each prefix of AMENT_PREFIX_PATH, then `sys.prefix`;
+    then `executable` on PATH (and in this interpreter's bin folder). `env` defaults to os.environ."""
+    env = os.environ if env is None else env
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(sys.prefix)
+    not_executable = []
+    for prefix in dict.fromkeys(prefixes):
+        candidate = Path(prefix) / "lib" / package / executable
+        if candidate.is_file():
+            if os.access(candidate, os.X_OK):
+                return candidate
+            not_executable.append(str(candidate))
+    search = os.pathsep.join([env.get("PATH", os.defpath), str(Path(sys.executable).parent)])
+    found = shutil.which(executable, path=search)
+    if found:
+        return Path(found)
+    msg = (f"executable {executable!r} of package {package!r} not found: no lib/{package}/{executable} "
+           f"under AMENT_PREFIX_PATH ({env.get('AMENT_PREFIX_PATH') or 'unset'}) or {sys.prefix}, "
+           f"and no {executable!r} on PATH")
+    if not_executable:
+        msg += f"; {', '.join(not_executable)} exists but is not executable (chmod +x)"
+    raise LaunchError(msg)
+
+
+def write_params_file(fqn: str, parameters: Mapping, path: str | Path) -> Path:
+    """Write inline `parameters` as a ROS params file: ``{fqn: {ros__parameters: parameters}}``.
+
+    The key is the node's fully qualified name (``/finger/finger_sim``): a bare ``finger_sim`` key
+    would not apply to a node in a namespace.
+    """
+    path = Path(path)
+    path.write_text(yaml.safe_dump({fqn: {"ros__parameters": dict(parameters)}}, sort_keys=False),
+                    encoding="utf-8")
+    return path
+
+
+def params_files_for(node: NodeSpec, namespace: str, directory: str | Path) -> list[Path]:
+    """The node's params files in order, inline mappings written to `directory` as ``NAME.I.yaml``."""
+    fqn = node_fqn(namespace, node.name)
+    files = []
+    for i, item in enumerate(node.parameters):
+        if isinstance(item, dict):
+            files.append(write_params_file(fqn, item, Path(directory) / f"{node.name}.{i}.yaml"))
+        else:
+            files.append(Path(item))
+    return files
+
+
+def node_command(node: NodeSpec, namespace: str, params_files: Sequence[str | Path], *,
+                 exe: str | Path | None = None, env: Mapping[str, str] | None = None) -> list[str]:
+    """``[exe, *arguments, '--ros-args', '-r', '__node:=NAME', '-r', '__ns:=NS', '--params-file', F, ...,
+    '-r', 'from:=to', ...]``; `exe` is looked up with `find_executable` unless given."""
+    exe = find_executable(node.package, node.executable, env) if exe is None else exe
+    cmd = [str(exe), *node.arguments, "--ros-args", "-r", f"__node:={node.name}", "-r", f"__ns:={namespace}"]
+    for f in params_files:
+        cmd += ["--params-file", str(f)]
+    for src, dst in node.remappings.items():
+        cmd += ["-r", f"{src}:={dst}"]
+    return cmd
+
+
+# ---------------------------------------------------------------------------------------- processes
+
+_PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+except (OSError, AttributeError):
+    _prctl = None
+
+
+def _child_preexec(parent_pid: int):
+    """In the child, before exec: die with SIGTERM when the launcher dies (Linux).
+
+    The death signal follows the *thread* that forked: start a graph from a thread that outlives it.
+    """
+    sigterm = int(signal.SIGTERM)
+
+    def setup() -> None:
+        _prctl(_PR_SET_PDEATHSIG, sigterm, 0, 0, 0)
+        if os.getppid() != parent_pid:          # the launcher died before prctl took effect
+            os.kill(os.getpid(), sigterm)
+
+    return setup if _prctl is not None else None
+
+
+def _live_groups(pgids: Sequence[int]) -> set[int]:
+    """Those of `pgids` that still hold a live (not zombie) process."""
+    candidates = set()
+    for g in pgids:
+        try:
+            os.killpg(g, 0)
+            candidates.add(g)
+        except (ProcessLookupError, PermissionError):
+            pass
+    if not candidates or not os.path.isdir("/proc/self"):
+        return candidates
+    # killpg(g, 0) also succeeds for zombies (which nobody may reap here): look at each process's state.
+    live = set()
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(b")") + 2:].split()
+        if len(fields) > 2 and fields[0] not in (b"Z", b"X") and int(fields[2]) in candidates:
+            live.add(int(fields[2]))
+    return live
+
+
+class Launcher:
+    """Runs the nodes of a `RunSpec` as separate processes and supervises them.
+
+    ``run(timeout)`` = ``start()`` + ``wait(timeout)``, always stopping everything before it returns or
+    raises (Ctrl-C and, in the main thread, SIGTERM included). ``start()`` returns the launcher, so
+    ``with Launcher(spec).start() as launcher: ...`` starts a graph for a test and stops it after.
+    A launcher starts its graph once.
+    """
+
+    def __init__(self, spec: RunSpec | str | os.PathLike, *, env: Mapping[str, str] | None = None,
+                 output: IO[str] | None = None, stop_timeout: float = 3.0, term_timeout: float = 2.0,
+                 tail_lines: int = 20):
+        """`env` adds to (or overrides) os.environ for the children; `output` receives the prefixed lines
+        (default: sys.stderr at the time of writing); `stop_timeout` is how long nodes get to exit after
+        SIGINT, `term_timeout` after SIGTERM, before SIGKILL."""
+        self.spec = load_run_spec(spec) if isinstance(spec, (str, os.PathLike)) else spec
+        self.env = dict(env or {})
+        self.output = output
+        self.stop_timeout = stop_timeout
+        self.term_timeout = term_timeout
+        self.processes: dict[str, subprocess.Popen] = {}
+        """Node name -> its process, in start order."""
+        self.commands: dict[str, list[str]] = {}
+        """Node name -> its command line."""
+        self._tails = {n.name: collections.deque(maxlen=tail_lines) for n in self.spec.nodes}
+        self._readers: dict[str, threading.Thread] = {}
+        self._tmpdir: str | None = None
+        self._lock = threading.RLock()
+        self._out_lock = threading.Lock()
+        self._stop_requested = threading.Event()
+
+    # -------------------------------------------------------------------------------- public
+
+    def start(self) -> Launcher:
+        """Start every node (in spec order). If one cannot start, those already started are stopped."""
+        with self._lock:
+            if self.processes or self._stop_requested.is_set():
+                raise LaunchError(f"run {self.spec.name!r}: a launcher starts its graph once "
+                                 f"(this one was already started or stopped)")
+            env = {"PYTHONUNBUFFERED": "1", **os.environ, **self.env}
+            self._tmpdir = tempfile.mkdtemp(prefix=f"finger-{self.spec.name}-")
+            try:
+                for node in self.spec.nodes:
+                    self.commands[node.name] = self._prepare(node, env)
+                for node in self.spec.nodes:
+                    self._spawn(node, self.commands[node.name], env)
+            except BaseException:
+                self.stop()
+                raise
+        return self
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Supervise the started graph until the run ends: 0 when ``ends_with`` exits with code 0 (the
+        others are then stopped). Otherwise everything is stopped and `LaunchError` is raised (a node
+        failed or left early, `timeout` wall seconds passed, or `stop` was called meanwhile)."""
+        if not self.processes:
+            raise LaunchError(f"run {self.spec.name!r}: not started")
+        end = self.spec.ends_with
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            while True:
+                codes = {name: p.poll() for name, p in self.processes.items()}
+                if self._stop_requested.is_set():
+                    self.stop()
+                    raise LaunchError(f"run {self.spec.name!r} was stopped before {end!r} finished")
+                crashed = [n for n, c in codes.items() if c not in (None, 0)]
+                if crashed:
+                    self._fail(crashed[0], codes[crashed[0]])
+                if codes[end] == 0:
+                    self.stop()
+                    return 0
+                early = [n for n, c in codes.items() if c == 0]
+                if early:
+                    self._fail(early[0], 0)
+                if deadline is not None and time.monotonic() >= deadline:
+                    self.stop()
+                    raise LaunchError(f"run {self.spec.name!r} timed out after {timeout:g} s "
+                                      f"({end!r} had not finished)")
+                self._stop_requested.wait(0.05)
+        except BaseException:        # KeyboardInterrupt, Terminated, LaunchError...: never leave children
+            self.stop()
+            raise
+
+    def run(self, timeout: float | None = None) -> int:
+        """`start` (unless started) and `wait`; in the main thread SIGTERM raises `Terminated` meanwhile."""
+        old = None
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            def on_sigterm(signum, frame):
+                raise Terminated(signum)
+            old = signal.signal(signal.SIGTERM, on_sigterm)
+        try:
+            if not self.processes:
+                self.start()
+            return self.wait(timeout)
+        finally:
+            try:
+                self.stop()
+            finally:
+                if main:
+                    signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
+
+    def stop(self) -> None:
+        """Stop every node and everything it started: SIGINT to each process group, after `stop_timeout`
+        SIGTERM, after `term_timeout` SIGKILL; return when no live process is left. Idempotent, safe from
+        any thread. A second Ctrl-C during the wait skips to SIGKILL."""
+        self._stop_requested.set()
+        with self._lock:
+            try:
+                self._stop_groups()
+            except KeyboardInterrupt:
+                self._signal_groups(self._pgids(), signal.SIGKILL)
+                self._wait_groups(self._pgids(), 5.0)
+                raise
+            finally:
+                self._reap()
+
+    def tail(self, name: str) -> list[str]:
+        """The last lines (stdout and stderr together) that node `name` printed."""
+        return list(self._tails[name])
+
+    @property
+    def returncodes(self) -> dict[str, int | None]:
+        return {name: p.poll() for name, p in self.processes.items()}
+
+    def __enter__(self) -> Launcher:
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.stop()
+        return False
+
+    # ------------------------------------------------------------------------------- private
+
+    def _prepare(self, node: NodeSpec, env: Mapping[str, str]) -> list[str]:
+        fqn = node_fqn(self.spec.namespace, node.name)
+        for i, item in enumerate(node.parameters):
+            if not isinstance(item, dict):
+                try:
+                    check_params_file(Path(item), fqn, f"{self.spec.source}: {node.name}.parameters[{i}]", str(item))
+                except RunSpecError as e:
+                    raise LaunchError(str(e), node=node.name) from None
+        files = params_files_for(node, self.spec.namespace, self._tmpdir)
+        return node_command(node, self.spec.namespace, files, env=env)
+
+    def _spawn(self, node: NodeSpec, cmd: list[str], env: Mapping[str, str]) -> None:
+        try:
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
+                                    preexec_fn=_child_preexec(os.getpid()))
+        except OSError as e:
+            raise LaunchError(f"node {node.name!r}: cannot start {cmd[0]}: {e}", node=node.name) from None
+        self.processes[node.name] = proc
+        reader = threading.Thread(target=self._pump, args=(node.name, proc.stdout),
+                                  name=f"launcher-{node.name}", daemon=True)
+        self._readers[node.name] = reader
+        reader.start()
+
+    def _pump(self, name: str, stream) -> None:
+        tail = self._tails[name]
+        try:
+            for raw in iter(stream.readline, b""):
+                line = raw.decode("utf-8", "replace").rstrip("\r\n")
+                tail.append(line)
+                self._emit(f"[{name}] {line}\n")
+        except (OSError, ValueError):
+            pass
+        finally:
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+    def _emit(self, text: str) -> None:
+        with self._out_lock:
+            out = self.output if self.output is not None else sys.stderr
+            try:
+                out.write(text)
+                out.flush()
+            except (OSError, ValueError):     # closed stream: keep draining the pipe regardless
+                pass
+
+    def _fail(self, name: str, code: int) -> None:
+        self.stop()                     # also drains the node's output, so its tail is complete
+        end = self.spec.ends_with
+        node = self.spec.node(name)
+        if code < 0:
+            try:
+                how = f"was killed by signal {signal.Signals(-code).name} (exit code {code})"
+            except ValueError:
+                how = f"was killed by signal {-code} (exit code {code})"
+        elif code == 0:
+            how = f"exited with code 0 before {end!r} finished"
+        else:
+            how = f"exited with code {code}"
+        tail = self.tail(name)
+        last = tail[-5:]
+        msg = f"node {name!r} ({node.package}/{node.executable}) {how}"
+        msg += (":\n" + "\n".join(f"  [{name}] {line}" for line in last)) if last else " (it printed nothing)"
+        raise LaunchError(msg, node=name, returncode=code, output=tail)
+
+    def _pgids(self) -> list[int]:
+        return [p.pid for p in self.processes.values()]
+
+    def _signal_groups(self, pgids, sig) -> None:
+        for g in pgids:
+            try:
+                os.killpg(g, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+    def _wait_groups(self, pgids, timeout: float) -> set[int]:
+        """Wait until none of `pgids` holds a live process, at most `timeout` s; return those still alive."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for p in self.processes.values():
+                p.poll()                # reap our own children as they exit
+            alive = _live_groups(pgids)
+            if not alive or time.monotonic() >= deadline:
+                return alive
+            time.sleep(0.02)
+
+    def _stop_groups(self) -> None:
+        alive = _live_groups(self._pgids())
+        for sig, timeout in ((signal.SIGINT, self.stop_timeout), (signal.SIGTERM, self.term_timeout),
+                             (signal.SIGKILL, 5.0)):
+            if not alive:
+                break
+            self._signal_groups(alive, sig)
+            alive = self._wait_groups(alive, timeout)
+        if alive:
+            raise LaunchError(f"run {self.spec.name!r}: process groups {sorted(alive)} survived SIGKILL")
+
+    def _reap(self) -> None:
+        for p in self.processes.values():
+            try:
+                p.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                pass
+        for t in self._readers.values():
+            t.join(timeout=1.0)
+        if self._tmpdir is not None:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None

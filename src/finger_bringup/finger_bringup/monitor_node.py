@@ -1,0 +1,61 @@
+"""A listener that keeps every state and reference of a running graph, keyed by stamp."""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from . import ros_interface as ri
+
+
+class Monitor(Node):
+    def __init__(self, namespace: str):
+        super().__init__("finger_monitor", namespace=namespace)
+        self.states: dict[int, tuple[float, float]] = {}  # stamp -> (theta, applied pressure)
+        self.references: dict[int, float] = {}
+        # The simulator starts the loop once `state` has its subscribers (start_after_subscribers),
+        # ticking /clock meanwhile; subscribing to the state only once a reference has arrived
+        # proves the reference publisher matched, so no reference of the run is missed.
+        self.create_subscription(JointTrajectory, ri.REFERENCE, self._on_reference, ri.CONTROL_QOS)
+        self._state_sub = None
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self)
+        self._thread = threading.Thread(target=self._executor.spin, daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=2.0)
+        self.destroy_node()
+
+    def _on_state(self, msg):
+        ns, theta = ri.read_state(msg)
+        self.states[ns] = (theta, float(msg.effort[0]) if msg.effort else float("nan"))
+
+    def _on_reference(self, msg):
+        ns, points = ri.read_reference(msg)
+        self.references[ns] = points[0]
+        if self._state_sub is None:
+            self._state_sub = self.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
+
+    def series(self):
+        """(t [s], theta [rad], theta_ref [rad], pressure [Pa]) at the stamps that have both.
+
+        The pressure of a state is the one applied during the step that led to it, so it is
+        shifted back one sample: u_t is the command that answered the state at t.
+        """
+        stamps = sorted(s for s in self.states if s in self.references)
+        t = np.array(stamps, float) * 1e-9
+        theta = np.array([self.states[s][0] for s in stamps])
+        ref = np.array([self.references[s] for s in stamps])
+        applied = np.array([self.states[s][1] for s in stamps])
+        u = np.append(applied[1:], applied[-1]) if len(applied) else applied
+        return t, theta, ref, u

@@ -1,0 +1,71 @@
+"""reference_publisher: the desired tip angle on the simulator's clock, with a preview.
+
+On every /clock tick it publishes the reference stamped with that time: point 0 is
+theta_r(t), points 1..preview_steps are theta_r(t + i dt). The trajectory is a pure function
+of time, so a republished tick gets the same reference and a run is repeatable.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from finger_bringup import ros_interface as ri
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory
+
+from .reference import preview, trajectory_from_spec
+
+
+class ReferencePublisher(Node):
+    def __init__(self):
+        super().__init__("reference_publisher")
+        self.declare_parameter("trajectory", "test", ParameterDescriptor(
+            description="'test', or a YAML mapping such as {kind: sine, amplitude: 0.3, offset: 0.6, frequency: 0.1}"))
+        self.declare_parameter("preview_steps", 1, ParameterDescriptor(
+            description="points after the current one", integer_range=[IntegerRange(from_value=1, to_value=1000, step=0)]))
+        self.declare_parameter("dt", 0.05, ParameterDescriptor(
+            description="spacing of the preview points [s]; the simulator's solver.dt",
+            floating_point_range=[FloatingPointRange(from_value=1e-5, to_value=1.0, step=0.0)]))
+        text = self.get_parameter("trajectory").value
+        try:
+            spec = yaml.safe_load(text) if text.strip().startswith("{") else text.strip()
+        except yaml.YAMLError as exc:
+            raise ValueError(f"parameter 'trajectory' is not a YAML mapping: {exc}".splitlines()[0]) from None
+        self.trajectory = trajectory_from_spec(spec)
+        self.n = self.get_parameter("preview_steps").value + 1
+        self.dt = self.get_parameter("dt").value
+        self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
+        self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
+                               f"preview {self.n - 1} step(s) of {self.dt:g} s")
+
+    def _on_clock(self, msg: Clock):
+        ns = ri.stamp_ns(msg.clock)
+        self.pub.publish(ri.reference_msg(ns, self.dt, preview(self.trajectory, ns * 1e-9, self.dt, self.n)))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ReferencePublisher()
+        rclpy.spin(node)
+    except ValueError as exc:
+        print(f"reference_publisher: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""ROS 2 node around the finger simulator: state out, pressure commands in, lockstep or realtime.
+
+Lockstep (default): the state stamped t_k is published, and the finger steps only when a
+``pressure_cmd`` stamped t_k arrives, or when ``lockstep_timeout`` wall seconds pass; then
+``timeout_policy`` applies: ``hold`` steps with the last applied pressure, ``stop`` ends the node
+with an error. While it waits, the node republishes the same state every ``republish_period``
+(controllers answer a stamp once), so late or restarted controllers find the loop.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
+
+from finger_bringup import ros_interface as ri
+from geometry_msgs.msg import Point, PointStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import ColorRGBA
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker
+
+from .config import CHOICES, RANGES, FingerConfig, setting_table
+from .errors import FingerSimError, StepFailedError
+from .model import FingerSim
+
+NODE_SETTINGS = {
+    # name: (default, description, range or choices)
+    "mode": ("lockstep", "'lockstep': step on each matching command; 'realtime': step on a wall timer", ("lockstep", "realtime")),
+    "lockstep_timeout": (1.0, "wall seconds to wait for the command of a step before the timeout policy", (1e-3, 3600.0)),
+    "startup_timeout": (60.0, "wall seconds to wait for the first command at all", (0.1, 86400.0)),
+    "timeout_policy": ("hold", "'hold': step with the last applied pressure; 'stop': exit with an error", ("hold", "stop")),
+    "max_steps": (0, "end the node cleanly after this many steps (0: run until stopped)", (0, 10**9)),
+    "republish_period": (0.2, "wall seconds between republications of a state still waiting for its command", (0.01, 60.0)),
+    "start_after_subscribers": (0, "publish the first state only once `state` has this many subscribers", (0, 1000)),
+    "mesh_every": (10, "publish the deformed mesh every N steps (0: never)", (0, 10**6)),
+    "diagnostics_every": (20, "publish diagnostics every N steps", (1, 10**6)),
+    "frame_id": ("finger_base", "frame of the tip position and the mesh (x along the finger, y across)", None),
+}
+LIVE = {"lockstep_timeout", "timeout_policy", "republish_period", "mesh_every", "diagnostics_every", "max_steps"}
+
+
+class SettingError(Exception):
+    """A parameter the node cannot run with; the message names it."""
+
+
+def _descriptor(name, default, description, bounds):
+    d = ParameterDescriptor(name=name, description=description)
+    if isinstance(bounds, tuple) and bounds and not isinstance(bounds[0], str):
+        lo, hi = bounds
+        if isinstance(default, int) and not isinstance(default, bool):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    elif isinstance(bounds, tuple):
+        d.additional_constraints = "one of: " + ", ".join(bounds)
+    return d
+
+
+class FingerSimNode(Node):
+    def __init__(self):
+        super().__init__("finger_sim")
+        self._declare()
+        self.sim = FingerSim(self._finger_config())
+        cfg = self.sim.model.config
+        self.dt_ns = int(round(cfg.solver.dt * 1e9))
+        self.k = 0
+        self.last_pressure = 0.0
+        self.counts = dict(refused=0, clamped=0, timeouts=0, stale=0, failures=0)
+        self.started = False
+        self.done = False
+        self.exit_code = 0
+        self.published_at = 0.0  # wall time of the current state's first publication
+        self.republished_at = 0.0
+        self.created = time.monotonic()
+        self.newest_cmd = None  # realtime mode: latest accepted command
+        self.step_wall = 0.0
+
+        q = ri.CONTROL_QOS
+        self.pub_clock = self.create_publisher(Clock, ri.CLOCK, q)
+        self.pub_state = self.create_publisher(ri.JointState, ri.STATE, q)
+        self.pub_tip = self.create_publisher(PointStamped, ri.TIP, q)
+        self.pub_mesh = self.create_publisher(Marker, ri.MESH, ri.LATEST_QOS)
+        self.pub_diag = self.create_publisher(ri.DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
+        self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_command, q)
+        self.create_service(Trigger, ri.RESET, self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if self.p("mode") == "realtime":
+            self.create_timer(cfg.solver.dt, self._realtime_tick)
+        else:
+            self.create_timer(0.005, self._lockstep_watch)
+        self.get_logger().info(
+            f"finger ready: {self.sim.model.mesh.n_nodes} nodes, {cfg.material.law}, dt {cfg.solver.dt} s, "
+            f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
+
+    # ---- parameters --------------------------------------------------------------------
+    def p(self, name):
+        return self.get_parameter(name).value
+
+    def _declare(self):
+        try:
+            for name, (default, description, bounds) in NODE_SETTINGS.items():
+                self.declare_parameter(name, default, _descriptor(name, default, description, bounds))
+            for name, default, description in setting_table():
+                bounds = CHOICES.get(name) or RANGES.get(name)
+                value = list(default) if isinstance(default, tuple) else default
+                self.declare_parameter(name, value, _descriptor(name, default, description, bounds))
+        except ParameterException as exc:  # out of range or wrong type in a params file
+            raise SettingError(str(exc)) from None
+        for name, (default, _, bounds) in NODE_SETTINGS.items():
+            if isinstance(bounds, tuple) and bounds and isinstance(bounds[0], str) and self.p(name) not in bounds:
+                raise SettingError(f"parameter '{name}' = {self.p(name)!r} must be one of {', '.join(bounds)}")
+
+    def _finger_config(self) -> FingerConfig:
+        data: dict = {}
+        for name, default, _ in setting_table():
+            node = data
+            *parents, leaf = name.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            value = self.p(name)
+            node[leaf] = list(value) if isinstance(default, tuple) else value
+        try:
+            return FingerConfig.from_dict(data)
+        except FingerSimError as exc:
+            raise SettingError(f"parameter {exc}") from None
+
+    def _on_set_parameters(self, params):
+        for prm in params:
+            if prm.name not in LIVE:
+                return SetParametersResult(successful=False,
+                                           reason=f"'{prm.name}' shapes the model: restart the node to change it")
+            bounds = NODE_SETTINGS[prm.name][2]
+            if isinstance(bounds[0], str) and prm.value not in bounds:
+                return SetParametersResult(successful=False, reason=f"'{prm.name}' must be one of {', '.join(bounds)}")
+        return SetParametersResult(successful=True)
+
+    # ---- loop --------------------------------------------------------------------------
+    @property
+    def t_ns(self) -> int:
+        return self.k * self.dt_ns
+
+    def _publish_state(self, fresh: bool):
+        now = time.monotonic()
+        obs = self.sim.observe()
+        every = self.p("mesh_every")
+        if fresh and every and self.k % every == 0:
+            self.pub_mesh.publish(self._mesh_marker())
+        tip = PointStamped()
+        tip.header.stamp = ri.time_msg(self.t_ns)
+        tip.header.frame_id = self.p("frame_id")
+        tip.point = Point(x=float(obs.tip_position[0]), y=float(obs.tip_position[1]), z=0.0)
+        self.pub_tip.publish(tip)
+        self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
+        self.pub_state.publish(ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure))
+        if fresh:
+            self.published_at = now
+        self.republished_at = now
+
+    def _on_command(self, msg: FluidPressure):
+        ns = ri.stamp_ns(msg.header.stamp)
+        value = msg.fluid_pressure
+        if not math.isfinite(value) or value < 0.0:
+            self.counts["refused"] += 1
+            self._diagnose(ri.WARN, f"refused pressure command {value!r} Pa (stamp {ns * 1e-9:.3f} s): "
+                                    "must be finite and >= 0; state unchanged")
+            self.get_logger().warning(f"refused pressure command {value!r} Pa", throttle_duration_sec=1.0)
+            return
+        if self.p("mode") == "realtime":
+            self.newest_cmd = value
+            return
+        if ns != self.t_ns or self.done:
+            self.counts["stale"] += 1
+            return
+        self._advance(value)
+
+    def _advance(self, pressure: float):
+        t0 = time.perf_counter()
+        try:
+            r = self.sim.step(pressure)
+        except StepFailedError as exc:
+            self.counts["failures"] += 1
+            self._diagnose(ri.ERROR, f"step failed, state kept: {exc}")
+            self.get_logger().error(f"step failed, state kept: {exc}")
+            self._publish_state(fresh=True)
+            return
+        self.step_wall += time.perf_counter() - t0
+        self.started = True
+        self.k += 1
+        self.last_pressure = r.pressure_applied
+        if r.clamped:
+            self.counts["clamped"] += 1
+            self._diagnose(ri.WARN, f"command {r.pressure_requested:g} Pa clamped to {r.pressure_applied:g} Pa "
+                                    f"({r.clamped} limit)")
+        if self.k % self.p("diagnostics_every") == 0:
+            self._diagnose(ri.OK, "running", r)
+        max_steps = self.p("max_steps")
+        if max_steps and self.k >= max_steps:
+            self._publish_state(fresh=True)
+            self._diagnose(ri.OK, f"done after {self.k} steps", r)
+            self.done = True
+            return
+        self._publish_state(fresh=True)
+
+    def _lockstep_watch(self):
+        if self.done:
+            return
+        now = time.monotonic()
+        if not self.started and self.published_at == 0.0:
+            if self.pub_state.get_subscription_count() < self.p("start_after_subscribers"):
+                if now - self.created > self.p("startup_timeout"):
+                    self._fail(f"no {self.p('start_after_subscribers')} subscribers on state within startup_timeout")
+                elif now - self.republished_at > self.p("republish_period"):
+                    self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))  # references flow meanwhile
+                    self.republished_at = now
+                return
+            self._publish_state(fresh=True)
+            return
+        waited = now - self.published_at
+        limit = self.p("lockstep_timeout") if self.started else self.p("startup_timeout")
+        if waited > limit:
+            self.counts["timeouts"] += 1
+            what = f"no pressure_cmd for t = {self.t_ns * 1e-9:.3f} s within {limit:g} s"
+            if self.p("timeout_policy") == "stop" or not self.started:
+                self._fail(f"lockstep timeout: {what}")
+                return
+            self._diagnose(ri.WARN, f"lockstep timeout: {what}; holding {self.last_pressure:g} Pa")
+            self.get_logger().warning(f"lockstep timeout: {what}; holding {self.last_pressure:g} Pa")
+            self._advance(self.last_pressure)
+        elif now - self.republished_at > self.p("republish_period"):
+            self._publish_state(fresh=False)
+
+    def _realtime_tick(self):
+        if self.done:
+            return
+        self._advance(self.last_pressure if self.newest_cmd is None else self.newest_cmd)
+
+    def _fail(self, message):
+        self._diagnose(ri.ERROR, message)
+        self.get_logger().error(message)
+        self.exit_code = 1
+        self.done = True
+
+    def flush(self, timeout: float = 1.0):
+        """Wait until the subscribers hold the last messages (they are lost if the process ends first)."""
+        from rclpy.duration import Duration
+
+        for pub in (self.pub_state, self.pub_clock, self.pub_diag, self.pub_tip):
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+
+    def _on_reset(self, _request, response):
+        self.sim.reset()
+        self.last_pressure = 0.0
+        self.k += 1  # time never goes back: the rest state gets the next stamp
+        self._publish_state(fresh=True)
+        response.success = True
+        response.message = f"finger at rest, t = {self.t_ns * 1e-9:.3f} s"
+        return response
+
+    # ---- outputs -----------------------------------------------------------------------
+    def _diagnose(self, level, message, result=None):
+        values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts)
+        wall = time.monotonic() - self.created
+        values["real_time_factor"] = f"{self.t_ns * 1e-9 / wall:.2f}" if wall > 0 else "0"
+        values["step_cpu_ms"] = f"{1e3 * self.step_wall / max(self.k, 1):.3f}"
+        if result is not None:
+            values.update(newton_iterations=result.newton_iterations, min_J=f"{result.min_J:.4f}",
+                          pressure=f"{result.pressure_applied:.1f}")
+        self.pub_diag.publish(ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message, values))
+
+    def _mesh_marker(self) -> Marker:
+        m = Marker()
+        m.header.stamp = ri.time_msg(self.t_ns)
+        m.header.frame_id = self.p("frame_id")
+        m.ns, m.id, m.type, m.action = "finger", 0, Marker.TRIANGLE_LIST, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 1.0
+        m.color = ColorRGBA(r=0.9, g=0.45, b=0.2, a=1.0)
+        x = self.sim.state.x
+        m.points = [Point(x=float(x[i, 0]), y=float(x[i, 1]), z=0.0) for i in self.sim.model.mesh.triangles.ravel()]
+        return m
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = FingerSimNode()
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        code = node.exit_code
+        node.flush()
+    except SettingError as exc:
+        print(f"finger_sim: bad parameter: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

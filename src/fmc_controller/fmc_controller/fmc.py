@@ -1,0 +1,91 @@
+"""The finite memory controller: the pressure increment is a weighted sum of the last errors.
+
+With the tracking error e_t = theta_t - theta^r_t (the paper's sign) and k memory units,
+the controller keeps [e_t, e_{t-1}, ..., e_{t-k}] (the current error plus k stored ones,
+k + 1 taps) and the last pressure u_{t-1}:
+
+    a_t = scale * act(w . [e_t ... e_{t-k}] + b)        act: tanh (DDPG), sigmoid (DQN), linear (SAC)
+    u_t = clip(u_{t-1} + a_t, 0, p_max)
+
+An incremental PI is the linear FMC with one memory unit: with e' = -e (reference minus
+measurement), u_t = u_{t-1} + Kp (e'_t - e'_{t-1}) + Ki dt e'_t, so w = [-(Kp + Ki dt), Kp],
+b = 0. The clip of u is the anti-windup: the integrator is u itself and never leaves [0, p_max].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+ACTIVATIONS = {
+    "linear": lambda z: z,
+    "tanh": math.tanh,
+    "sigmoid": lambda z: 1.0 / (1.0 + math.exp(-z)) if z >= 0 else math.exp(z) / (1.0 + math.exp(z)),
+}
+
+
+@dataclass(frozen=True)
+class FmcState:
+    """The controller's memory: errors newest first [rad], and the last pressure [Pa]."""
+
+    errors: tuple[float, ...]
+    pressure: float = 0.0
+
+
+@dataclass(frozen=True)
+class FiniteMemoryController:
+    weights: tuple[float, ...]
+    """w_0 (current error) ... w_k [Pa/rad before the activation and scale]."""
+    bias: float = 0.0
+    activation: str = "linear"
+    scale: float = 1.0
+    """Pressure increment for a unit activation output [Pa]."""
+    p_max: float = 25e3
+    """Pressure limit [Pa] the output is clipped to."""
+    provenance: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        if len(self.weights) < 1:
+            raise ValueError("an FMC needs at least one weight")
+        values = list(self.weights) + [self.bias, self.scale, self.p_max]
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise ValueError(f"FMC weights, bias, scale and p_max must be finite numbers, got {values}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"FMC activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
+        if self.p_max <= 0:
+            raise ValueError(f"FMC p_max must be > 0 Pa, got {self.p_max}")
+
+    @property
+    def memory_units(self) -> int:
+        """k: the stored past errors (the current error is a tap, not a memory unit)."""
+        return len(self.weights) - 1
+
+    def initial_state(self, pressure: float = 0.0) -> FmcState:
+        return FmcState(tuple([0.0] * len(self.weights)), float(pressure))
+
+    def step(self, state: FmcState, measurement: float, reference: float) -> tuple[float, FmcState]:
+        """Pressure for this sample [Pa] and the next memory."""
+        e = float(measurement) - float(reference)
+        errors = (e,) + state.errors[:-1]
+        z = float(np.dot(self.weights, errors)) + self.bias
+        a = self.scale * ACTIVATIONS[self.activation](z)
+        u = min(max(state.pressure + a, 0.0), self.p_max)
+        return u, FmcState(errors, u)
+
+
+    def act(self, state: FmcState, measurement: float, reference_preview) -> tuple[float, FmcState]:
+        """The controller contract: the FMC uses the reference of this sample, preview[0]."""
+        return self.step(state, measurement, reference_preview[0])
+
+
+def pi_controller(kp: float, ki: float, dt: float, p_max: float = 25e3, provenance: dict | None = None
+                  ) -> FiniteMemoryController:
+    """Incremental PI, gains in physical units: kp [Pa/rad], ki [Pa/(rad s)], dt [s]."""
+    for name, v in (("kp", kp), ("ki", ki), ("dt", dt)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ValueError(f"PI {name} must be a finite number, got {v!r}")
+    if dt <= 0:
+        raise ValueError(f"PI dt must be > 0 s, got {dt}")
+    return FiniteMemoryController((-(kp + ki * dt), kp), 0.0, "linear", 1.0, p_max,
+                                  dict(provenance or {}, kind="pi", kp=kp, ki=ki, dt=dt))
