@@ -3,7 +3,7 @@
 # 25 (kp, ki) pairs, in-process closed loop, 400 steps on random_training(seed) for seeds 0..3
 # (never the test trajectory): best kp = 1e4, ki = 3.2e6 with 1.305 deg mean |e| there
 # (0.702 deg on the test trajectory). The trainer's tuner will replace these.
-/**/pi_controller:
+/**:  # any PI node, whatever its name (the remapping tests run two)
   ros__parameters:
     use_sim_time: true
     kp: 10000.0   # [Pa/rad]

@@ -1,7 +1,8 @@
 """reference_publisher: the desired tip angle on the simulator's clock, with a preview.
 
-On every /clock tick it publishes the reference stamped with that time: point 0 is
-theta_r(t), points 1..preview_steps are theta_r(t + i dt). The trajectory is a pure function
+On every /clock tick t it publishes the reference stamped t + dt (and t itself, unless it
+was already published ahead): point 0 is theta_r(stamp), points 1..preview_steps are
+theta_r(stamp + i dt). The trajectory is a pure function
 of time, so a republished tick gets the same reference and a run is repeatable.
 """
 from __future__ import annotations
@@ -39,14 +40,24 @@ class ReferencePublisher(Node):
         self.trajectory = trajectory_from_spec(spec)
         self.n = self.get_parameter("preview_steps").value + 1
         self.dt = self.get_parameter("dt").value
+        self.ahead = None  # the stamp already published ahead
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
 
     def _on_clock(self, msg: Clock):
+        """Publish the reference of this tick (once) and of the next one, ahead of time.
+
+        In lockstep the next state comes only after this tick's command, so the reference for it
+        is already with the controller when it arrives: the loop's critical path loses two hops.
+        """
         ns = ri.stamp_ns(msg.clock)
-        self.pub.publish(ri.reference_msg(ns, self.dt, preview(self.trajectory, ns * 1e-9, self.dt, self.n)))
+        dt_ns = int(round(self.dt * 1e9))
+        stamps = [ns + dt_ns] if ns == self.ahead else [ns, ns + dt_ns]
+        for stamp in stamps:
+            self.pub.publish(ri.reference_msg(stamp, self.dt, preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
+        self.ahead = ns + dt_ns
 
 
 def main(args=None) -> int:

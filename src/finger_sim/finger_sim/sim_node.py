@@ -8,6 +8,7 @@ with an error. While it waits, the node republishes the same state every ``repub
 """
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
@@ -81,6 +82,8 @@ class FingerSimNode(Node):
         self.created = time.monotonic()
         self.newest_cmd = None  # realtime mode: latest accepted command
         self.step_wall = 0.0
+        self.latencies = collections.deque(maxlen=100_000)  # wall s from a state's publication to its command
+        self.first_command_at = None
 
         q = ri.CONTROL_QOS
         self.pub_clock = self.create_publisher(Clock, ri.CLOCK, q)
@@ -178,6 +181,9 @@ class FingerSimNode(Node):
         if ns != self.t_ns or self.done:
             self.counts["stale"] += 1
             return
+        self.latencies.append(time.monotonic() - self.published_at)
+        if self.first_command_at is None:
+            self.first_command_at = time.monotonic()
         self._advance(value)
 
     def _advance(self, pressure: float):
@@ -269,6 +275,12 @@ class FingerSimNode(Node):
         wall = time.monotonic() - self.created
         values["real_time_factor"] = f"{self.t_ns * 1e-9 / wall:.2f}" if wall > 0 else "0"
         values["step_cpu_ms"] = f"{1e3 * self.step_wall / max(self.k, 1):.3f}"
+        if self.latencies:
+            lat = sorted(self.latencies)
+            values["latency_median_ms"] = f"{1e3 * lat[len(lat) // 2]:.3f}"
+            values["latency_p99_ms"] = f"{1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]:.3f}"
+            loop = time.monotonic() - self.first_command_at
+            values["loop_steps_per_s"] = f"{len(lat) / loop:.1f}" if loop > 0 else "0"
         if result is not None:
             values.update(newton_iterations=result.newton_iterations, min_J=f"{result.min_J:.4f}",
                           pressure=f"{result.pressure_applied:.1f}")

@@ -1,0 +1,70 @@
+"""Closed loop in lockstep over DDS: simulator, reference publisher and PI as separate processes.
+
+    .venv/bin/python benchmarks/bench_loop.py [--steps 2000]
+
+Prints control steps per wall-clock second and the round-trip latency from the state's
+publication to the arrival of the command that answers it (median, p99), as the simulator
+measures them, plus the simulator's own CPU time per step. Run after scripts/bootstrap.sh
+(the nodes are the installed ones).
+"""
+import argparse
+import os
+import platform
+import time
+
+os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+
+from finger_bringup import ros_interface as ri  # noqa: E402
+from finger_bringup.cli import child_env, config_dir  # noqa: E402
+from finger_bringup.launcher import Launcher  # noqa: E402
+from finger_bringup.run_spec import load_run_spec  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--mesh-every", type=int, default=0, help="publish the mesh every N steps (0: never)")
+    args = ap.parse_args()
+    spec = load_run_spec(config_dir() / "run_pi.yaml").with_overrides(name="bench_loop")
+    spec = spec.with_parameters("finger_sim", {"max_steps": args.steps, "mesh_every": args.mesh_every,
+                                               "diagnostics_every": 10**6, "start_after_subscribers": 2})
+    spec = spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
+    rclpy.init()
+    node = rclpy.create_node("bench_probe", namespace=spec.namespace)
+    final = {}
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.message.startswith("done"):
+                final.update({kv.key: kv.value for kv in s.values})
+
+    node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, on_diag, ri.LATEST_QOS)
+    node.create_subscription(ri.JointState, ri.STATE, lambda m: None, ri.CONTROL_QOS)  # second subscriber
+    launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
+    t0 = time.monotonic()
+    try:
+        while launcher.processes["finger_sim"].poll() is None and time.monotonic() - t0 < 600:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        end = time.monotonic() + 2.0
+        while not final and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        launcher.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if not final:
+        raise SystemExit("no final diagnostics from finger_sim")
+    print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {final['step']} steps, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
+    print("| control steps / s (wall) | latency median [ms] | latency p99 [ms] | simulator CPU per step [ms] |")
+    print("|---:|---:|---:|---:|")
+    print(f"| {final['loop_steps_per_s']} | {final['latency_median_ms']} | {final['latency_p99_ms']} | "
+          f"{final['step_cpu_ms']} |")
+
+
+if __name__ == "__main__":
+    main()

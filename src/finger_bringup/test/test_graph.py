@@ -1,0 +1,181 @@
+"""Integration tests: the real nodes as separate processes over DDS, in their own domain."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
+
+from finger_bringup import ros_interface as ri  # noqa: E402
+from finger_bringup.cli import child_env, config_dir  # noqa: E402
+from finger_bringup.launcher import Launcher, LaunchError  # noqa: E402
+from finger_bringup.metrics import tracking_metrics  # noqa: E402
+from finger_bringup.monitor_node import Monitor  # noqa: E402
+from finger_bringup.run_spec import parse_run_spec  # noqa: E402
+
+SLOW_SINE = "{kind: sine, amplitude: 0.2, offset: 0.6, frequency: 0.1, duration: 60}"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def spec(namespace, sim=None, controllers=("pi_controller",), reference=True, name="test"):
+    """A run description: the simulator, the reference publisher and PI controllers by name."""
+    nodes = [dict(name="finger_sim", package="finger_sim", executable="finger_sim",
+                  parameters=["finger_sim.yaml", {"mesh_every": 0, **(sim or {})}])]
+    if reference:
+        nodes.append(dict(name="reference_publisher", package="finger_sim", executable="reference_publisher",
+                          parameters=["reference_publisher.yaml", {"trajectory": SLOW_SINE}]))
+    for c in controllers:
+        nodes.append(dict(name=c, package="fmc_controller", executable="pi_controller",
+                          parameters=["pi_controller.yaml"]))
+    return parse_run_spec(dict(run=dict(name=name, namespace=namespace, ends_with="finger_sim"), nodes=nodes),
+                          config_dir())
+
+
+class Probe:
+    """A test-side node: collects diagnostics and states, publishes commands like a stranger."""
+
+    def __init__(self, namespace):
+        self.node = rclpy.create_node("probe", namespace=namespace)
+        self.diagnostics, self.states, self.commands = [], {}, {}
+        self.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
+                                      ri.LATEST_QOS)
+        self.node.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
+        self.pub = self.node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+
+    def _on_state(self, m):
+        ns, theta = ri.read_state(m)
+        self.states[ns] = (theta, m.effort[0])
+
+    def listen(self, topic, key):
+        self.commands[key] = {}
+        self.node.create_subscription(FluidPressure, topic, lambda m: self.commands[key].__setitem__(
+            ri.stamp_ns(m.header.stamp), m.fluid_pressure), ri.CONTROL_QOS)
+
+    def spin_until(self, condition, timeout=20.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+            if condition():
+                return True
+        return False
+
+    def messages(self, level=None):
+        return [s.message for s in self.diagnostics if level is None or s.level == level]
+
+    def close(self):
+        self.node.destroy_node()
+
+
+def run_and_monitor(run_spec, timeout=60.0):
+    monitor = Monitor(run_spec.namespace).start()
+    try:
+        run_spec = run_spec.with_parameters("finger_sim", {"start_after_subscribers": 2})
+        with Launcher(run_spec, env=child_env()) as launcher:
+            launcher.run(timeout=timeout)
+        time.sleep(0.1)
+        return monitor.series()
+    finally:
+        monitor.stop()
+
+
+def test_lockstep_is_repeatable_to_the_bit_and_the_pi_tracks_a_slow_reference():
+    s = spec("/repeat", sim={"max_steps": 120})
+    first, second = run_and_monitor(s), run_and_monitor(s)
+    assert len(first[0]) == 121
+    for a, b in zip(first, second):
+        assert np.array_equal(a, b)
+    t, theta, ref, u = first
+    m = tracking_metrics(t[t >= 2.0], theta[t >= 2.0], ref[t >= 2.0], u[t >= 2.0])
+    assert m["mean_abs_deg"] < 0.5 and m["max_abs_deg"] < 2.0, m
+
+
+def test_bad_commands_from_a_stranger_are_refused_and_the_node_keeps_serving():
+    s = spec("/stranger", sim={"startup_timeout": 60.0}, controllers=(), reference=False)
+    probe = Probe("/stranger")
+    try:
+        with Launcher(s, env=child_env()).start():
+            assert probe.spin_until(lambda: 0 in probe.states), "no first state"
+            for bad in (float("nan"), -5.0, float("inf")):
+                probe.pub.publish(ri.pressure_msg(0, bad))
+            assert probe.spin_until(lambda: sum("refused" in m for m in probe.messages(ri.WARN)) >= 3)
+            assert set(probe.states) == {0}  # nothing stepped
+            probe.pub.publish(ri.pressure_msg(0, 5000.0))
+            dt_ns = 50_000_000
+            assert probe.spin_until(lambda: dt_ns in probe.states), "the node stopped serving"
+            assert probe.states[dt_ns][1] == 5000.0
+    finally:
+        probe.close()
+
+
+def test_killing_the_controller_triggers_the_timeout_policy():
+    s = spec("/timeout", sim={"lockstep_timeout": 0.3, "timeout_policy": "hold"})
+    probe = Probe("/timeout")
+    try:
+        with Launcher(s, env=child_env()).start() as launcher:
+            assert probe.spin_until(lambda: len(probe.states) > 20), "the loop did not run"
+            launcher.processes["pi_controller"].kill()
+            n = len(probe.states)
+            assert probe.spin_until(lambda: any("lockstep timeout" in m for m in probe.messages(ri.WARN)))
+            assert probe.spin_until(lambda: len(probe.states) > n + 3), "hold policy did not keep stepping"
+            assert launcher.processes["finger_sim"].poll() is None
+            held = [probe.states[k][1] for k in sorted(probe.states)[-3:]]
+            assert held[0] == held[1] == held[2]  # the last command is held
+    finally:
+        probe.close()
+
+
+def test_stop_policy_ends_the_simulator_with_an_error():
+    s = spec("/stop", sim={"lockstep_timeout": 0.3, "timeout_policy": "stop"})
+    with Launcher(s, env=child_env()).start() as launcher:
+        probe = Probe("/stop")
+        try:
+            assert probe.spin_until(lambda: len(probe.states) > 5)
+            launcher.processes["pi_controller"].kill()
+            assert launcher.processes["finger_sim"].wait(timeout=20) == 1
+            time.sleep(0.2)  # the output reader gets the last lines
+            assert any("lockstep timeout" in line for line in launcher.tail("finger_sim"))
+        finally:
+            probe.close()
+
+
+@pytest.mark.parametrize("bad, name", [({"solver.dt": -1.0}, "solver.dt"), ({"mesh_nodes": "many"}, "mesh_nodes"),
+                                       ({"timeout_policy": "retry"}, "timeout_policy")])
+def test_a_bad_parameter_stops_the_launcher_naming_it(tmp_path, bad, name):
+    s = spec("/badparam", sim=bad)
+    with pytest.raises(LaunchError, match="finger_sim") as info:
+        Launcher(s, env=child_env()).run(timeout=30)
+    assert name in str(info.value)
+
+
+def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to():
+    s = spec("/swap", sim={"max_steps": 80}, controllers=("pi_a", "pi_b"))
+    s = s.with_parameters("pi_a", {"kp": 2000.0, "ki": 5e5})
+    s = s.with_remappings("pi_a", {"pressure_cmd": "a/pressure_cmd"})
+    s = s.with_remappings("pi_b", {"pressure_cmd": "b/pressure_cmd"})
+    s = s.with_remappings("finger_sim", {"pressure_cmd": "b/pressure_cmd"})
+    probe = Probe("/swap")
+    probe.listen("a/pressure_cmd", "a")
+    probe.listen("b/pressure_cmd", "b")
+    try:
+        with Launcher(s.with_parameters("finger_sim", {"start_after_subscribers": 3}), env=child_env()) as launcher:
+            launcher.start()
+            assert probe.spin_until(lambda: len(probe.states) >= 81, timeout=40)
+        stamps = sorted(probe.states)
+        applied = {s0: probe.states[s1][1] for s0, s1 in zip(stamps, stamps[1:])}  # pressure that led to s1
+        b, a = probe.commands["b"], probe.commands["a"]
+        assert all(applied[k] == pytest.approx(min(b[k], 25e3)) for k in applied if k in b)
+        assert sum(1 for k in applied if k in a and not math.isclose(a[k], applied[k])) > 10
+    finally:
+        probe.close()
