@@ -179,3 +179,31 @@ def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to(
         assert sum(1 for k in applied if k in a and not math.isclose(a[k], applied[k])) > 10
     finally:
         probe.close()
+
+
+def test_solver_trouble_is_reported_and_the_node_keeps_serving():
+    s = spec("/trouble", sim={"solver.max_iterations": 1, "solver.newton_rtol": 1e-14, "startup_timeout": 60.0},
+             controllers=(), reference=False)
+    probe = Probe("/trouble")
+    try:
+        with Launcher(s, env=child_env()).start() as launcher:
+            assert probe.spin_until(lambda: 0 in probe.states)
+            probe.pub.publish(ri.pressure_msg(0, 20000.0))
+            assert probe.spin_until(lambda: any("step failed, state kept" in m for m in probe.messages(ri.ERROR)))
+            probe.states.clear()
+            assert probe.spin_until(lambda: 0 in probe.states), "the state is no longer served"
+            assert launcher.processes["finger_sim"].poll() is None
+    finally:
+        probe.close()
+
+
+def test_realtime_mode_steps_on_its_own_timer():
+    s = spec("/realtime", sim={"mode": "realtime"}, controllers=(), reference=False)
+    probe = Probe("/realtime")
+    try:
+        with Launcher(s, env=child_env()).start():
+            assert probe.spin_until(lambda: len(probe.states) >= 5, timeout=30), "no steps without commands"
+            probe.pub.publish(ri.pressure_msg(0, 8000.0))  # realtime: the latest command applies, any stamp
+            assert probe.spin_until(lambda: any(v[1] == 8000.0 for v in probe.states.values()), timeout=30)
+    finally:
+        probe.close()
