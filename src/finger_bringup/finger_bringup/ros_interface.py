@@ -22,8 +22,9 @@ DIAGNOSTICS = "/diagnostics"
 RESET = "reset"
 JOINT = "tip_angle"
 
-#: state, commands and references: every sample matters in lockstep
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+#: state, commands and references: every sample matters in lockstep, and a listener that falls
+#: behind a fast loop (a monitor, a recorder) must not lose any: a deep history on both sides
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 #: visualisation and diagnostics: the latest is what counts
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,

@@ -171,7 +171,8 @@ def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to(
     try:
         with Launcher(s.with_parameters("finger_sim", {"start_after_subscribers": 3}), env=child_env()) as launcher:
             launcher.start()
-            assert probe.spin_until(lambda: len(probe.states) >= 81, timeout=40)
+            assert probe.spin_until(lambda: len(probe.states) >= 81, timeout=40), (
+                len(probe.states), probe.messages(), {k: launcher.tail(k)[-3:] for k in launcher.processes})
         stamps = sorted(probe.states)
         applied = {s0: probe.states[s1][1] for s0, s1 in zip(stamps, stamps[1:])}  # pressure that led to s1
         b, a = probe.commands["b"], probe.commands["a"]
