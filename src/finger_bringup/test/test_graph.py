@@ -126,12 +126,12 @@ def test_killing_the_controller_triggers_the_timeout_policy():
         with Launcher(s, env=child_env()).start() as launcher:
             assert probe.spin_until(lambda: len(probe.states) > 20), "the loop did not run"
             launcher.processes["pi_controller"].kill()
-            n = len(probe.states)
             assert probe.spin_until(lambda: any("lockstep timeout" in m for m in probe.messages(ri.WARN)))
+            n = len(probe.states)  # from here on every step is a timeout
             assert probe.spin_until(lambda: len(probe.states) > n + 3), "hold policy did not keep stepping"
             assert launcher.processes["finger_sim"].poll() is None
-            held = [probe.states[k][1] for k in sorted(probe.states)[-3:]]
-            assert held[0] == held[1] == held[2]  # the last command is held
+            held = [probe.states[k][1] for k in sorted(probe.states)[n:]]
+            assert len(set(held)) == 1, held  # the last command is held
     finally:
         probe.close()
 
