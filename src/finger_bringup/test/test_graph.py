@@ -208,3 +208,25 @@ def test_realtime_mode_steps_on_its_own_timer():
             assert probe.spin_until(lambda: any(v[1] == 8000.0 for v in probe.states.values()), timeout=30)
     finally:
         probe.close()
+
+
+def test_reset_service_puts_the_finger_at_rest_without_turning_time_back():
+    from std_srvs.srv import Trigger
+
+    s = spec("/reset", sim={"startup_timeout": 60.0}, controllers=(), reference=False)
+    probe = Probe("/reset")
+    client = probe.node.create_client(Trigger, ri.RESET)
+    try:
+        with Launcher(s, env=child_env()).start():
+            assert probe.spin_until(lambda: 0 in probe.states)
+            probe.pub.publish(ri.pressure_msg(0, 20000.0))
+            assert probe.spin_until(lambda: 50_000_000 in probe.states)
+            assert probe.states[50_000_000][0] > 0.01  # it bent
+            assert client.wait_for_service(timeout_sec=10)
+            future = client.call_async(Trigger.Request())
+            assert probe.spin_until(future.done)
+            assert future.result().success
+            assert probe.spin_until(lambda: 100_000_000 in probe.states)
+            assert probe.states[100_000_000] == (0.0, 0.0)  # at rest, at the next stamp
+    finally:
+        probe.close()
