@@ -1,13 +1,16 @@
-"""`finger`: run the finger's graph from one YAML description and judge the run.
+"""`finger`: run the finger's graph from one YAML description, record it, judge it from its bag.
 
-    finger run                          # PI on the test trajectory, lockstep over DDS, then a table and a plot
-    finger run --controller pi --steps 400 --trajectory "{kind: sine, amplitude: 0.3}" --out results/x
+    finger run                          # PI on the test trajectory, lockstep over DDS, recorded to bags/pi_test
+    finger run --steps 400 --trajectory "{kind: sine, amplitude: 0.3}" --name sine_pi
     finger run --spec my_run.yaml       # any run description (see config/run_pi.yaml)
+    finger evaluate bags/a bags/b --out results/compare    # tables and overlaid plots from bags
+    finger evaluate --live              # the same metrics, listening to a running graph
+    finger play bags/pi_test --rate 2 --clock
+    finger bag info bags/pi_test | finger bag repair bags/killed_run
 
-Every node is its own process (see launcher.py); a monitor in this process listens to the
-state and the reference and, when the simulator ends the run, prints the average tracking
-error as the paper defines it (Table 5.1) with the maximum error, and writes
-results/<run>/tracking.{md,csv,png}.
+Every node is its own process (see launcher.py). `run` adds a recorder to the graph; when the
+simulator ends the run it prints the average tracking error as the paper defines it (Table
+5.1) with the maximum error, computed from the bag, and writes results/<run>/.
 """
 from __future__ import annotations
 
@@ -50,7 +53,8 @@ def build_spec(args):
     sim = spec.ends_with
     if args.steps is not None:
         spec = spec.with_parameters(sim, {"max_steps": args.steps})
-    spec = spec.with_parameters(sim, {"start_after_subscribers": 2})  # the controller and our monitor
+    # the loop starts when the controller and the listener (recorder or monitor) subscribe
+    spec = spec.with_parameters(sim, {"start_after_subscribers": 2})
     if args.trajectory is not None:
         spec = spec.with_parameters("reference_publisher", {"trajectory": args.trajectory})
     if args.name:
@@ -58,20 +62,54 @@ def build_spec(args):
     return spec
 
 
-def evaluate(monitor, spec, out: Path, wall: float) -> dict:
+def free_bag_dir(root: Path, name: str) -> Path:
+    """bags/<name>, or bags/<name>_2, _3, ... if it is taken: a run never overwrites a bag."""
+    path, k = root / name, 1
+    while path.exists() and any(path.iterdir()):
+        k += 1
+        path = root / f"{name}_{k}"
+    return path
+
+
+def run_config(spec) -> dict:
+    """What produced the run, stored in its bag: nodes, parameters (file contents and hashes), remaps."""
+    import hashlib
+
+    nodes = []
+    for n in spec.nodes:
+        params = []
+        for item in n.parameters:
+            if isinstance(item, dict):
+                params.append(item)
+            else:
+                data = Path(item).read_bytes()
+                params.append({"file": str(item), "sha256": hashlib.sha256(data).hexdigest(),
+                               "content": data.decode("utf-8", "replace")})
+        nodes.append(dict(name=n.name, package=n.package, executable=n.executable, parameters=params,
+                          remappings=dict(n.remappings)))
+    return {"run_name": spec.name, "namespace": spec.namespace, "nodes": nodes}
+
+
+def with_recorder(spec, bag: Path, compression: str):
+    from .run_spec import NodeSpec
+
+    import json
+    recorder = NodeSpec(name="recorder", package="finger_bringup", executable="recorder",
+                        parameters=({"bag": str(bag.resolve()), "compression": compression,
+                                     "run_config": json.dumps(run_config(spec))},))
+    return spec.with_node(recorder)
+
+
+def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t, theta, ref, u = monitor.series()
-    if len(t) == 0:
-        raise LaunchError(f"the monitor received {len(monitor.states)} states and {len(monitor.references)} "
-                          "references with no stamp in common: nothing to evaluate")
     m = tracking_metrics(t, theta, ref, u)
     table = markdown_table({spec.name: m})
     out.mkdir(parents=True, exist_ok=True)
     head = (f"Run `{spec.name}`: {int(m['samples'])} steps ({m['duration_s']:.2f} s simulated) in {wall:.1f} s wall, "
-            f"nodes {', '.join(spec.node_names)}.")
+            f"nodes {', '.join(spec.node_names)}; computed from {source}.")
     (out / "tracking.md").write_text(f"# Tracking\n\n{head}\n\n{table}\n")
     np.savetxt(out / "tracking.csv", np.column_stack([t, theta, ref, u]), delimiter=",",
                header="time_s,theta_rad,theta_ref_rad,pressure_pa", comments="")
@@ -98,6 +136,9 @@ def evaluate(monitor, spec, out: Path, wall: float) -> dict:
 def cmd_run(args) -> int:
     try:
         spec = build_spec(args)
+        bag = None if args.no_record else free_bag_dir(args.bags, spec.name)
+        if bag is not None:
+            spec = with_recorder(spec, bag, args.compression)
     except RunSpecError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
         return 2
@@ -107,38 +148,149 @@ def cmd_run(args) -> int:
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
-    monitor = Monitor(spec.namespace).start()
+    monitor = Monitor(spec.namespace).start() if bag is None else None
     t0 = time.monotonic()
     try:
         with Launcher(spec, env=child_env()) as launcher:
             launcher.run(timeout=args.timeout)
-        time.sleep(0.2)  # the last state is in flight
-        evaluate(monitor, spec, args.out or Path("results") / spec.name, time.monotonic() - t0)
+        wall = time.monotonic() - t0
+        out = args.out or Path("results") / spec.name
+        if bag is None:
+            time.sleep(0.2)  # the last state is in flight
+            t, theta, ref, u = monitor.series()
+            if len(t) == 0:
+                raise LaunchError("the monitor received no state with its reference: nothing to evaluate")
+            report(spec, t, theta, ref, u, out, wall, "the live monitor (no bag: --no-record)")
+        else:
+            from .evaluate import read_run
+            r = read_run(bag, spec.namespace)
+            report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag}")
         return 0
     except LaunchError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("finger run: interrupted; all nodes stopped", file=sys.stderr)
+        print("finger run: interrupted; all nodes stopped" + (f", bag closed: {bag}" if bag else ""), file=sys.stderr)
         return 130
     finally:
-        monitor.stop()
+        if monitor is not None:
+            monitor.stop()
         rclpy.try_shutdown()
 
 
+def cmd_evaluate(args) -> int:
+    from .evaluate import EvaluationError, evaluate
+
+    if args.live:
+        return live_evaluate(args)
+    if not args.bags:
+        print("finger evaluate: name one or more bags, or --live", file=sys.stderr)
+        return 2
+    try:
+        rows = evaluate(args.bags, args.out, args.namespace)
+    except EvaluationError as exc:
+        print(f"finger evaluate: {exc}", file=sys.stderr)
+        return 2
+    print(markdown_table(rows))
+    if args.out:
+        print(f"wrote {args.out / 'evaluation.md'}, {args.out / 'evaluation.csv'}, {args.out / 'evaluation.png'}")
+    return 0
+
+
+def live_evaluate(args) -> int:
+    """Listen to a running graph and print the metrics every few seconds, and at Ctrl-C."""
+    import rclpy
+
+    from .monitor_node import Monitor
+
+    rclpy.init()
+    monitor = Monitor(args.namespace or "/finger").start()
+    rows = {}
+    try:
+        end = time.monotonic() + args.duration if args.duration else None
+        while end is None or time.monotonic() < end:
+            time.sleep(args.every)
+            t, theta, ref, u = monitor.series()
+            if len(t):
+                rows = {"live": tracking_metrics(t, theta, ref, u)}
+                print(markdown_table(rows), flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        monitor.stop()
+        rclpy.try_shutdown()
+    return 0 if rows else 1
+
+
+def cmd_play(args) -> int:
+    from .evaluate import EvaluationError
+    from .player_node import play
+
+    import rclpy
+
+    remaps = dict(r.split(":=", 1) for r in args.remap)
+    rclpy.init()
+    try:
+        n = play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or None, remaps=remaps, clock=args.clock)
+        print(f"published {n} messages from {args.bag}")
+        return 0
+    except EvaluationError as exc:
+        print(f"finger play: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+
+
+def cmd_bag(args) -> int:
+    from .bag import BagError, repair
+
+    try:
+        if args.action == "repair":
+            summary = repair(args.path)
+            print(f"repaired {args.path}: {summary}")
+        else:
+            print((Path(args.path) / "metadata.yaml").read_text())
+        return 0
+    except (BagError, OSError) as exc:
+        print(f"finger bag {args.action}: {exc}", file=sys.stderr)
+        return 2
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="finger", description="The soft finger's graph: run it and judge it.")
+    ap = argparse.ArgumentParser(prog="finger", description="The soft finger's graph: run it, record it, judge it.")
     sub = ap.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="start the graph, track, then print and plot the tracking error")
+    run = sub.add_parser("run", help="start the graph, record it, then print and plot the tracking error")
     run.add_argument("--spec", type=Path, help="run description YAML (default: config/run_pi.yaml)")
     run.add_argument("--controller", choices=sorted(CONTROLLERS), default="pi")
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
     run.add_argument("--trajectory", help="reference: 'test' or a YAML mapping, e.g. \"{kind: sine}\"")
-    run.add_argument("--name", help="run name (names results/<name>)")
+    run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")
+    run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")
+    run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
+    run.add_argument("--compression", choices=["", "zstd", "lz4"], default="zstd", help="bag chunk compression")
     run.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
+    ev = sub.add_parser("evaluate", help="tracking errors, tables and plots from bags (or --live)")
+    ev.add_argument("bags", nargs="*", type=Path)
+    ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")
+    ev.add_argument("--namespace", help="the finger's namespace when a bag holds several")
+    ev.add_argument("--live", action="store_true", help="listen to a running graph instead of reading bags")
+    ev.add_argument("--every", type=float, default=2.0, help="--live: seconds between reports")
+    ev.add_argument("--duration", type=float, default=0.0, help="--live: stop after this many seconds (0: Ctrl-C)")
+    pl = sub.add_parser("play", help="republish a bag with its recorded timing")
+    pl.add_argument("bag", type=Path)
+    pl.add_argument("--rate", type=float, default=1.0)
+    pl.add_argument("--loop", action="store_true")
+    pl.add_argument("--topics", nargs="*", help="only these topics (full names)")
+    pl.add_argument("--remap", nargs="*", default=[], help="FROM:=TO topic prefixes")
+    pl.add_argument("--clock", action="store_true", help="publish /clock (from the log times if the bag has none)")
+    bg = sub.add_parser("bag", help="bag tools")
+    bg.add_argument("action", choices=["info", "repair"])
+    bg.add_argument("path", type=Path)
     args = ap.parse_args(argv)
-    return cmd_run(args)
+    return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,152 @@
+"""recorder: the graph's topics, as the bytes came off the wire, into a rosbag2 MCAP bag.
+
+Subscriptions are raw (no deserialisation), so the bag holds exactly what was published, and
+strict readers accept it. Every topic of the design is recorded by default; ``topics`` and
+``patterns`` change that. The bag is closed properly on Ctrl-C and SIGTERM; after a SIGKILL,
+``finger bag repair DIR`` recovers it up to its last complete chunk.
+
+The state topic is subscribed last, once every other listed topic has matched a publisher
+(or after ``match_timeout``): the simulator starts the loop when ``state`` has its
+subscribers, so the bag misses none of the run's references and commands.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from . import ros_interface as ri
+from .bag import BagError, BagWriter, qos_dict
+
+#: the design's topics (relative to the namespace) and their types
+DESIGN_TOPICS = {
+    ri.CLOCK: "rosgraph_msgs/msg/Clock",
+    ri.STATE: "sensor_msgs/msg/JointState",
+    ri.TIP: "geometry_msgs/msg/PointStamped",
+    ri.REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    ri.PRESSURE_CMD: "sensor_msgs/msg/FluidPressure",
+    ri.MESH: "visualization_msgs/msg/Marker",
+    ri.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def message_class(type_name: str):
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _qos_of(info) -> dict:
+    q = info.qos_profile
+    return qos_dict(history=q.history.name.lower(), depth=q.depth, reliability=q.reliability.name.lower(),
+                    durability=q.durability.name.lower())
+
+
+class Recorder(Node):
+    def __init__(self):
+        super().__init__("recorder")
+        d = lambda text: ParameterDescriptor(description=text)  # noqa: E731
+        self.declare_parameter("bag", "bags/run", d("bag directory to create (must not exist or be empty)"))
+        self.declare_parameter("topics", list(DESIGN_TOPICS), d("topic names to record, relative to the namespace"))
+        self.declare_parameter("patterns", [""], d("regular expressions: also record every discovered topic that matches"))
+        self.declare_parameter("compression", "", d("'' (none), 'zstd' or 'lz4', per chunk"))
+        self.declare_parameter("chunk_size", 1 << 20, d("bytes per MCAP chunk"))
+        self.declare_parameter("run_config", "{}", d("JSON text stored in the bag: what produced this run"))
+        self.declare_parameter("match_timeout", 10.0, d("wall s to wait for the other topics before recording state"))
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        try:
+            run_config = json.loads(p("run_config"))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"parameter 'run_config' is not JSON: {exc}") from None
+        self.bag_path = Path(p("bag"))
+        self.writer = BagWriter(self.bag_path, compression=p("compression") or None, chunk_size=p("chunk_size"),
+                                custom_data={k: json.dumps(v) if not isinstance(v, str) else v
+                                             for k, v in run_config.items()},
+                                metadata={"finger_run": {"config": json.dumps(run_config, sort_keys=True)}})
+        self.patterns = [re.compile(x) for x in p("patterns") if x]
+        self.wanted = {self._resolve(t): DESIGN_TOPICS.get(t) for t in p("topics")}
+        self.state_topic = self._resolve(ri.STATE)
+        self.subs = {}
+        self.created = time.monotonic()
+        self.create_timer(0.05, self._discover)
+        self.get_logger().info(f"recording {len(self.wanted)} topics (+ patterns) to {self.bag_path}")
+
+    def _resolve(self, name: str) -> str:
+        return name if name.startswith("/") else f"{self.get_namespace().rstrip('/')}/{name}"
+
+    def _discover(self):
+        known = dict(self.get_topic_names_and_types())
+        for name, types in known.items():
+            if name not in self.wanted and any(p.search(name) for p in self.patterns) and name not in self.subs:
+                self.wanted[name] = types[0]
+        others_ready = all(sub.get_publisher_count() > 0 for name, sub in self.subs.items() if name != self.state_topic)
+        for name, type_name in self.wanted.items():
+            if name in self.subs:
+                continue
+            type_name = type_name or (known.get(name) or [None])[0]
+            if type_name is None:
+                continue
+            if name == self.state_topic and len(self.subs) < len(self.wanted) - 1 and not self._waited():
+                continue
+            if name == self.state_topic and not (others_ready or self._waited()):
+                continue
+            self._subscribe(name, type_name)
+
+    def _waited(self) -> bool:
+        return time.monotonic() - self.created > self.get_parameter("match_timeout").value
+
+    def _subscribe(self, name, type_name):
+        infos = self.get_publishers_info_by_topic(name)
+        offered = [_qos_of(i) for i in infos] or [qos_dict(depth=ri.CONTROL_QOS.depth)]
+        self.writer.add_topic(name, type_name, qos_profiles=offered)
+        qos = QoSProfile(depth=ri.CONTROL_QOS.depth, reliability=ReliabilityPolicy.RELIABLE)
+        if infos and any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        self.subs[name] = self.create_subscription(
+            message_class(type_name), name, lambda data, info, n=name: self._on_message(n, data, info), qos, raw=True)
+
+    def _on_message(self, name, data: bytes, info):
+        received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
+        source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
+        self.writer.write(name, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)
+
+    def close(self):
+        self.writer.close()
+        counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.writer.counts.items()))
+        print(f"bag closed: {self.bag_path} ({counts})", file=sys.stderr)  # rclpy may be shut down by now
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        rclpy.spin(node)
+    except (BagError, ValueError) as exc:
+        print(f"recorder: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except BagError as exc:
+                print(f"recorder: {exc}", file=sys.stderr)
+                code = 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
