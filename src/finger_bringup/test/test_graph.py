@@ -230,3 +230,20 @@ def test_reset_service_puts_the_finger_at_rest_without_turning_time_back():
             assert probe.states[100_000_000] == (0.0, 0.0)  # at rest, at the next stamp
     finally:
         probe.close()
+
+
+def test_live_evaluation_listens_to_a_running_graph():
+    import os
+    import subprocess
+
+    from finger_bringup.launcher import find_executable
+
+    s = spec("/live", sim={"max_steps": 0, "mode": "realtime"})
+    with Launcher(s, env=child_env()).start():
+        out = subprocess.run([str(find_executable("finger_bringup", "finger")), "evaluate", "--live", "--namespace",
+                              "/live", "--duration", "6", "--every", "2"], capture_output=True, text=True, timeout=60,
+                             env={**os.environ, **child_env()})
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| live |")]
+    assert rows, out.stdout
+    assert float(rows[-1].split("|")[2]) >= 0.0  # the average error column
