@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 import json
 import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from . import ros_interface as ri
 from .bag import BagError, BagWriter, qos_dict
@@ -124,8 +126,13 @@ class Recorder(Node):
         print(f"bag closed: {self.bag_path} ({counts})", file=sys.stderr)  # rclpy may be shut down by now
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM closes the bag as Ctrl-C does
+
+
 def main(args=None) -> int:
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)  # SIGTERM is ours
+    signal.signal(signal.SIGTERM, _terminate)
     node = None
     code = 0
     try:
