@@ -257,3 +257,17 @@ def test_player_republishes_with_timing_and_a_remap():
         times = [m.log_time for _s, _c, m in make_reader(f).iter_messages(topics=["/finger/state"])]
     span = (times[-1] - times[0]) * 1e-9
     assert math.isfinite(span) and elapsed >= 0.9 * span / 4.0  # paced by the recorded times
+
+
+def test_sigterm_closes_the_bag_properly(tmp_path):
+    bag = tmp_path / "term"
+    rec = start_recorder("/term", bag)
+    try:
+        publish_all("/term", rec, sample_messages()[:70])
+        time.sleep(0.3)
+    finally:
+        rec.send_signal(signal.SIGTERM)
+        rec.communicate(timeout=20)
+    assert rec.returncode == 0
+    with Reader(bag) as reader:  # metadata.yaml and summary written: a complete bag
+        assert reader.message_count == 70
