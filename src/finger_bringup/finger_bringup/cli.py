@@ -27,9 +27,26 @@ from .metrics import markdown_table, tracking_metrics
 from .run_spec import RunSpecError, load_run_spec
 
 CONTROLLERS = {
-    # choice: (node name, package, executable, params file in config/)
-    "pi": ("pi_controller", "fmc_controller", "pi_controller", "pi_controller.yaml"),
+    # choice: (node name, package, executable, params file in config/, inline parameters)
+    "pi": ("pi_controller", "fmc_controller", "pi_controller", "pi_controller.yaml", {}),
+    "fmc": ("fmc_controller", "fmc_controller", "fmc_controller", "fmc_controller.yaml", {}),
+    "lstm_open": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
+                  {"mode": "open_loop"}),
+    "lstm_closed": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
+                    {"mode": "closed_loop"}),
 }
+CONTROLLER_NODES = {c[0] for c in CONTROLLERS.values()}
+
+
+def with_controller(spec, choice: str):
+    """The run with its controller node replaced by the chosen one (the default spec has the PI)."""
+    from .run_spec import NodeSpec
+
+    name, package, executable, params, inline = CONTROLLERS[choice]
+    spec = spec.without_nodes(*[n for n in spec.node_names if n in CONTROLLER_NODES])
+    files = (config_dir() / params,)
+    return spec.with_node(NodeSpec(name=name, package=package, executable=executable,
+                                   parameters=files + ((inline,) if inline else ())))
 
 
 def config_dir() -> Path:
@@ -50,6 +67,9 @@ def child_env() -> dict[str, str]:
 
 def build_spec(args):
     spec = load_run_spec(args.spec or config_dir() / "run_pi.yaml")
+    if args.spec is None:
+        spec = with_controller(spec, args.controller)
+        spec = spec.with_overrides(name=f"{args.controller}_test")
     sim = spec.ends_with
     if args.steps is not None:
         spec = spec.with_parameters(sim, {"max_steps": args.steps})

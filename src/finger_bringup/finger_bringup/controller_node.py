@@ -1,7 +1,9 @@
 """One thin node for every controller: state and reference in, pressure_cmd out, in lockstep.
 
-A controller core (no ROS) offers ``initial_state()`` and
-``act(state, measurement, reference_preview) -> (pressure, next_state)``. The node answers
+A controller core (no ROS) offers ``initial_state()`` (its memory cleared: the FMC's errors,
+the PI's integrator, the LSTM's hidden state) and
+``act(state, measurement, reference_preview) -> (pressure, next_state)``; the service
+``~/reset`` clears the memory of a running controller. The node answers
 each state stamp once, with the stamp of that state, as soon as it holds both the state and
 the reference for that stamp; a state it has already answered (the simulator republishes while
 it waits) gets the same answer again without touching the controller's memory.
@@ -17,6 +19,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from sensor_msgs.msg import FluidPressure, JointState
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
@@ -31,8 +34,16 @@ class ControllerNode(Node):
         self.pending: tuple[int, float] | None = None
         self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
         self.create_subscription(JointTrajectory, ri.REFERENCE, self._on_reference, ri.CONTROL_QOS)
+
+    def _on_reset(self, _request, response):
+        """Clear the controller's memory (errors, integrator, hidden state), as at start."""
+        self.memory = self.controller.initial_state()
+        self.pending = None
+        response.success, response.message = True, "controller memory cleared"
+        return response
 
     def _on_state(self, msg: JointState):
         try:

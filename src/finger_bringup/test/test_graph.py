@@ -247,3 +247,57 @@ def test_live_evaluation_listens_to_a_running_graph():
     rows = [line for line in out.stdout.splitlines() if line.startswith("| live |")]
     assert rows, out.stdout
     assert float(rows[-1].split("|")[2]) >= 0.0  # the average error column
+
+
+def test_fmc_from_the_default_weights_file_equals_the_pi_it_encodes():
+    """The shipped default FMC is the tuned PI written with four memory units: same loop, same bits."""
+    from finger_bringup.run_spec import NodeSpec
+
+    pi = run_and_monitor(spec("/eq_pi", sim={"max_steps": 60}))
+    s = spec("/eq_fmc", sim={"max_steps": 60}, controllers=())
+    s = s.with_node(NodeSpec(name="fmc_controller", package="fmc_controller", executable="fmc_controller",
+                             parameters=(config_dir() / "fmc_controller.yaml",)))
+    fmc = run_and_monitor(s)
+    assert len(pi[0]) == 61 and np.array_equal(pi[1], fmc[1])
+
+
+def test_a_bad_weights_file_stops_the_controller_with_one_line(tmp_path):
+    from finger_bringup.run_spec import NodeSpec
+
+    bad = tmp_path / "w.yaml"
+    bad.write_text("schema: fmc_weights/1\nmemory_units: 4\nweights: [1.0, .nan, 0, 0, 0]\n")
+    s = spec("/badw", controllers=()).with_node(NodeSpec(
+        name="fmc_controller", package="fmc_controller", executable="fmc_controller",
+        parameters=({"weights_file": str(bad)},)))
+    with pytest.raises(LaunchError, match="fmc_controller") as info:
+        Launcher(s, env=child_env()).run(timeout=30)
+    assert str(bad) in str(info.value) and info.value.returncode == 2
+
+
+def test_restarting_the_controller_mid_run_recovers_the_loop():
+    import subprocess
+
+    from finger_bringup.launcher import node_command, params_files_for
+
+    s = spec("/restart", sim={"lockstep_timeout": 5.0, "timeout_policy": "stop"})
+    probe = Probe("/restart")
+    try:
+        with Launcher(s, env=child_env()).start() as launcher:
+            assert probe.spin_until(lambda: len(probe.states) > 20)
+            launcher.processes["pi_controller"].kill()
+            launcher.processes["pi_controller"].wait()
+            n = len(probe.states)
+            node = s.node("pi_controller")
+            import os
+            import tempfile
+            cmd = node_command(node, s.namespace, params_files_for(node, s.namespace, tempfile.mkdtemp()))
+            again = subprocess.Popen(cmd, env={**os.environ, **child_env()}, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL)
+            try:
+                assert probe.spin_until(lambda: len(probe.states) > n + 20, timeout=30), "the loop did not resume"
+                assert launcher.processes["finger_sim"].poll() is None  # no lockstep timeout (policy stop)
+            finally:
+                again.terminate()
+                again.wait(timeout=10)
+    finally:
+        probe.close()

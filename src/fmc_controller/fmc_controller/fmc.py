@@ -4,7 +4,7 @@ With the tracking error e_t = theta_t - theta^r_t (the paper's sign) and k memor
 the controller keeps [e_t, e_{t-1}, ..., e_{t-k}] (the current error plus k stored ones,
 k + 1 taps) and the last pressure u_{t-1}:
 
-    a_t = scale * act(w . [e_t ... e_{t-k}] + b)        act: tanh (DDPG), sigmoid (DQN), linear (SAC)
+    a_t = scale * act(w . [e_t ... e_{t-k}] + b) + offset   act: tanh (DDPG), sigmoid (DQN), linear (SAC)
     u_t = clip(u_{t-1} + a_t, 0, p_max)
 
 An incremental PI is the linear FMC with one memory unit: with e' = -e (reference minus
@@ -44,11 +44,13 @@ class FiniteMemoryController:
     p_max: float = 25e3
     """Pressure limit [Pa] the output is clipped to."""
     provenance: dict = field(default_factory=dict, compare=False)
+    offset: float = 0.0
+    """Added to the increment [Pa]: -scale/2 centres a sigmoid so it can lower the pressure too."""
 
     def __post_init__(self):
         if len(self.weights) < 1:
             raise ValueError("an FMC needs at least one weight")
-        values = list(self.weights) + [self.bias, self.scale, self.p_max]
+        values = list(self.weights) + [self.bias, self.scale, self.p_max, self.offset]
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
             raise ValueError(f"FMC weights, bias, scale and p_max must be finite numbers, got {values}")
         if self.activation not in ACTIVATIONS:
@@ -69,7 +71,7 @@ class FiniteMemoryController:
         e = float(measurement) - float(reference)
         errors = (e,) + state.errors[:-1]
         z = float(np.dot(self.weights, errors)) + self.bias
-        a = self.scale * ACTIVATIONS[self.activation](z)
+        a = self.scale * ACTIVATIONS[self.activation](z) + self.offset
         u = min(max(state.pressure + a, 0.0), self.p_max)
         return u, FmcState(errors, u)
 
@@ -77,6 +79,17 @@ class FiniteMemoryController:
     def act(self, state: FmcState, measurement: float, reference_preview) -> tuple[float, FmcState]:
         """The controller contract: the FMC uses the reference of this sample, preview[0]."""
         return self.step(state, measurement, reference_preview[0])
+
+
+def pid_controller(kp: float, ki: float, kd: float, dt: float, p_max: float = 25e3,
+                   provenance: dict | None = None) -> FiniteMemoryController:
+    """Incremental PID as a three-tap FMC: du = Kp de' + Ki dt e' + Kd/dt (e'_t - 2 e'_{t-1} + e'_{t-2})."""
+    c = pi_controller(kp, ki, dt, p_max)
+    if not (isinstance(kd, (int, float)) and math.isfinite(kd)):
+        raise ValueError(f"PID kd must be a finite number, got {kd!r}")
+    w0, w1 = c.weights
+    return FiniteMemoryController((w0 - kd / dt, w1 + 2 * kd / dt, -kd / dt), 0.0, "linear", 1.0, p_max,
+                                  dict(provenance or {}, kind="pid", kp=kp, ki=ki, kd=kd, dt=dt))
 
 
 def pi_controller(kp: float, ki: float, dt: float, p_max: float = 25e3, provenance: dict | None = None

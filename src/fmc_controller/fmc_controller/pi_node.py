@@ -1,4 +1,4 @@
-"""pi_controller: the incremental PI (an FMC with two taps) as a node; gains are parameters."""
+"""pi_controller: the incremental PI (an FMC with two taps; PID with kd > 0, three taps) as a node."""
 from __future__ import annotations
 
 import sys
@@ -7,11 +7,12 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from finger_bringup.controller_node import run
 
-from .fmc import pi_controller
+from .fmc import pi_controller, pid_controller
 
 GAINS = {
     "kp": (10000.0, "proportional gain [Pa/rad]", (0.0, 1e8)),
     "ki": (3.2e6, "integral gain [Pa/(rad s)]", (0.0, 1e9)),
+    "kd": (0.0, "derivative gain [Pa s/rad]; 0: PI", (0.0, 1e7)),
     "dt": (0.05, "control period [s]; must match the simulator's solver.dt", (1e-5, 1.0)),
     "p_max": (25000.0, "pressure limit [Pa]; must match the simulator's limits.p_max", (1.0, 1e7)),
 }
@@ -22,7 +23,10 @@ def build(node):
         node.declare_parameter(name, default, ParameterDescriptor(
             description=description, floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]))
     v = {name: node.get_parameter(name).value for name in GAINS}
-    node.get_logger().info(f"PI kp={v['kp']:g} Pa/rad, ki={v['ki']:g} Pa/(rad s), dt={v['dt']:g} s")
+    node.get_logger().info(f"PI{'D' if v['kd'] else ''} kp={v['kp']:g} Pa/rad, ki={v['ki']:g} Pa/(rad s), "
+                           f"kd={v['kd']:g} Pa s/rad, dt={v['dt']:g} s")
+    if v["kd"]:
+        return pid_controller(v["kp"], v["ki"], v["kd"], v["dt"], v["p_max"])
     return pi_controller(v["kp"], v["ki"], v["dt"], v["p_max"])
 
 

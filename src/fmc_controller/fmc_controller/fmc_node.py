@@ -1,0 +1,35 @@
+"""fmc_controller: a finite memory controller from a weights file, as a node."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+from finger_bringup.controller_node import run
+
+from .weights import load_weights
+
+
+def default_weights() -> Path:
+    installed = Path(sys.prefix) / "share" / "fmc_controller" / "weights" / "default.yaml"
+    return installed if installed.is_file() else Path(__file__).resolve().parents[1] / "weights" / "default.yaml"
+
+
+def build(node):
+    node.declare_parameter("weights_file", str(default_weights()), ParameterDescriptor(
+        description="FMC weights file (YAML or JSON, schema fmc_weights/1)"))
+    path = node.get_parameter("weights_file").value
+    controller, data = load_weights(path)  # WeightsFileError is a ValueError: one line, exit 2
+    how = data["provenance"].get("algorithm", "?")
+    node.get_logger().info(f"FMC from {path}: k = {controller.memory_units}, {controller.activation}, "
+                           f"scale {controller.scale:g} Pa, made by {how}")
+    return controller
+
+
+def main(args=None) -> int:
+    return run("fmc_controller", build, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""FMC weights files: a small YAML (or JSON) document with a schema version and provenance.
+
+    schema: fmc_weights/1
+    memory_units: 4            # k: stored past errors; the current error is one more tap
+    weights: [w0, w1, ..., wk] # [Pa/rad] before the activation, w0 on the current error
+    bias: 0.0
+    activation: tanh           # tanh (DDPG) | sigmoid (DQN) | linear (SAC, PI)
+    scale: 500.0               # [Pa] increment for a unit activation output
+    offset: 0.0                # [Pa] added to the increment (centres a sigmoid: -scale/2)
+    dt: 0.05                   # [s] control period the weights were made for
+    p_max: 25000.0             # [Pa]
+    provenance: {algorithm: ..., seed: ..., training_samples: ..., episodes: ..., date: ..., config: ...}
+
+Every problem with a file is one line naming the file and the field: WeightsFileError.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import yaml
+
+from .fmc import ACTIVATIONS, FiniteMemoryController
+
+SCHEMA = "fmc_weights/1"
+REQUIRED = ("schema", "memory_units", "weights", "activation", "dt", "p_max", "provenance")
+OPTIONAL = {"bias": 0.0, "scale": 1.0, "offset": 0.0}
+
+
+class WeightsFileError(ValueError):
+    """A weights file that cannot be used; the message names the file and the problem."""
+
+
+def load_weights(path) -> tuple[FiniteMemoryController, dict]:
+    """(controller, the file's plain data)."""
+    path = Path(path)
+    where = str(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise WeightsFileError(f"{where}: no such weights file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise WeightsFileError(f"{where}: cannot read it ({exc})") from None
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise WeightsFileError(f"{where}: not valid {'JSON' if path.suffix == '.json' else 'YAML'} "
+                               f"(truncated?): {first}") from None
+    if not isinstance(data, dict):
+        raise WeightsFileError(f"{where}: expected a mapping with the keys {', '.join(REQUIRED)}")
+    if data.get("schema") != SCHEMA:
+        raise WeightsFileError(f"{where}: schema is {data.get('schema')!r}, this version reads {SCHEMA!r}")
+    missing = [k for k in REQUIRED if k not in data]
+    if missing:
+        raise WeightsFileError(f"{where}: missing {', '.join(missing)}")
+    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL))
+    if unknown:
+        raise WeightsFileError(f"{where}: unknown keys {', '.join(unknown)}")
+    k = data["memory_units"]
+    if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+        raise WeightsFileError(f"{where}: memory_units must be an integer >= 0, got {k!r}")
+    w = data["weights"]
+    if not isinstance(w, list) or len(w) != k + 1:
+        raise WeightsFileError(f"{where}: weights must be a list of memory_units + 1 = {k + 1} numbers "
+                               f"(the current error and {k} stored ones), got "
+                               f"{len(w) if isinstance(w, list) else type(w).__name__}")
+    numbers = {f"weights[{i}]": v for i, v in enumerate(w)}
+    numbers.update({key: data.get(key, default) for key, default in OPTIONAL.items()})
+    numbers.update(dt=data["dt"], p_max=data["p_max"])
+    for name, v in numbers.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise WeightsFileError(f"{where}: {name} must be a finite number, got {v!r}")
+    if data["activation"] not in ACTIVATIONS:
+        raise WeightsFileError(f"{where}: activation must be one of {', '.join(sorted(ACTIVATIONS))}, "
+                               f"got {data['activation']!r}")
+    if not data["dt"] > 0 or not data["p_max"] > 0:
+        raise WeightsFileError(f"{where}: dt and p_max must be > 0")
+    if not isinstance(data["provenance"], dict):
+        raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
+    c = FiniteMemoryController(tuple(float(x) for x in w), float(data.get("bias", 0.0)), data["activation"],
+                               float(data.get("scale", 1.0)), float(data["p_max"]),
+                               provenance=data["provenance"], offset=float(data.get("offset", 0.0)))
+    return c, data
+
+
+def save_weights(path, controller: FiniteMemoryController, dt: float, provenance: dict) -> Path:
+    path = Path(path)
+    data = dict(schema=SCHEMA, memory_units=controller.memory_units, weights=[float(x) for x in controller.weights],
+                bias=float(controller.bias), activation=controller.activation, scale=float(controller.scale),
+                offset=float(controller.offset), dt=float(dt), p_max=float(controller.p_max), provenance=provenance)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n" if path.suffix == ".json" else yaml.safe_dump(data, sort_keys=False))
+    return path

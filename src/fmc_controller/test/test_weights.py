@@ -1,0 +1,70 @@
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fmc_controller import FiniteMemoryController, WeightsFileError, load_weights, pid_controller, save_weights
+
+DEFAULT = Path(__file__).resolve().parents[1] / "weights" / "default.yaml"
+
+
+def good(**changes):
+    data = dict(schema="fmc_weights/1", memory_units=2, weights=[1.0, -2.0, 0.5], bias=0.1, activation="sigmoid",
+                scale=400.0, offset=-200.0, dt=0.05, p_max=25e3, provenance={"algorithm": "test"})
+    data.update(changes)
+    return data
+
+
+def write(tmp_path, data, name="w.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
+    return p
+
+
+def test_round_trip_and_arithmetic(tmp_path):
+    c, data = load_weights(write(tmp_path, good()))
+    assert c.memory_units == 2 and c.offset == -200.0
+    u, s = c.step(c.initial_state(1000.0), 0.3, 0.2)  # e = 0.1
+    z = 1.0 * 0.1 + 0.1
+    assert u == pytest.approx(1000.0 + 400.0 / (1 + math.exp(-z)) - 200.0)
+    saved = save_weights(tmp_path / "again.json", c, 0.05, data["provenance"])
+    c2, _ = load_weights(saved)
+    assert c2 == c
+
+
+def test_the_shipped_default_loads_and_says_it_is_untrained():
+    c, data = load_weights(DEFAULT)
+    assert c.memory_units == 4 and "not trained" in data["provenance"]["algorithm"]
+
+
+@pytest.mark.parametrize("data, message", [
+    (None, "no such weights file"),
+    ("schema: fmc_weights/1\nweights: [1.0, 2", "not valid YAML"),
+    (good(schema="fmc_weights/0"), "schema is 'fmc_weights/0'"),
+    ({k: v for k, v in good().items() if k != "provenance"}, "missing provenance"),
+    (good(weights=[1.0, 2.0]), "memory_units \\+ 1 = 3"),
+    (good(weights=[1.0, float("nan"), 0.0]), "weights\\[1\\] must be a finite number"),
+    (good(activation="relu"), "activation must be one of"),
+    (good(extra=1), "unknown keys extra"),
+    ("[1, 2, 3]", "expected a mapping"),
+])
+def test_bad_files_fail_with_one_line_naming_the_file(tmp_path, data, message):
+    path = tmp_path / "missing.yaml" if data is None else write(tmp_path, data)
+    with pytest.raises(WeightsFileError, match=message) as info:
+        load_weights(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_pid_equals_a_textbook_incremental_pid():
+    kp, ki, kd, dt = 2e4, 1e5, 300.0, 0.05
+    c = pid_controller(kp, ki, kd, dt, p_max=1e9)
+    s = c.initial_state(pressure=1e4)
+    u_ref, e1, e2 = 1e4, 0.0, 0.0
+    for theta, ref in [(0.0, 0.2), (0.05, 0.2), (0.12, 0.25), (0.3, 0.25), (0.26, 0.25)]:
+        e = ref - theta
+        u_ref += kp * (e - e1) + ki * dt * e + kd / dt * (e - 2 * e1 + e2)
+        e2, e1 = e1, e
+        u, s = c.step(s, theta, ref)
+        assert u == pytest.approx(u_ref)
+    assert isinstance(c, FiniteMemoryController) and c.memory_units == 2
