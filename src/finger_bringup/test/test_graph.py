@@ -120,7 +120,7 @@ def test_bad_commands_from_a_stranger_are_refused_and_the_node_keeps_serving():
 
 
 def test_killing_the_controller_triggers_the_timeout_policy():
-    s = spec("/timeout", sim={"lockstep_timeout": 0.3, "timeout_policy": "hold"})
+    s = spec("/timeout", sim={"lockstep_timeout": 1.0, "timeout_policy": "hold"})
     probe = Probe("/timeout")
     try:
         with Launcher(s, env=child_env()).start() as launcher:
@@ -137,7 +137,7 @@ def test_killing_the_controller_triggers_the_timeout_policy():
 
 
 def test_stop_policy_ends_the_simulator_with_an_error():
-    s = spec("/stop", sim={"lockstep_timeout": 0.3, "timeout_policy": "stop"})
+    s = spec("/stop", sim={"lockstep_timeout": 1.0, "timeout_policy": "stop"})
     with Launcher(s, env=child_env()).start() as launcher:
         probe = Probe("/stop")
         try:
@@ -275,29 +275,57 @@ def test_a_bad_weights_file_stops_the_controller_with_one_line(tmp_path):
 
 
 def test_restarting_the_controller_mid_run_recovers_the_loop():
+    """Progress is read from the simulator's diagnostics (every 20 steps), not from every state."""
+    import os
     import subprocess
+    import tempfile
 
     from finger_bringup.launcher import node_command, params_files_for
 
-    s = spec("/restart", sim={"lockstep_timeout": 5.0, "timeout_policy": "stop"})
-    probe = Probe("/restart")
+    # a new DDS participant can take seconds to be discovered after another one was killed
+    s = spec("/restart", sim={"lockstep_timeout": 20.0, "timeout_policy": "stop", "diagnostics_every": 20})
+    node = rclpy.create_node("restart_probe", namespace="/restart")
+    steps = []
+    node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: steps.extend(
+        int(dict((kv.key, kv.value) for kv in st.values).get("step", 0)) for st in m.status), ri.LATEST_QOS)
+
+    def spin_until(cond, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            rclpy.spin_once(node, timeout_sec=0.02)
+        return cond()
+
     try:
         with Launcher(s, env=child_env()).start() as launcher:
-            assert probe.spin_until(lambda: len(probe.states) > 20)
+            assert spin_until(lambda: steps and max(steps) >= 40, 30), "the loop did not run"
             launcher.processes["pi_controller"].kill()
             launcher.processes["pi_controller"].wait()
-            n = len(probe.states)
-            node = s.node("pi_controller")
-            import os
-            import tempfile
-            cmd = node_command(node, s.namespace, params_files_for(node, s.namespace, tempfile.mkdtemp()))
-            again = subprocess.Popen(cmd, env={**os.environ, **child_env()}, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL)
+            before = max(steps)
+            pi = s.node("pi_controller")
+            cmd = node_command(pi, s.namespace, params_files_for(pi, s.namespace, tempfile.mkdtemp()))
+            again = subprocess.Popen(cmd, env={**os.environ, **child_env()}, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
             try:
-                assert probe.spin_until(lambda: len(probe.states) > n + 20, timeout=30), "the loop did not resume"
-                assert launcher.processes["finger_sim"].poll() is None  # no lockstep timeout (policy stop)
+                resumed = spin_until(lambda: max(steps) >= before + 100, 40)
+                alive = launcher.processes["finger_sim"].poll() is None
             finally:
                 again.terminate()
-                again.wait(timeout=10)
+                said = again.communicate(timeout=10)[0]
+            assert resumed and alive, (f"the loop did not resume: steps {before} -> {max(steps)}; restarted "
+                                       f"controller said {said!r}; sim: {launcher.tail('finger_sim')[-2:]}")
     finally:
-        probe.close()
+        node.destroy_node()
+
+
+@pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
+def test_the_lstm_controller_closes_the_loop(mode):
+    pytest.importorskip("torch")
+    from finger_bringup.run_spec import NodeSpec
+
+    s = spec(f"/lstm_{mode}", sim={"max_steps": 100}, controllers=())
+    s = s.with_node(NodeSpec(name="lstm_controller", package="lstm_controller", executable="lstm_controller",
+                             parameters=(config_dir() / "lstm_controller.yaml", {"mode": mode})))
+    t, theta, ref, u = run_and_monitor(s)
+    assert len(t) == 101 and np.all((u >= 0) & (u <= 25e3))
+    m = tracking_metrics(t[t >= 2.0], theta[t >= 2.0], ref[t >= 2.0])
+    assert m["mean_abs_deg"] < (10.0 if mode == "open_loop" else 3.0), m

@@ -41,6 +41,7 @@ class ReferencePublisher(Node):
         self.n = self.get_parameter("preview_steps").value + 1
         self.dt = self.get_parameter("dt").value
         self.ahead = None  # the stamp already published ahead
+        self.last_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
@@ -54,7 +55,11 @@ class ReferencePublisher(Node):
         """
         ns = ri.stamp_ns(msg.clock)
         dt_ns = int(round(self.dt * 1e9))
-        stamps = [ns + dt_ns] if ns == self.ahead else [ns, ns + dt_ns]
+        # a repeated tick means the simulator is waiting (a controller may have just started):
+        # send this tick's reference again too, since late joiners get no old samples
+        fresh = ns == self.ahead and ns != self.last_tick
+        stamps = [ns + dt_ns] if fresh else [ns, ns + dt_ns]
+        self.last_tick = ns
         for stamp in stamps:
             self.pub.publish(ri.reference_msg(stamp, self.dt, preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
         self.ahead = ns + dt_ns

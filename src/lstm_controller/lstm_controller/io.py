@@ -68,6 +68,9 @@ def _atomic_write(path: Path, write) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a model file is for everyone to read
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -183,10 +186,14 @@ def _read_weights(path: Path) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # zip/pickle/EOF/Runtime errors of a truncated or foreign file
-        raise _fail(path, f"not a readable torch state dict ({type(e).__name__}: {e})") from None
-    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
-                                              for k, v in state.items()):
+        first = _one_line(e).split(". ")[0].rstrip(".")[:120]
+        raise _fail(path, f"not a readable torch state dict, truncated or not a torch file "
+                          f"({type(e).__name__}: {first})") from None
+    if not isinstance(state, dict):
         raise _fail(path, f"expected a state dict of named tensors, got {type(state).__name__}")
+    for k, v in state.items():
+        if not isinstance(k, str) or not isinstance(v, torch.Tensor):
+            raise _fail(path, f"expected a state dict of named tensors, entry {k!r} is {type(v).__name__}")
     return state
 
 

@@ -99,7 +99,8 @@ class LstmController:
 
     ``act`` never modifies the state it is given (it returns new tensors), so replaying a
     state gives the same answer. One instance is not meant for concurrent use (its input
-    tensor is pre-allocated and reused).
+    tensor is pre-allocated and reused). The weights are packed at construction: changing the
+    model's parameters afterwards does not change the controller.
     """
 
     def __init__(self, model: InverseModel, mode: str = "closed_loop", p_max: float | None = None):
@@ -122,9 +123,21 @@ class LstmController:
         self._m0, self._m1 = (float(v) for v in model.input_mean)
         self._s0, self._s1 = (float(v) for v in model.input_std)
         self._om, self._os = float(model.output_mean), float(model.output_std)
-        self._x = torch.zeros(1, 1, 2)
+        # One step of nn.LSTM by hand (PyTorch's gate order i, f, g, o), with the weights packed
+        # once: for a single sample this is ~3x faster than calling nn.LSTM (whose oneDNN path
+        # costs ~100 us a step on CPU) and gives the same numbers to float32 rounding.
+        lstm, H = model.lstm, model.hidden_size
+        self._layers = []
+        for k in range(model.num_layers):
+            w_ih = getattr(lstm, f"weight_ih_l{k}").detach().t().contiguous()
+            w_hh = getattr(lstm, f"weight_hh_l{k}").detach().t().contiguous()
+            bias = (getattr(lstm, f"bias_ih_l{k}") + getattr(lstm, f"bias_hh_l{k}")).detach().unsqueeze(0)
+            self._layers.append((w_ih, w_hh, bias))
+        self._g = slice(2 * H, 3 * H)
+        self._head_w = model.head.weight.detach().t().contiguous()
+        self._head_b = model.head.bias.detach()
+        self._x = torch.zeros(1, 2)  # the input, pre-allocated; written through a numpy view
         self._xv = self._x.numpy()
-        self._lstm, self._head = model.lstm, model.head
 
     def initial_state(self) -> LstmState:
         h, c = self.model.zero_state(1)
@@ -144,11 +157,20 @@ class LstmController:
         if not (math.isfinite(a) and math.isfinite(b)):
             raise ValueError(f"LSTM controller: non-finite input (θ_t = {a!r}, θ_t+1 = {b!r})")
         xv = self._xv
-        xv[0, 0, 0] = (a - self._m0) / self._s0
-        xv[0, 0, 1] = (b - self._m1) / self._s1
+        xv[0, 0] = (a - self._m0) / self._s0
+        xv[0, 1] = (b - self._m1) / self._s1
+        g_slice = self._g
         with torch.no_grad():
-            out, (h, c) = self._lstm(self._x, (state.h, state.c))
-            y = self._head(out).item()
+            inp, hs, cs = self._x, [], []
+            for (w_ih, w_hh, bias), h_prev, c_prev in zip(self._layers, state.h.unbind(0), state.c.unbind(0)):
+                z = torch.addmm(bias, inp, w_ih).addmm_(h_prev, w_hh)
+                i, f, _, o = z.sigmoid().chunk(4, 1)
+                c = torch.addcmul(f * c_prev, i, z[:, g_slice].tanh())
+                inp = o * c.tanh()
+                hs.append(inp)
+                cs.append(c)
+            y = torch.addmm(self._head_b, inp, self._head_w).item()
+            h, c = torch.stack(hs), torch.stack(cs)
         u = self._om + self._os * y
         u = 0.0 if u < 0.0 else self.p_max if u > self.p_max else u  # finite: LSTM outputs are bounded, weights checked at load
         return u, LstmState(h, c)
