@@ -10,12 +10,9 @@ it waits) gets the same answer again without touching the controller's memory.
 """
 from __future__ import annotations
 
-import sys
 from collections import OrderedDict
 from typing import Callable
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from sensor_msgs.msg import FluidPressure, JointState
@@ -84,19 +81,5 @@ class ControllerNode(Node):
 
 
 def run(name: str, build: Callable[[Node], object], args=None) -> int:
-    """The Jazzy main() for a controller; ``build`` raises ValueError for a bad setting (one line)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode(name, build)
-        rclpy.spin(node)
-    except ValueError as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """main() of a controller node; ``build`` raises ValueError for a bad setting (one line, exit 2)."""
+    return ri.run_node(name, lambda: ControllerNode(name, build), args)

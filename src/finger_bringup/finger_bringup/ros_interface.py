@@ -94,3 +94,30 @@ def diagnostics_msg(ns: int, node_name: str, level, message: str, values: dict) 
     s.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     a.status = [s]
     return a
+
+
+def run_node(name: str, make_node, args=None) -> int:
+    """The Jazzy main(): init, build the node, spin until Ctrl-C or shutdown, clean up.
+
+    A ValueError while building is a user's bad setting or file: one line, exit code 2.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except ValueError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

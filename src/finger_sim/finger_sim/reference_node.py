@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from finger_bringup import ros_interface as ri
@@ -66,21 +64,7 @@ class ReferencePublisher(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ReferencePublisher()
-        rclpy.spin(node)
-    except ValueError as exc:
-        print(f"reference_publisher: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ri.run_node("reference_publisher", ReferencePublisher, args)
 
 
 if __name__ == "__main__":
