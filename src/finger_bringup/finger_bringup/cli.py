@@ -34,17 +34,31 @@ CONTROLLERS = {
                   {"mode": "open_loop"}),
     "lstm_closed": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
                     {"mode": "closed_loop"}),
+    "rl": ("rl_controller", "trainer", "rl_controller", "rl_controller.yaml", {}),
+}
+CONTROLLER_FILE = {
+    # choice: the parameter --controller-file sets (None: the file is a params YAML added to the node's)
+    "pi": None, "fmc": "weights_file", "lstm_open": "model", "lstm_closed": "model", "rl": "policy",
 }
 CONTROLLER_NODES = {c[0] for c in CONTROLLERS.values()}
 
 
-def with_controller(spec, choice: str):
-    """The run with its controller node replaced by the chosen one (the default spec has the PI)."""
+def with_controller(spec, choice: str, controller_file: Path | None = None):
+    """The run with its controller node replaced by the chosen one (the default spec has the PI),
+    loading ``controller_file`` (weights, model, policy, or for the PI a params file) if given."""
     from .run_spec import NodeSpec
 
     name, package, executable, params, inline = CONTROLLERS[choice]
     spec = spec.without_nodes(*[n for n in spec.node_names if n in CONTROLLER_NODES])
     files = (config_dir() / params,)
+    if controller_file is not None:
+        if not Path(controller_file).exists():
+            raise RunSpecError(f"--controller-file {controller_file}: no such file or folder")
+        key = CONTROLLER_FILE[choice]
+        if key is None:
+            files = files + (Path(controller_file).resolve(),)
+        else:
+            inline = dict(inline, **{key: str(Path(controller_file).resolve())})
     return spec.with_node(NodeSpec(name=name, package=package, executable=executable,
                                    parameters=files + ((inline,) if inline else ())))
 
@@ -68,7 +82,7 @@ def child_env() -> dict[str, str]:
 def build_spec(args):
     spec = load_run_spec(args.spec or config_dir() / "run_pi.yaml")
     if args.spec is None:
-        spec = with_controller(spec, args.controller)
+        spec = with_controller(spec, args.controller, args.controller_file)
         spec = spec.with_overrides(name=f"{args.controller}_test")
     sim = spec.ends_with
     if args.steps is not None:
@@ -284,6 +298,8 @@ def main(argv=None) -> int:
     run = sub.add_parser("run", help="start the graph, record it, then print and plot the tracking error")
     run.add_argument("--spec", type=Path, help="run description YAML (default: config/run_pi.yaml)")
     run.add_argument("--controller", choices=sorted(CONTROLLERS), default="pi")
+    run.add_argument("--controller-file", type=Path,
+                     help="the controller's file: FMC weights, LSTM model folder, RL policy folder, or a PI params YAML")
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
     run.add_argument("--trajectory", help="reference: 'test' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
@@ -309,6 +325,12 @@ def main(argv=None) -> int:
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)
+    sub.add_parser("reproduce", add_help=False, help="the paper's reproduction: `trainer reproduce` (see --help)")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["reproduce"]:  # the trainer owns it; `finger reproduce` is the same command
+        from trainer.cli import main as trainer_main
+
+        return trainer_main(argv)
     args = ap.parse_args(argv)
     return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag}[args.command](args)
 

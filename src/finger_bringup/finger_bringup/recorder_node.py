@@ -5,7 +5,8 @@ strict readers accept it. Every topic of the design is recorded by default; ``to
 ``patterns`` change that. The bag is closed properly on Ctrl-C and SIGTERM; after a SIGKILL,
 ``finger bag repair DIR`` recovers it up to its last complete chunk.
 
-The state topic is subscribed last, once every other listed topic has matched a publisher
+The state topic is subscribed last, once every other listed topic has matched a publisher and
+the reference and /clock, which a waiting simulator keeps republishing, have delivered a message
 (or after ``match_timeout``): the simulator starts the loop when ``state`` has its
 subscribers, so the bag misses none of the run's references and commands.
 """
@@ -76,6 +77,8 @@ class Recorder(Node):
         self.patterns = [re.compile(x) for x in p("patterns") if x]
         self.wanted = {self._resolve(t): DESIGN_TOPICS.get(t) for t in p("topics")}
         self.state_topic = self._resolve(ri.STATE)
+        self.republished = {self._resolve(ri.REFERENCE), ri.CLOCK}
+        self.heard: set[str] = set()
         self.subs = {}
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
@@ -89,7 +92,10 @@ class Recorder(Node):
         for name, types in known.items():
             if name not in self.wanted and any(p.search(name) for p in self.patterns) and name not in self.subs:
                 self.wanted[name] = types[0]
-        others_ready = all(sub.get_publisher_count() > 0 for name, sub in self.subs.items() if name != self.state_topic)
+        # a reader that sees its publisher may not be seen by it yet (DDS matches both ends apart):
+        # the topics a waiting simulator keeps republishing (reference, /clock) count once a message came
+        others_ready = all(sub.get_publisher_count() > 0 and (name not in self.republished or name in self.heard)
+                           for name, sub in self.subs.items() if name != self.state_topic)
         for name, type_name in self.wanted.items():
             if name in self.subs:
                 continue
@@ -116,6 +122,7 @@ class Recorder(Node):
             message_class(type_name), name, lambda data, info, n=name: self._on_message(n, data, info), qos, raw=True)
 
     def _on_message(self, name, data: bytes, info):
+        self.heard.add(name)
         received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
         source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
         self.writer.write(name, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)

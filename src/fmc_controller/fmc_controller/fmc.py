@@ -81,6 +81,58 @@ class FiniteMemoryController:
         return self.step(state, measurement, reference_preview[0])
 
 
+@dataclass(frozen=True)
+class DiscreteFiniteMemoryController:
+    """The FMC a DQN makes: one score per increment, linear in the error memory; the best applies.
+
+        q_j = W_j . [e_t ... e_{t-k}] + b_j,   a_t = F[argmax_j q_j],   u_t = clip(u_{t-1} + a_t, 0, p_max)
+
+    (the paper's Algorithm 2 with its action set F = [f_0 ... f_m]; q is the DQN's single-layer
+    Q-network, and any monotone output activation, such as the paper's sigmoid, picks the same j).
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    """One row per increment: W_j [1/rad], w_j0 on the current error."""
+    bias: tuple[float, ...]
+    increments: tuple[float, ...]
+    """F: the pressure increments [Pa] the controller chooses from."""
+    p_max: float = 25e3
+    provenance: dict = field(default_factory=dict, compare=False)
+    activation: str = "argmax"
+
+    def __post_init__(self):
+        m = len(self.increments)
+        if m < 2 or len(self.weights) != m or len(self.bias) != m:
+            raise ValueError(f"a discrete FMC needs one weight row and one bias per increment, at least 2; "
+                             f"got {len(self.weights)} rows, {len(self.bias)} biases, {m} increments")
+        taps = {len(row) for row in self.weights}
+        if len(taps) != 1 or taps == {0}:
+            raise ValueError(f"every weight row must have the same number (>= 1) of taps, got {sorted(taps)}")
+        values = [v for row in self.weights for v in row] + list(self.bias) + list(self.increments) + [self.p_max]
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise ValueError("discrete FMC weights, biases, increments and p_max must be finite numbers")
+        if self.p_max <= 0:
+            raise ValueError(f"FMC p_max must be > 0 Pa, got {self.p_max}")
+
+    @property
+    def memory_units(self) -> int:
+        return len(self.weights[0]) - 1
+
+    def initial_state(self, pressure: float = 0.0) -> FmcState:
+        return FmcState(tuple([0.0] * (self.memory_units + 1)), float(pressure))
+
+    def step(self, state: FmcState, measurement: float, reference: float) -> tuple[float, FmcState]:
+        e = float(measurement) - float(reference)
+        errors = (e,) + state.errors[:-1]
+        scores = np.asarray(self.weights) @ np.asarray(errors) + np.asarray(self.bias)
+        a = self.increments[int(np.argmax(scores))]
+        u = min(max(state.pressure + a, 0.0), self.p_max)
+        return u, FmcState(errors, u)
+
+    def act(self, state: FmcState, measurement: float, reference_preview) -> tuple[float, FmcState]:
+        return self.step(state, measurement, reference_preview[0])
+
+
 def pid_controller(kp: float, ki: float, kd: float, dt: float, p_max: float = 25e3,
                    provenance: dict | None = None) -> FiniteMemoryController:
     """Incremental PID as a three-tap FMC: du = Kp de' + Ki dt e' + Kd/dt (e'_t - 2 e'_{t-1} + e'_{t-2})."""

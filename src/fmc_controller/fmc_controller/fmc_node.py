@@ -22,8 +22,10 @@ def build(node):
     path = node.get_parameter("weights_file").value
     controller, data = load_weights(path)  # WeightsFileError is a ValueError: one line, exit 2
     how = data["provenance"].get("algorithm", "?")
+    size = (f"{len(controller.increments)} increments" if controller.activation == "argmax"
+            else f"scale {controller.scale:g} Pa")
     node.get_logger().info(f"FMC from {path}: k = {controller.memory_units}, {controller.activation}, "
-                           f"scale {controller.scale:g} Pa, made by {how}")
+                           f"{size}, made by {how}")
     return controller
 
 

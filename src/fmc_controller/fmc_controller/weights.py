@@ -11,6 +11,10 @@
     p_max: 25000.0             # [Pa]
     provenance: {algorithm: ..., seed: ..., training_samples: ..., episodes: ..., date: ..., config: ...}
 
+A DQN's FMC (``DiscreteFiniteMemoryController``) has ``activation: argmax``, ``weights`` as one
+row of memory_units + 1 numbers per increment, ``bias`` one number per increment, and
+``increments: [f_0, ..., f_m]`` [Pa] (no scale, no offset).
+
 Every problem with a file is one line naming the file and the field: WeightsFileError.
 """
 from __future__ import annotations
@@ -21,11 +25,12 @@ from pathlib import Path
 
 import yaml
 
-from .fmc import ACTIVATIONS, FiniteMemoryController
+from .fmc import ACTIVATIONS, DiscreteFiniteMemoryController, FiniteMemoryController
 
 SCHEMA = "fmc_weights/1"
 REQUIRED = ("schema", "memory_units", "weights", "activation", "dt", "p_max", "provenance")
 OPTIONAL = {"bias": 0.0, "scale": 1.0, "offset": 0.0}
+DISCRETE_ONLY = ("increments",)
 
 
 class WeightsFileError(ValueError):
@@ -55,12 +60,17 @@ def load_weights(path) -> tuple[FiniteMemoryController, dict]:
     missing = [k for k in REQUIRED if k not in data]
     if missing:
         raise WeightsFileError(f"{where}: missing {', '.join(missing)}")
-    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL))
+    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL) - set(DISCRETE_ONLY))
     if unknown:
         raise WeightsFileError(f"{where}: unknown keys {', '.join(unknown)}")
     k = data["memory_units"]
     if isinstance(k, bool) or not isinstance(k, int) or k < 0:
         raise WeightsFileError(f"{where}: memory_units must be an integer >= 0, got {k!r}")
+    if data["activation"] == "argmax":
+        return _load_discrete(where, data, k), data
+    if "increments" in data:
+        raise WeightsFileError(f"{where}: increments belong to activation argmax (a DQN's FMC), "
+                               f"not {data['activation']!r}")
     w = data["weights"]
     if not isinstance(w, list) or len(w) != k + 1:
         raise WeightsFileError(f"{where}: weights must be a list of memory_units + 1 = {k + 1} numbers "
@@ -73,7 +83,7 @@ def load_weights(path) -> tuple[FiniteMemoryController, dict]:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise WeightsFileError(f"{where}: {name} must be a finite number, got {v!r}")
     if data["activation"] not in ACTIVATIONS:
-        raise WeightsFileError(f"{where}: activation must be one of {', '.join(sorted(ACTIVATIONS))}, "
+        raise WeightsFileError(f"{where}: activation must be one of {', '.join(sorted(ACTIVATIONS) + ['argmax'])}, "
                                f"got {data['activation']!r}")
     if not data["dt"] > 0 or not data["p_max"] > 0:
         raise WeightsFileError(f"{where}: dt and p_max must be > 0")
@@ -85,11 +95,61 @@ def load_weights(path) -> tuple[FiniteMemoryController, dict]:
     return c, data
 
 
-def save_weights(path, controller: FiniteMemoryController, dt: float, provenance: dict) -> Path:
+def _finite(where: str, name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise WeightsFileError(f"{where}: {name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _load_discrete(where: str, data: dict, k: int) -> DiscreteFiniteMemoryController:
+    extra = sorted(set(data) & {"scale", "offset"})
+    if extra:
+        raise WeightsFileError(f"{where}: {', '.join(extra)} do not apply to activation argmax")
+    f = data.get("increments")
+    if not isinstance(f, list) or len(f) < 2:
+        raise WeightsFileError(f"{where}: activation argmax needs increments: a list of at least 2 "
+                               f"pressure increments [Pa]")
+    increments = tuple(_finite(where, f"increments[{j}]", v) for j, v in enumerate(f))
+    rows, bias = data["weights"], data.get("bias")
+    if not isinstance(rows, list) or len(rows) != len(f):
+        raise WeightsFileError(f"{where}: weights must hold one row per increment ({len(f)} rows)")
+    weights = []
+    for j, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != k + 1:
+            raise WeightsFileError(f"{where}: weights[{j}] must be a list of memory_units + 1 = {k + 1} numbers")
+        weights.append(tuple(_finite(where, f"weights[{j}][{i}]", v) for i, v in enumerate(row)))
+    if not isinstance(bias, list) or len(bias) != len(f):
+        raise WeightsFileError(f"{where}: bias must be a list of one number per increment ({len(f)})")
+    bias = tuple(_finite(where, f"bias[{j}]", v) for j, v in enumerate(bias))
+    _finite(where, "dt", data["dt"])
+    p_max = _finite(where, "p_max", data["p_max"])
+    if not data["dt"] > 0 or not p_max > 0:
+        raise WeightsFileError(f"{where}: dt and p_max must be > 0")
+    if not isinstance(data["provenance"], dict):
+        raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
+    return DiscreteFiniteMemoryController(tuple(weights), bias, increments, p_max, provenance=data["provenance"])
+
+
+def save_weights(path, controller, dt: float, provenance: dict) -> Path:
     path = Path(path)
+    if isinstance(controller, DiscreteFiniteMemoryController):
+        data = dict(schema=SCHEMA, memory_units=controller.memory_units,
+                    weights=[[float(x) for x in row] for row in controller.weights],
+                    bias=[float(x) for x in controller.bias], activation="argmax",
+                    increments=[float(x) for x in controller.increments], dt=float(dt),
+                    p_max=float(controller.p_max), provenance=provenance)
+        return _write(path, data)
     data = dict(schema=SCHEMA, memory_units=controller.memory_units, weights=[float(x) for x in controller.weights],
                 bias=float(controller.bias), activation=controller.activation, scale=float(controller.scale),
                 offset=float(controller.offset), dt=float(dt), p_max=float(controller.p_max), provenance=provenance)
+    return _write(path, data)
+
+
+def _write(path: Path, data: dict) -> Path:
+    """Written to a temporary file first and renamed: a reader never sees half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n" if path.suffix == ".json" else yaml.safe_dump(data, sort_keys=False))
+    text = json.dumps(data, indent=2) + "\n" if path.suffix == ".json" else yaml.safe_dump(data, sort_keys=False)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
     return path

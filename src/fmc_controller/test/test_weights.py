@@ -68,3 +68,52 @@ def test_pid_equals_a_textbook_incremental_pid():
         u, s = c.step(s, theta, ref)
         assert u == pytest.approx(u_ref)
     assert isinstance(c, FiniteMemoryController) and c.memory_units == 2
+
+
+def _discrete(**over):
+    data = dict(schema="fmc_weights/1", memory_units=1, weights=[[1.0, 0.0], [-1.0, 0.0], [0.0, 0.0]],
+                bias=[0.0, 0.0, 0.1], activation="argmax", increments=[100.0, -100.0, 0.0], dt=0.05, p_max=25e3,
+                provenance={"algorithm": "test"})
+    data.update(over)
+    return data
+
+
+def test_a_dqn_fmc_round_trips_and_picks_the_best_scored_increment(tmp_path):
+    from fmc_controller import DiscreteFiniteMemoryController
+
+    path = tmp_path / "dqn.yaml"
+    path.write_text(yaml.safe_dump(_discrete()))
+    c, _ = load_weights(path)
+    assert isinstance(c, DiscreteFiniteMemoryController) and c.memory_units == 1
+    state = c.initial_state(1000.0)
+    u, state = c.step(state, 0.5, 0.0)  # e = +0.5: scores [0.5, -0.5, 0.1] -> +100 Pa
+    assert u == 1100.0 and state.errors == (0.5, 0.0)
+    u, state = c.step(state, 0.0, 0.5)  # e = -0.5: scores [-0.5, 0.5, 0.1] -> -100 Pa
+    assert u == 1000.0
+    u, _ = c.step(state, 0.0, 0.0)  # e = 0: the bias picks 0 Pa
+    assert u == 1000.0
+    again, _ = load_weights(save_weights(tmp_path / "again.json", c, 0.05, {"algorithm": "test"}))
+    assert again == c
+
+
+@pytest.mark.parametrize("over, needle", [
+    (dict(increments=[1.0]), "at least 2"),
+    (dict(weights=[[1.0, 0.0], [1.0, 0.0]]), "one row per increment"),
+    (dict(weights=[[1.0], [1.0], [1.0]]), "weights[0] must be a list of memory_units + 1 = 2"),
+    (dict(bias=0.0), "bias must be a list"),
+    (dict(increments=[1.0, float("nan"), 0.0]), "increments[1] must be a finite number"),
+    (dict(scale=3.0), "scale do not apply"),
+])
+def test_bad_dqn_fmc_files_name_the_field(tmp_path, over, needle):
+    path = tmp_path / "dqn.yaml"
+    path.write_text(yaml.safe_dump(_discrete(**over)))
+    with pytest.raises(WeightsFileError) as err:
+        load_weights(path)
+    assert str(path) in str(err.value) and needle in str(err.value)
+
+
+def test_increments_only_with_argmax(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_discrete(activation="tanh", weights=[1.0, 0.0], bias=0.0)))
+    with pytest.raises(WeightsFileError, match="increments belong to activation argmax"):
+        load_weights(path)

@@ -169,6 +169,30 @@ def collect(n_samples: int = 20000, seed: int = 0, episode_steps: int = 400, sim
     return Dataset(thetas, us, kinds, seed, DATA_DESCRIPTION.format(episode_steps=episode_steps), dt, p_max)
 
 
+def record_dataset(data: Dataset, folder, topic: str = "/lstm_data/state") -> Path:
+    """The samples as a bag a user can replay, plot or re-read: one JointState per theta_t
+    (position theta_t [rad], effort u_t [Pa], the pressure applied from t to t+1; no effort on an
+    episode's last sample), stamps at dt, episodes one second apart, each starting from rest."""
+    from rclpy.serialization import serialize_message
+
+    from finger_bringup import ros_interface as ri
+    from finger_bringup.bag import BagWriter
+
+    folder = Path(folder)
+    dt_ns, t = int(round(data.dt * 1e9)), 0
+    with BagWriter(folder, compression="zstd") as w:
+        w.add_topic(topic, "sensor_msgs/msg/JointState")
+        for theta, u in zip(data.theta, data.u):
+            for k, angle in enumerate(theta):
+                msg = ri.state_msg(t, float(angle), 0.0, float(u[k]) if k < len(u) else 0.0)
+                if k == len(u):
+                    msg.effort = []
+                w.write(topic, serialize_message(msg), t, t)
+                t += dt_ns
+            t += 10**9
+    return folder
+
+
 # ----------------------------------------------------------------------------- training
 
 def _tensors(data: Dataset, idx) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -357,6 +381,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument("--no-eval", action="store_true", help="skip the test-trajectory figures in the provenance")
     ap.add_argument("--out", required=True, help="model folder to write (model.pt, model.json)")
+    ap.add_argument("--bag", help="also record the collected samples as a rosbag2 MCAP bag in this folder")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
 
@@ -366,6 +391,8 @@ def main(argv=None) -> int:
     sim = FingerSim(FingerConfig())
     data = collect(a.samples, a.seed, a.episode_steps, sim, log=print)
     t_collect = time.perf_counter() - t_start
+    if a.bag:
+        print(f"recorded the samples to {record_dataset(data, a.bag)}")
     config = {k: getattr(a, k) for k in ("hidden", "layers", "epochs", "patience", "window", "batch", "lr",
                                          "val_fraction", "history_noise", "noise_fraction", "episode_steps", "threads")}
     print(f"fit: {config}")
@@ -399,6 +426,7 @@ def main(argv=None) -> int:
                    f"numpy {np.__version__}, python {platform.python_version()}",
         "data": data.description,
         "data_stats": data.stats(),
+        "data_bag": a.bag,
         "simulator": {"model_id": sim.model.id, "dt": cfg.solver.dt, "p_max": cfg.limits.p_max,
                       "mesh_nodes": cfg.mesh_nodes, "law": cfg.material.law},
         "config": config,

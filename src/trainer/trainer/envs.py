@@ -2,22 +2,33 @@
 
 One episode: 400 control steps (the paper's), from the finger at rest, tracking a reference
 drawn from the training family (``finger_sim.reference.random_training``, never the test
-trajectory), seeded by the environment's generator.
+trajectory), seeded by the environment's generator, and blended in from the rest angle over
+the first ``ramp_in`` seconds: a reference starting 80 deg away from the resting finger would
+fill the replay buffer with saturated transients that say nothing about tracking.
 
 - Reward: r_t = -1000 (theta_t - theta^r_t)^2, theta in radians (so r is in 1/rad^2 units of
-  the paper's formula: an error of 0.01 rad = 0.57 deg costs 0.1 per step).
+  the paper's formula: an error of 0.01 rad = 0.57 deg costs 0.1 per step); always in
+  ``info["paper_reward"]``. ``reward_floor`` (e.g. -10, |e| > 5.7 deg) clips what the agent
+  learns from, so that the critic's regression is not dominated by the large errors of
+  transients it cannot avoid.
 - Action: the pressure increment. ``continuous``: a in [-1, 1], du = a * action_bound [Pa];
   ``discrete``: an index into ``increments`` (the paper's F = [f_0 ... f_m], Pa).
   u_t = clip(u_{t-1} + du, 0, p_max).
-- Observation ``errors`` (for the FMC): [e_t, e_{t-1}, ..., e_{t-k}] in rad, e = theta - theta^r,
-  the current error first: exactly the FMC's memory. ``tip`` (the paper's plain RL controllers,
-  which "observe the position of the tip"): the tip position relative to rest [dm], the
-  reference angle and the current pressure over p_max, since a policy cannot track a
-  reference it is not shown nor act incrementally without knowing its pressure.
+- Observation ``errors`` (for the FMC): [e_t, e_{t-1}, ..., e_{t-k}] / error_unit (default 1 deg,
+  so that the values are O(1) for the networks), e = theta - theta^r, the current error first:
+  exactly the FMC's memory; the exported weights are divided by error_unit back to Pa/rad.
+- Observation ``tip`` (the paper's plain RL controllers, which observe "the position of the tip"; Sec. 5 of the paper specifies that position by the
+  tip angle): [theta_t, theta^r_t, u_{t-1} / p_max] (rad, rad, 1): a policy cannot track a
+  reference it is not shown, nor act incrementally without knowing its pressure. A controller
+  node has exactly these three (state, reference, its own last command).
+- ``reset(options={"reference": trajectory})`` runs a given reference instead of a drawn one
+  (validation).
 """
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -25,22 +36,81 @@ import numpy as np
 from finger_sim import FingerConfig, FingerSim, StepFailedError
 from finger_sim.reference import random_training
 
+FAILURE_REWARD = -1000.0 * math.pi ** 2
+"""Reward of a step the simulator refused (the episode ends): the worst possible tracking."""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What a backend reports after a step: the tip angle [rad] and tip position [m]."""
+
+    tip_angle: float
+    tip_position: tuple[float, float]
+
+
+class InProcessBackend:
+    """The fast path: the simulator core called directly.
+
+    A backend offers ``dt``, ``p_max``, ``reset() -> Sample`` (the finger at rest),
+    ``send(pressure)`` and ``receive() -> Sample`` (one control step; split so that a vectorised
+    environment can send to every simulator before waiting for any), and ``close()``. A step the
+    simulator refuses raises ``finger_sim.StepFailedError``.
+    """
+
+    def __init__(self, sim: FingerSim | None = None, config: FingerConfig | None = None):
+        self.sim = sim or FingerSim(config or FingerConfig())
+        cfg = self.sim.model.config
+        self.dt, self.p_max = cfg.solver.dt, cfg.limits.p_max
+        self._pressure: float | None = None
+        self.step_seconds = 0.0
+        """Wall time spent in the simulator's steps (where a training's time goes)."""
+
+    def _sample(self, o) -> Sample:
+        return Sample(float(o.tip_angle), (float(o.tip_position[0]), float(o.tip_position[1])))
+
+    def reset(self) -> Sample:
+        self.sim.reset()
+        self._pressure = None
+        return self._sample(self.sim.observe())
+
+    def send(self, pressure: float) -> None:
+        self._pressure = float(pressure)
+
+    def receive(self) -> Sample:
+        pressure, self._pressure = self._pressure, None
+        t0 = time.perf_counter()
+        try:
+            return self._sample(self.sim.step(pressure).observation)
+        finally:
+            self.step_seconds += time.perf_counter() - t0
+
+    def close(self) -> None:
+        pass
+
 
 class FingerTrackingEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, observation: str = "errors", memory_units: int = 4, action: str = "continuous",
                  action_bound: float = 2000.0, increments=(-2000.0, -500.0, -100.0, 0.0, 100.0, 500.0, 2000.0),
-                 episode_steps: int = 400, config: FingerConfig | None = None, sim: FingerSim | None = None):
+                 episode_steps: int = 400, error_unit: float = math.radians(1.0), ramp_in: float = 1.0,
+                 reward_floor: float | None = None,
+                 config: FingerConfig | None = None, sim: FingerSim | None = None, backend=None):
         if observation not in ("errors", "tip"):
             raise ValueError(f"observation must be 'errors' or 'tip', got {observation!r}")
         if action not in ("continuous", "discrete"):
             raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
-        if memory_units < 0 or episode_steps < 1 or not action_bound > 0:
-            raise ValueError("memory_units >= 0, episode_steps >= 1 and action_bound > 0 are required")
-        self.sim = sim or FingerSim(config or FingerConfig())
-        cfg = self.sim.model.config
-        self.dt, self.p_max = cfg.solver.dt, cfg.limits.p_max
+        if memory_units < 0 or episode_steps < 1 or not action_bound > 0 or not error_unit > 0:
+            raise ValueError("memory_units >= 0, episode_steps >= 1, action_bound > 0 and error_unit > 0 are required")
+        self.error_unit = float(error_unit)
+        if not ramp_in >= 0:
+            raise ValueError(f"ramp_in must be >= 0 s, got {ramp_in!r}")
+        self.ramp_in = float(ramp_in)
+        if reward_floor is not None and not reward_floor < 0:
+            raise ValueError(f"reward_floor must be < 0 (or None), got {reward_floor!r}")
+        self.reward_floor = reward_floor
+        self.backend = backend or InProcessBackend(sim, config)
+        self.dt, self.p_max = self.backend.dt, self.backend.p_max
         self.obs_kind, self.k, self.act_kind = observation, memory_units, action
         self.action_bound = float(action_bound)
         self.increments = np.asarray(increments, float)
@@ -49,43 +119,77 @@ class FingerTrackingEnv(gym.Env):
             self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         else:
             self.action_space = gym.spaces.Discrete(len(self.increments))
-        if observation == "errors":  # an angle error never exceeds half a turn
-            self.observation_space = gym.spaces.Box(-math.pi, math.pi, shape=(memory_units + 1,), dtype=np.float32)
-        else:  # tip displacement [dm] (the finger is 1 dm long), reference [rad], pressure / p_max
-            self.observation_space = gym.spaces.Box(np.array([-2, -2, -math.pi, 0], np.float32),
-                                                    np.array([2, 2, math.pi, 1], np.float32), dtype=np.float32)
+        if observation == "errors":  # in units of error_unit; an angle error never exceeds half a turn
+            bound = math.pi / self.error_unit
+            self.observation_space = gym.spaces.Box(-bound, bound, shape=(memory_units + 1,), dtype=np.float32)
+        else:  # tip angle [rad], reference [rad], pressure / p_max
+            self.observation_space = gym.spaces.Box(np.array([-math.pi, -math.pi, 0], np.float32),
+                                                    np.array([math.pi, math.pi, 1], np.float32), dtype=np.float32)
         self.reference = None
-        self._rest_tip = self.sim.observe().tip_position.copy()
+        self._last: Sample | None = None
 
     # ---- gymnasium ---------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        self.sim.reset()
-        self.reference = random_training(int(self.np_random.integers(2**31 - 1)),
-                                         duration=self.episode_steps * self.dt)
+        self._last = self.backend.reset()
+        if options and options.get("reference") is not None:  # a given reference (validation)
+            self.reference = options["reference"]
+        else:
+            self.reference = random_training(int(self.np_random.integers(2**31 - 1)),
+                                             duration=self.episode_steps * self.dt)
         self.t, self.u = 0, 0.0
+        self._rest_angle = self._last.tip_angle
         self.errors = np.zeros(self.k + 1)
-        self.errors[0] = self.sim.observe().tip_angle - self.reference(0.0)
+        self.errors[0] = self._rest_angle - self.target(0)
         return self._observation(), {"reference": self.reference.describe()["spec"]}
 
     def step(self, action):
-        du = self._increment(action)
-        self.u = min(max(self.u + du, 0.0), self.p_max)
+        self.send_action(action)
+        return self.finish_step(self.backend.receive)
+
+    # ---- the two halves of a step (a vectorised environment sends to every backend first) ----
+    def send_action(self, action) -> float:
+        """The pressure for this step (u_{t-1} + increment, clipped), sent to the backend."""
+        self.u = min(max(self.u + self._increment(action), 0.0), self.p_max)
+        self.backend.send(self.u)
+        return self.u
+
+    def finish_step(self, receive):
+        """Receive the backend's sample (``receive()``) and make gymnasium's five-tuple."""
         info = {"pressure": self.u}
         try:
-            obs = self.sim.step(self.u).observation
+            self._last = receive()
         except StepFailedError as exc:  # the finger cannot go there: end the episode, say why
             info["failure"] = str(exc)
-            return self._observation(), -1000.0 * math.pi ** 2, True, False, info
+            info["paper_reward"] = FAILURE_REWARD
+            floor = FAILURE_REWARD if self.reward_floor is None else self.reward_floor
+            return self._observation(), floor, True, False, info
         self.t += 1
-        e = obs.tip_angle - self.reference(self.t * self.dt)
+        e = self._last.tip_angle - self.target(self.t)
         self.errors = np.roll(self.errors, 1)
         self.errors[0] = e
         reward = -1000.0 * e * e
+        info["paper_reward"] = reward
+        if self.reward_floor is not None:
+            reward = max(reward, self.reward_floor)
         truncated = self.t >= self.episode_steps
         return self._observation(), float(reward), False, truncated, info
 
+    def close(self):
+        self.backend.close()
+
     # ---- pieces ------------------------------------------------------------------------
+    def target(self, k: int) -> float:
+        """theta^r at step k: the drawn reference, blended in from the rest angle over ``ramp_in``
+        seconds (smoothstep), as every run starts from rest and the test trajectory starts there."""
+        t = k * self.dt
+        r = float(self.reference(t))
+        if t >= self.ramp_in:
+            return r
+        s = t / self.ramp_in
+        s = s * s * (3.0 - 2.0 * s)
+        return self._rest_angle + s * (r - self._rest_angle)
+
     def _increment(self, action) -> float:
         if self.act_kind == "discrete":
             return float(self.increments[int(action)])
@@ -94,8 +198,5 @@ class FingerTrackingEnv(gym.Env):
 
     def _observation(self) -> np.ndarray:
         if self.obs_kind == "errors":
-            return np.clip(self.errors, -math.pi, math.pi).astype(np.float32)
-        o = self.sim.observe()
-        tip = (o.tip_position - self._rest_tip) * 10.0  # decimetres: O(1) values
-        ref = self.reference(self.t * self.dt)
-        return np.array([tip[0], tip[1], ref, self.u / self.p_max], dtype=np.float32)
+            return (np.clip(self.errors, -math.pi, math.pi) / self.error_unit).astype(np.float32)
+        return np.array([self._last.tip_angle, self.target(self.t), self.u / self.p_max], dtype=np.float32)

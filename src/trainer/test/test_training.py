@@ -1,0 +1,168 @@
+"""Every algorithm end to end on tiny budgets; exports equal the SB3 policies; interruption keeps the best."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_sim import FingerConfig, FingerSim
+from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController, FmcState, load_weights
+from trainer.policy import PolicyFileError, load_policy, save_policy
+from trainer.rl import Settings, fmc_of, make_env, make_model, train
+
+COARSE = 150
+CASES = [(kind, algorithm) for kind in ("fmc", "rl") for algorithm in ("ddpg", "dqn", "sac")]
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return FingerSim(FingerConfig().replace(mesh_nodes=COARSE))
+
+
+@pytest.mark.parametrize("kind, algorithm", CASES)
+def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind, algorithm):
+    settings = Settings(kind=kind, algorithm=algorithm, episodes=2, mesh_nodes=COARSE,
+                        validation_seeds=(1000,), hyperparameters=dict(learning_starts=100))
+    summary = train(settings, tmp_path, "run", progress=False)
+    folder = tmp_path / "run"
+    curve = (folder / "curve.csv").read_text().splitlines()
+    assert len(curve) == 3 and curve[0].startswith("episode,env_steps")
+    assert summary["episodes_run"] == 2 and summary["env_steps"] == 800 and not summary["interrupted"]
+    history = [float(line.split(",")[4]) for line in curve[1:]]
+    assert summary["best"]["validation_error_deg"] == pytest.approx(min(history))
+    assert list((folder / "tb").glob("*/events.out.tfevents.*")), "TensorBoard logs"
+    if kind == "fmc":
+        controller, data = load_weights(folder / f"fmc_{algorithm}.yaml")
+        assert controller.memory_units == 4
+        assert isinstance(controller, DiscreteFiniteMemoryController if algorithm == "dqn" else FiniteMemoryController)
+        assert data["provenance"]["complete"] and data["provenance"]["episodes"] == summary["best"]["episode"]
+    else:
+        controller = load_policy(folder / f"rl_{algorithm}")
+        assert controller.provenance["complete"]
+    u, _ = controller.act(controller.initial_state(), 0.1, [0.3, 0.3])
+    assert 0.0 <= u <= 25e3
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "dqn", "sac"])
+def test_the_exported_fmc_acts_as_the_sb3_policy(sim, algorithm):
+    env = make_env(Settings(algorithm=algorithm), sim=sim)
+    model = make_model(Settings(algorithm=algorithm), env)
+    fmc = dataclasses.replace(fmc_of(model, env), p_max=1e9)  # no clipping: compare the increments
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        obs = rng.normal(0.0, 3.0, 5).astype(np.float32)  # errors in units of error_unit (deg)
+        action, _ = model.predict(obs, deterministic=True)
+        expected = env._increment(action)
+        # one FMC step from a memory holding obs[1:], with measurement - reference = obs[0]
+        state = FmcState(tuple(float(x) * env.error_unit for x in obs[1:]) + (0.0,), 5e8)
+        u, _ = fmc.step(state, float(obs[0]) * env.error_unit, 0.0)
+        assert u - 5e8 == pytest.approx(expected, rel=1e-5, abs=1e-3)
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "dqn"])
+def test_a_saved_policy_acts_as_the_sb3_model(tmp_path, sim, algorithm):
+    settings = Settings(kind="rl", algorithm=algorithm)
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    loaded = load_policy(save_policy(tmp_path / "p", model, env, {"algorithm": "test"}))
+    for theta, ref, u0 in [(0.1, 0.3, 0.0), (0.8, 0.5, 12e3), (0.4, 0.4, 5e3)]:
+        action, _ = model.predict(np.array([theta, ref, u0 / 25e3], np.float32), deterministic=True)
+        u, _ = loaded.act(loaded.initial_state(u0), theta, [ref, ref])
+        assert u == pytest.approx(min(max(u0 + env._increment(action), 0.0), 25e3))
+
+
+def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
+    with pytest.raises(PolicyFileError, match="no such policy folder"):
+        load_policy(tmp_path / "missing")
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / "policy.json").write_text('{"schema": "rl_policy/1", "algorithm"')
+    with pytest.raises(PolicyFileError, match="not valid JSON"):
+        load_policy(tmp_path / "p")
+    (tmp_path / "p" / "policy.json").write_text(json.dumps(dict(
+        schema="rl_policy/1", algorithm="ddpg", observation=["tip_angle", "reference", "pressure / p_max"],
+        action=dict(kind="continuous", bound=5000.0), dt=0.05, p_max=25e3, provenance={})))
+    with pytest.raises(PolicyFileError, match="no policy.zip"):
+        load_policy(tmp_path / "p")
+    (tmp_path / "p" / "policy.zip").write_bytes(b"not a zip")
+    with pytest.raises(PolicyFileError, match="cannot load it as an SB3 DDPG model"):
+        load_policy(tmp_path / "p")
+
+
+def test_an_interrupted_training_leaves_its_best_weights(tmp_path):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "trainer.cli", "fmc", "--episodes", "100", "--mesh-nodes",
+                             str(COARSE), "--out", str(tmp_path), "--name", "cut", "--no-progress",
+                             "--set", "learning_starts=50"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    curve = tmp_path / "cut" / "curve.csv"
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (curve.is_file() and len(curve.read_text().splitlines()) >= 3):
+            time.sleep(0.2)
+        assert curve.is_file(), "no episode finished"
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, out
+    assert "interrupted: the best so far is kept" in out
+    controller, data = load_weights(tmp_path / "cut" / "fmc_ddpg.yaml")
+    summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert summary["interrupted"] and data["provenance"]["interrupted"] and not data["provenance"]["complete"]
+    assert data["provenance"]["episodes"] == summary["best"]["episode"] >= 1
+    assert controller.memory_units == 4
+
+
+def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
+    from trainer.pi_tuning import tune_pi, write_pi
+
+    result = tune_pi((5e3, 1e4), (1.6e6, 3.2e6), seeds=(0,), config=FingerConfig().replace(mesh_nodes=COARSE))
+    assert len(result["table"]) == 4
+    assert result["best"]["mean_abs_error_deg"] == min(r["mean_abs_error_deg"] for r in result["table"])
+    files = write_pi(result, tmp_path)
+    controller, data = load_weights(files["weights"])
+    assert data["provenance"]["kp"] == result["best"]["kp"]
+    assert "ros__parameters" in files["params"].read_text()
+
+
+def test_trainer_lstm_records_its_samples_as_a_bag(tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    from trainer.cli import main
+
+    assert main(["lstm", "--samples", "800", "--epochs", "2", "--out", str(tmp_path), "--name", "l"]) == 0
+    assert (tmp_path / "l" / "model" / "model.json").is_file()
+    with Reader(tmp_path / "l" / "samples_bag") as reader:
+        assert reader.message_count == 802  # two episodes: theta_0 ... theta_400 each
+        assert [c.topic for c in reader.connections] == ["/lstm_data/state"]
+
+
+def test_trainer_lstm_with_too_few_samples_says_so(capsys):
+    from trainer.cli import main
+
+    assert main(["lstm", "--samples", "400", "--epochs", "1", "--out", "/tmp/never-written"]) == 2
+    assert "need at least 2 episodes" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind, algorithm", [("fmc", "dqn"), ("rl", "sac")])
+def test_the_controller_nodes_load_the_exported_files_and_close_the_loop(tmp_path, sim, kind, algorithm):
+    from trainer.rl import export
+
+    settings = Settings(kind=kind, algorithm=algorithm)
+    env = make_env(settings, sim=sim)
+    artifact = export(make_model(settings, env), env, settings, tmp_path / ("c.yaml" if kind == "fmc" else "c"),
+                      {"algorithm": "untrained, for the test"})
+    done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller",
+                           "fmc" if kind == "fmc" else "rl", "--controller-file", str(artifact), "--steps", "20",
+                           "--no-record", "--name", f"t_{kind}", "--out", str(tmp_path / "out"), "--timeout", "120"],
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "average" in done.stdout.lower()

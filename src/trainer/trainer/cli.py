@@ -1,0 +1,150 @@
+"""`trainer`: train the finger's controllers and reproduce the paper.
+
+    trainer fmc --algorithm ddpg --name fmc_ddpg          # FMC-DDPG, in process, runs/fmc_ddpg/
+    trainer fmc --algorithm ddpg --backend topics --namespaces /finger_0 /finger_1   # over DDS
+    trainer baseline --algorithm sac                      # the paper's plain RL controller
+    trainer lstm --samples 20000                          # LSTM inverse model (samples also as a bag)
+    trainer pi                                            # PI gains by grid search
+    trainer reproduce [--quick]                           # all of it, evaluated from bags, and the report
+
+Every training writes runs/<name>/: the controller file (written whenever a better one is
+found, so Ctrl-C keeps the best so far), curve.csv, summary.json and TensorBoard logs (tb/:
+`tensorboard --logdir runs`).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _hyperparameters(pairs) -> dict:
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"trainer: --set takes KEY=VALUE (an SB3 argument), got {pair!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def cmd_rl(args, kind: str) -> int:
+    from .rl import Settings, train
+
+    try:
+        settings = Settings(kind=kind, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed,
+                            selection=args.selection, hyperparameters=_hyperparameters(args.set),
+                            mesh_nodes=args.mesh_nodes)
+    except ValueError as exc:
+        print(f"trainer: {exc}", file=sys.stderr)
+        return 2
+    env = None
+    if args.backend == "topics":
+        from .topic_backend import make_topic_vec_env
+
+        if not args.namespaces:
+            print("trainer: --backend topics needs --namespaces of running finger_sim nodes", file=sys.stderr)
+            return 2
+        env = make_topic_vec_env(args.namespaces, **_env_kwargs(settings))
+    name = args.name or f"{kind}_{args.algorithm}"
+    summary = train(settings, args.out, name, env=env, progress=not args.no_progress)
+    best = summary["best"]
+    print(f"{settings.label}: {summary['episodes_run']} episodes, {summary['wall_time_s']:.0f} s; best at episode "
+          f"{best.get('episode')} ({best.get('wall_time_s')} s): validation mean |e| "
+          f"{best.get('validation_error_deg', float('nan')):.3f} deg -> {summary['artifact']}"
+          + (" (interrupted: the best so far is kept)" if summary["interrupted"] else ""))
+    return 130 if summary["interrupted"] else 0
+
+
+def _env_kwargs(settings) -> dict:
+    return dict(observation="errors" if settings.kind == "fmc" else "tip", memory_units=settings.memory_units,
+                action="discrete" if settings.algorithm == "dqn" else "continuous",
+                action_bound=settings.action_bound, increments=settings.increments,
+                reward_floor=settings.reward_floor)
+
+
+def cmd_pi(args) -> int:
+    from .pi_tuning import tune_pi, write_pi
+
+    result = tune_pi(progress=lambda i, n: print(f"\rPI grid {i}/{n}", end="", flush=True))
+    print()
+    files = write_pi(result, args.out / (args.name or "pi"))
+    b = result["best"]
+    print(f"PI: kp = {b['kp']:g} Pa/rad, ki = {b['ki']:g} Pa/(rad s): {b['mean_abs_error_deg']:.4f} deg on the "
+          f"training family ({result['wall_time_s']:.0f} s) -> {files['weights']}, {files['params']}")
+    return 0
+
+
+def cmd_lstm(args) -> int:
+    from lstm_controller.train import main as lstm_main
+
+    folder = args.out / (args.name or "lstm")
+    if args.samples < 2 * 400:
+        print(f"trainer lstm: --samples {args.samples}: need at least 2 episodes of 400 (one for validation), "
+              f"i.e. 800 samples", file=sys.stderr)
+        return 2
+    return lstm_main(["--samples", str(args.samples), "--epochs", str(args.epochs), "--seed", str(args.seed),
+                      "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
+                     seed=args.seed, only=args.only, reuse=args.reuse)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="trainer", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    for kind, help_ in (("fmc", "a finite memory controller (the paper's Algorithms 1-3)"),
+                        ("baseline", "one of the paper's plain RL controllers (three-layer networks)")):
+        p = sub.add_parser(kind, help=help_)
+        p.add_argument("--algorithm", choices=["ddpg", "dqn", "sac"], default="ddpg")
+        p.add_argument("--episodes", type=int, default=60, help="training episodes of 400 steps")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--name", help="run name: runs/<name>/ (default <kind>_<algorithm>)")
+        p.add_argument("--out", type=Path, default=Path("runs"))
+        p.add_argument("--selection", choices=["validation", "episode"], default="validation",
+                       help="keep the best validation error (default) or the paper's best mean episode reward")
+        p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="override an SB3 argument, e.g. gamma=0.95")
+        p.add_argument("--backend", choices=["inprocess", "topics"], default="inprocess")
+        p.add_argument("--namespaces", nargs="*", help="--backend topics: namespaces of running finger_sim nodes")
+        p.add_argument("--mesh-nodes", type=int, default=0, help="in-process finger mesh (0: the default)")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        p.set_defaults(func=lambda a, k=("fmc" if kind == "fmc" else "rl"): cmd_rl(a, k))
+    p = sub.add_parser("pi", help="tune the PI gains on the training family")
+    p.add_argument("--name")
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.set_defaults(func=cmd_pi)
+    p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
+    p.add_argument("--samples", type=int, default=20000)
+    p.add_argument("--epochs", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--name")
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.set_defaults(func=cmd_lstm)
+    p = sub.add_parser("reproduce", help="train everything, evaluate in the ROS graph with bags, write the report")
+    p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of a few minutes")
+    p.add_argument("--name", help="run name (default reproduce or reproduce_quick)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.add_argument("--bags", type=Path, default=Path("bags"))
+    p.add_argument("--results", type=Path, default=Path("results"))
+    p.add_argument("--only", nargs="*", help="only these controllers (keys as in the report: pi, fmc_ddpg, ...)")
+    p.add_argument("--reuse", action="store_true", help="reuse trainings already in runs/<name>/ (re-evaluate)")
+    p.set_defaults(func=cmd_reproduce)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("trainer: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

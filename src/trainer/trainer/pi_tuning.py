@@ -1,0 +1,62 @@
+"""PI tuning: a grid search of the incremental PI's gains on the training family.
+
+The closed loop runs in process (simulator core, no DDS), 400 steps from rest on
+``random_training(seed)`` for the tuning seeds (0-3 by default, never the test trajectory); the
+score is the paper's average tracking error in degrees. The grid is logarithmic (factor 2) and
+centred on gains that keep the loop stable on the default finger; the best pair is written as
+an ``fmc_weights/1`` file (the PI is the linear FMC w = [-(kp + ki dt), kp]) and as the
+``pi_controller`` node's params file.
+"""
+from __future__ import annotations
+
+import datetime
+import itertools
+import time
+from pathlib import Path
+
+import yaml
+
+from finger_sim import FingerConfig, FingerSim
+from finger_sim.reference import random_training
+from fmc_controller import pi_controller, save_weights
+
+from .rl import mean_abs_error_deg
+
+KP = (2.5e3, 5e3, 1e4, 2e4, 4e4, 8e4)
+KI = (8e5, 1.6e6, 3.2e6, 6.4e6, 1.28e7)
+TUNING_SEEDS = (0, 1, 2, 3)
+
+
+def tune_pi(kp_grid=KP, ki_grid=KI, seeds=TUNING_SEEDS, config: FingerConfig | None = None, progress=None) -> dict:
+    """Every (kp, ki) of the grid scored; returns the best and the whole table."""
+    sim = FingerSim(config or FingerConfig())
+    cfg = sim.model.config
+    references = [random_training(s, duration=400 * cfg.solver.dt) for s in seeds]
+    t0 = time.perf_counter()
+    table = []
+    pairs = list(itertools.product(kp_grid, ki_grid))
+    for i, (kp, ki) in enumerate(pairs):
+        score = mean_abs_error_deg(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max), references, cfg, sim)
+        table.append(dict(kp=kp, ki=ki, mean_abs_error_deg=score))
+        if progress:
+            progress(i + 1, len(pairs))
+    best = min(table, key=lambda row: row["mean_abs_error_deg"])
+    return dict(best=best, table=table, seeds=list(seeds), wall_time_s=round(time.perf_counter() - t0, 2),
+                evaluations=len(pairs), samples=len(pairs) * len(seeds) * 400, dt=cfg.solver.dt, p_max=cfg.limits.p_max)
+
+
+def write_pi(result: dict, folder: Path) -> dict[str, Path]:
+    """pi.yaml (fmc_weights/1) and pi_controller.yaml (the node's params file)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    kp, ki = result["best"]["kp"], result["best"]["ki"]
+    provenance = dict(algorithm="PI, grid search on the training family (trainer.pi_tuning)",
+                      kp=kp, ki=ki, seeds=result["seeds"], training_samples=result["samples"],
+                      evaluations=result["evaluations"], wall_time_s=result["wall_time_s"],
+                      score_deg=result["best"]["mean_abs_error_deg"], date=datetime.date.today().isoformat())
+    weights = save_weights(folder / "pi.yaml", pi_controller(kp, ki, result["dt"], result["p_max"]), result["dt"],
+                           provenance)
+    params = folder / "pi_controller.yaml"
+    params.write_text("# written by `trainer pi`: " + provenance["algorithm"] + "\n" + yaml.safe_dump(
+        {"/**": {"ros__parameters": {"use_sim_time": True, "kp": float(kp), "ki": float(ki),
+                                        "dt": float(result["dt"]), "p_max": float(result["p_max"])}}}, sort_keys=False))
+    return dict(weights=weights, params=params)

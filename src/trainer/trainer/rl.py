@@ -1,0 +1,384 @@
+"""The finger's RL controllers with Stable-Baselines3: configured, not rewritten.
+
+Two kinds, three algorithms each (``train(Settings(kind, algorithm, ...))``):
+
+- ``fmc``: the paper's finite memory controllers (Algorithms 1-3). The observation is the error
+  memory [e_t ... e_{t-k}] and the actor is a single layer: DDPG ``net_arch pi=[]`` is
+  tanh(w . e + b) (the paper's tanh); SAC ``pi=[]`` has a linear mean (the paper's linear) that
+  SB3 squashes by tanh into the action bound, so its deterministic action is tanh(w . e + b)
+  too; DQN ``net_arch=[]`` is one linear layer scoring each increment of F (the paper's sigmoid
+  is monotone, so it picks the same increment, and a sigmoid cannot hold the negative returns of
+  this reward). Exported as ``fmc_weights/1`` files the ``fmc_controller`` node loads.
+- ``rl``: the paper's plain RL controllers for comparison: three-layer networks (two hidden
+  layers of 64) with ReLU (DDPG), sigmoid (DQN) and ReLU (SAC), observing the tip angle, the
+  reference and the pressure (envs.py). Exported as an ``rl_policy/1`` folder (policy.py) the
+  ``rl_controller`` node loads.
+
+Selection. The paper keeps the weights of the best mean episode reward (``selection="episode"``).
+Training episodes draw different references, some far harder than others, so that rule mostly
+picks the episode with the easiest reference; the default ``selection="validation"`` instead
+runs the noise-free policy after each episode on fixed references of the training family (never
+the test trajectory) and keeps the lowest mean |e|. The best so far is written to disk at once,
+so an interrupted training (Ctrl-C, SIGTERM) leaves usable best weights.
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import math
+import os
+import platform
+import signal
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from finger_sim import FingerConfig
+from finger_sim.reference import random_training
+
+from .envs import FingerTrackingEnv
+
+KINDS = ("fmc", "rl")
+ALGORITHMS = ("ddpg", "dqn", "sac")
+SELECTIONS = ("validation", "episode")
+VALIDATION_SEEDS = (1000, 1001, 1002, 1003)
+"""Training-family references the noise-free policy is scored on (random_training(seed))."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """One training. Hyperparameters not set here take the per-algorithm defaults of DEFAULTS."""
+
+    kind: str = "fmc"
+    algorithm: str = "ddpg"
+    episodes: int = 60
+    seed: int = 0
+    memory_units: int = 4
+    action_bound: float = 20000.0
+    """[Pa] the pressure increment of a unit action (continuous actions). Below ~20 kPa the tanh
+    caps the increments the tuned PI uses at fast steps (measured: the PI written as a tanh FMC loses
+    11 % of its accuracy at 5 kPa, 3 % at 10 kPa, 0.5 % at 20 kPa)."""
+    increments: tuple[float, ...] = (-8000.0, -2000.0, -500.0, -100.0, 0.0, 100.0, 500.0, 2000.0, 8000.0)
+    """[Pa] the paper's F for DQN."""
+    reward_floor: float | None = -10.0
+    """The agent's per-step reward is clipped here (|e| > 5.7 deg); curves keep the paper's reward."""
+    selection: str = "validation"
+    validation_seeds: tuple[int, ...] = VALIDATION_SEEDS
+    hyperparameters: dict = field(default_factory=dict)
+    """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
+    mesh_nodes: int = 0
+    """0: the default FingerConfig mesh."""
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+
+    @property
+    def label(self) -> str:
+        return f"FMC-{self.algorithm.upper()}" if self.kind == "fmc" else self.algorithm.upper()
+
+    def config(self) -> FingerConfig:
+        return FingerConfig().replace(mesh_nodes=self.mesh_nodes) if self.mesh_nodes else FingerConfig()
+
+
+# SB3 constructor arguments per (kind, algorithm); measured choices, see the README's trainer section
+DEFAULTS = {
+    ("fmc", "ddpg"): dict(learning_rate=3e-3, gamma=0.9, batch_size=256, learning_starts=400, noise=0.05,
+                          policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]))),
+    ("fmc", "sac"): dict(learning_rate=3e-3, gamma=0.9, batch_size=256, learning_starts=400, target_entropy=-3.0,
+                         policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]), log_std_init=-3.0)),
+    ("fmc", "dqn"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400,
+                         exploration_fraction=0.3, exploration_final_eps=0.02, target_update_interval=400,
+                         train_freq=1, policy_kwargs=dict(net_arch=[])),
+    ("rl", "ddpg"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400, noise=0.05,
+                         policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=[64, 64]), activation_fn="relu")),
+    ("rl", "sac"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400, target_entropy=-3.0,
+                        policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=[64, 64]), activation_fn="relu",
+                                           log_std_init=-3.0)),
+    ("rl", "dqn"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400,
+                        exploration_fraction=0.3, exploration_final_eps=0.02, target_update_interval=400,
+                        train_freq=1, policy_kwargs=dict(net_arch=[64, 64], activation_fn="sigmoid")),
+}
+"""Measured choices (README, trainer section): the actor sees errors in degrees, increments of up to
+20 kPa (``Settings.action_bound``), exploration small enough that the random walk it adds to the
+pressure (the action is an increment) does not swamp tracking: Gaussian sigma 0.05 (1 kPa) for DDPG,
+SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps about 1.8 kPa of noise), and a
+short horizon (gamma 0.9, about the finger's rise time of 10-15 steps)."""
+
+
+def make_env(settings: Settings, backend=None, sim=None, episode_steps: int = 400) -> FingerTrackingEnv:
+    return FingerTrackingEnv(
+        observation="errors" if settings.kind == "fmc" else "tip", memory_units=settings.memory_units,
+        action="discrete" if settings.algorithm == "dqn" else "continuous", action_bound=settings.action_bound,
+        increments=settings.increments, episode_steps=episode_steps, reward_floor=settings.reward_floor,
+        config=None if sim else settings.config(),
+        sim=sim, backend=backend)
+
+
+def make_model(settings: Settings, env, tensorboard_log: str | None = None):
+    """The SB3 algorithm configured for the paper's actor."""
+    import torch
+    from stable_baselines3 import DDPG, DQN, SAC
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    hp = dict(DEFAULTS[(settings.kind, settings.algorithm)])
+    hp.update(settings.hyperparameters)
+    policy_kwargs = dict(hp.pop("policy_kwargs"))
+    if "activation_fn" in policy_kwargs:
+        policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "sigmoid": torch.nn.Sigmoid,
+                                          "tanh": torch.nn.Tanh}[policy_kwargs["activation_fn"]]
+    noise = hp.pop("noise", None)
+    if noise:
+        hp["action_noise"] = NormalActionNoise(np.zeros(1), noise * np.ones(1))
+    algorithm = {"ddpg": DDPG, "dqn": DQN, "sac": SAC}[settings.algorithm]
+    return algorithm("MlpPolicy", env, seed=settings.seed, policy_kwargs=policy_kwargs,
+                     tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
+
+
+# ----------------------------------------------------------------------------- export
+
+def fmc_of(model, env: FingerTrackingEnv, provenance: dict | None = None):
+    """The FMC inside a trained SB3 model, in physical units (weights per rad)."""
+    from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController
+
+    if env.act_kind == "discrete":
+        layer = model.q_net.q_net[0]
+        w = layer.weight.detach().cpu().numpy() / env.error_unit
+        b = layer.bias.detach().cpu().numpy()
+        return DiscreteFiniteMemoryController(tuple(tuple(float(x) for x in row) for row in w),
+                                              tuple(float(x) for x in b), tuple(float(f) for f in env.increments),
+                                              env.p_max, provenance=provenance or {})
+    import torch
+
+    mu = model.actor.mu  # DDPG: Sequential(Linear, Tanh); SAC: the Linear mean (squashed by tanh after)
+    layer = mu[0] if isinstance(mu, torch.nn.Sequential) else mu
+    w = layer.weight.detach().cpu().numpy().ravel() / env.error_unit
+    return FiniteMemoryController(tuple(float(x) for x in w), float(layer.bias.detach().cpu().numpy()[0]), "tanh",
+                                  env.action_bound, env.p_max, provenance=provenance or {})
+
+
+def controller_of(model, env: FingerTrackingEnv, settings: Settings):
+    """The deployable controller core of the model (what the node will run), for validation."""
+    if settings.kind == "fmc":
+        return fmc_of(model, env)
+    from .policy import PolicyController
+
+    return PolicyController.from_model(model, env)
+
+
+def export(model, env: FingerTrackingEnv, settings: Settings, path: Path, provenance: dict) -> Path:
+    """The deployable file: fmc_weights/1 (.yaml) or an rl_policy/1 folder. Atomic."""
+    if settings.kind == "fmc":
+        from fmc_controller import save_weights
+
+        return save_weights(path, fmc_of(model, env, provenance), env.dt, provenance)
+    from .policy import save_policy
+
+    return save_policy(path, model, env, provenance)
+
+
+def mean_abs_error_deg(controller, references, config: FingerConfig, sim=None, steps: int = 400) -> float:
+    """The paper's average tracking error of a controller core on references, in process, from rest."""
+    from finger_sim import FingerSim, StepFailedError
+
+    sim = sim or FingerSim(config)
+    dt = sim.model.config.solver.dt
+    scores = []
+    for reference in references:
+        sim.reset()
+        memory, theta, errors = controller.initial_state(), sim.observe().tip_angle, []
+        for k in range(steps):
+            r = float(reference(k * dt))
+            errors.append(abs(theta - r))
+            u, memory = controller.act(memory, theta, [r, float(reference((k + 1) * dt))])
+            try:
+                theta = sim.step(u).observation.tip_angle
+            except StepFailedError:
+                errors.extend([math.pi] * (steps - k - 1))
+                break
+        scores.append(math.degrees(float(np.mean(errors))))
+    return float(np.mean(scores))
+
+
+# ----------------------------------------------------------------------------- the run
+
+class Interrupted(Exception):
+    pass
+
+
+def _keeper_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class KeepBest(BaseCallback):
+        """After every episode: log its mean reward per step, validate, keep and write the best."""
+
+        def __init__(self, run: "TrainingRun"):
+            super().__init__()
+            self.run = run
+            self._sums: dict[int, float] = {}
+            self._counts: dict[int, int] = {}
+
+        def _on_step(self) -> bool:
+            rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
+            for i in range(len(rewards)):  # the paper's reward, not the clipped one the agent sees
+                self._sums[i] = self._sums.get(i, 0.0) + float(infos[i].get("paper_reward", rewards[i]))
+                self._counts[i] = self._counts.get(i, 0) + 1
+                if dones[i]:
+                    self.run.episode_done(self.model, self._sums[i] / self._counts[i], self.num_timesteps)
+                    self._sums[i], self._counts[i] = 0.0, 0
+            return not self.run.stop_requested
+
+    return KeepBest
+
+
+@dataclass
+class TrainingRun:
+    """One training in its folder ``<out>/<name>/``: the exported controller, curve.csv,
+    summary.json and TensorBoard logs (tb/). Everything a report needs is in there."""
+
+    settings: Settings
+    out: Path
+    name: str
+    train_env: object = None
+    """What SB3 steps (e.g. a vectorised topic environment); default: one in-process environment."""
+    progress: bool = True
+    episode_rewards: list = field(default_factory=list)
+    history: list = field(default_factory=list)
+    best_score: float = math.inf
+    best_at: dict = field(default_factory=dict)
+    stop_requested: bool = False
+    validation_seconds: float = 0.0
+
+    def __post_init__(self):
+        self.t0 = time.perf_counter()
+        self.folder = Path(self.out) / self.name
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.env = make_env(self.settings)  # also the definition of observations and actions for the export
+        self.train_env = self.train_env if self.train_env is not None else self.env
+        self.val_config = self.env.backend.sim.model.config
+        self.references = [random_training(s, duration=self.env.episode_steps * self.env.dt)
+                           for s in self.settings.validation_seeds]
+        from finger_sim import FingerSim
+
+        self.val_sim = FingerSim(self.val_config)
+        suffix = ".yaml" if self.settings.kind == "fmc" else ""
+        self.artifact = self.folder / (f"{self.settings.kind}_{self.settings.algorithm}{suffix}")
+
+    # the callback's hook
+    def episode_done(self, model, mean_reward: float, env_steps: int):
+        t_val = time.perf_counter()
+        self.episode_rewards.append(mean_reward)
+        n = len(self.episode_rewards)
+        controller = controller_of(model, self.env, self.settings)
+        val = mean_abs_error_deg(controller, self.references, self.val_config, self.val_sim)
+        wall = time.perf_counter() - self.t0
+        score = -mean_reward if self.settings.selection == "episode" else val
+        improved = score < self.best_score
+        if improved:
+            self.best_score = score
+            self.best_at = dict(episode=n, env_steps=env_steps, wall_time_s=round(wall, 2),
+                                mean_episode_reward=mean_reward, validation_error_deg=val)
+            export(model, self.env, self.settings, self.artifact, self.provenance(final=False))
+        self.history.append(dict(episode=n, env_steps=env_steps, wall_time_s=round(wall, 3),
+                                 mean_episode_reward=mean_reward, validation_error_deg=val, best=improved))
+        model.logger.record("finger/mean_episode_reward", mean_reward)
+        model.logger.record("finger/validation_error_deg", val)
+        model.logger.dump(env_steps)
+        self._write_curve()
+        self.validation_seconds += time.perf_counter() - t_val
+
+    def provenance(self, final: bool, interrupted: bool = False) -> dict:
+        s = self.settings
+        hp = dict(DEFAULTS[(s.kind, s.algorithm)])
+        hp.update(s.hyperparameters)
+        return dict(
+            algorithm=f"{s.label} (stable-baselines3 {s.algorithm.upper()}, "
+                      + ("single-layer actor" if s.kind == "fmc" else "three-layer networks") + ")",
+            run=self.name, seed=s.seed, training_samples=self.best_at.get("env_steps", 0),
+            episodes=self.best_at.get("episode", 0), episodes_run=len(self.episode_rewards),
+            selection=s.selection, validation_seeds=list(s.validation_seeds),
+            best=dict(self.best_at), date=datetime.date.today().isoformat(),
+            complete=final and not interrupted, interrupted=interrupted,
+            config=dict(memory_units=s.memory_units, action_bound=s.action_bound, increments=list(s.increments),
+                        reward_floor=s.reward_floor,
+                        mesh_nodes=s.mesh_nodes or FingerConfig().mesh_nodes, sb3=json.loads(json.dumps(hp, default=str))),
+        )
+
+    def _write_curve(self):
+        tmp = self.folder / ".curve.csv.tmp"
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(self.history[0]))
+            w.writeheader()
+            w.writerows(self.history)
+        tmp.replace(self.folder / "curve.csv")
+
+    def train(self) -> dict:
+        """Runs the whole budget (or until interrupted); returns the summary (also summary.json)."""
+        import torch
+
+        torch.set_num_threads(1)  # small networks: threads cost more than they give (measured)
+        model = make_model(self.settings, self.train_env, tensorboard_log=str(self.folder / "tb"))
+        interrupted = False
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            model.learn(total_timesteps=self.settings.episodes * self.env.episode_steps,
+                        callback=_keeper_class()(self), tb_log_name="sb3", progress_bar=self.progress)
+        except (KeyboardInterrupt, Interrupted):
+            interrupted = True
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        wall = time.perf_counter() - self.t0
+        sim_s = getattr(self.env.backend, "step_seconds", None) if self.train_env is self.env else None
+        timing = dict(total_s=round(wall, 2), validation_and_export_s=round(self.validation_seconds, 2))
+        if sim_s is not None:
+            timing.update(simulation_s=round(sim_s, 2),
+                          sb3_s=round(wall - sim_s - self.validation_seconds, 2),
+                          note="sb3_s: the rest, i.e. SB3's gradient steps, action selection and buffer")
+        summary = dict(timing=timing, label=self.settings.label, settings=asdict(self.settings), artifact=str(self.artifact),
+                       wall_time_s=round(wall, 2), episodes_run=len(self.episode_rewards),
+                       env_steps=int(model.num_timesteps), interrupted=interrupted,
+                       best=self.best_at, machine=f"{platform.machine()}, {os.cpu_count()} cores",
+                       provenance=self.provenance(final=True, interrupted=interrupted))
+        if self.best_at:  # the final provenance (complete, the whole run's figures) on the best file
+            export_best_provenance(self.artifact, self.settings, summary["provenance"])
+        (self.folder / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        self.train_env.close()
+        if self.train_env is not self.env:
+            self.env.close()
+        return summary
+
+
+def _raise_interrupt(signum, frame):
+    raise Interrupted(f"signal {signum}")
+
+
+def export_best_provenance(artifact: Path, settings: Settings, provenance: dict) -> None:
+    """Rewrite the best file's provenance with the finished run's figures (weights untouched)."""
+    if settings.kind == "fmc":
+        import yaml
+
+        data = yaml.safe_load(artifact.read_text())
+        data["provenance"] = json.loads(json.dumps(provenance, default=str))
+        tmp = artifact.with_name(f".{artifact.name}.tmp")
+        tmp.write_text(yaml.safe_dump(data, sort_keys=False))
+        tmp.replace(artifact)
+    else:
+        from .policy import rewrite_provenance
+
+        rewrite_provenance(artifact, provenance)
+
+
+def train(settings: Settings, out: Path = Path("runs"), name: str | None = None, env=None,
+          progress: bool = True) -> dict:
+    """``env``: what SB3 steps (a gymnasium env or an SB3 VecEnv, e.g. over topics); default in process."""
+    name = name or f"{settings.kind}_{settings.algorithm}_s{settings.seed}"
+    return TrainingRun(replace(settings), Path(out), name, train_env=env, progress=progress).train()
