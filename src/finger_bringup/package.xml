@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -16,15 +18,20 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- a pip key (mcap-ros2-support brings mcap, lz4, zstandard); docker/Dockerfile skips it and
+       pins them from PyPI -->
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>finger_sim</exec_depend>
-  <exec_depend>fmc_controller</exec_depend>
+  <!-- No exec_depend on finger_sim, fmc_controller or lstm_controller, although `finger run` and the
+       launch file start their nodes: they depend on this package (its topics, QoS and controller
+       node), and colcon refuses a dependency cycle. Build or install the whole workspace. -->
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

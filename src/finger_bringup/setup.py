@@ -11,7 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        # parameter files and run descriptions; the RViz config and the Foxglove layout
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml") + glob("config/*.rviz")
+                                                     + glob("config/*.json"))),
         ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
         ("lib/" + package_name, ["lib_shims/finger", "lib_shims/recorder"]),
     ],

@@ -15,12 +15,16 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- numba, triangle and qdldl are not in rosdep: they come from PyPI (see the README) -->
+  <!-- rosdep installs this one with pip (unpinned); docker/Dockerfile skips it and pins it from PyPI -->
+  <exec_depend>python3-triangle-pip</exec_depend>
+  <!-- numba (rosdep's python3-numba is Ubuntu's older numba) and qdldl (no rosdep key) come from
+       PyPI at the versions in constraints.txt: docker/requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>
 

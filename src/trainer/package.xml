@@ -7,10 +7,20 @@
   <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>finger_bringup</exec_depend>
   <exec_depend>finger_sim</exec_depend>
   <exec_depend>fmc_controller</exec_depend>
+  <exec_depend>lstm_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- gymnasium and stable-baselines3 come from PyPI -->
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip keys (docker/Dockerfile skips them and pins them from PyPI, with torch, tqdm, rich, tensorboard) -->
+  <exec_depend>python3-gymnasium-pip</exec_depend>
+  <exec_depend>python3-stable-baselines3-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

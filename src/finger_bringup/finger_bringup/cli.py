@@ -7,6 +7,8 @@
     finger evaluate --live              # the same metrics, listening to a running graph
     finger play bags/pi_test --rate 2 --clock
     finger bag info bags/pi_test | finger bag repair bags/killed_run
+    finger animate bags/pi_test --out results/pi_test/animation.gif
+    finger reproduce [--quick]          # the paper's results (the trainer's `trainer reproduce`)
 
 Every node is its own process (see launcher.py). `run` adds a recorder to the graph; when the
 simulator ends the run it prints the average tracking error as the paper defines it (Table
@@ -326,11 +328,19 @@ def main(argv=None) -> int:
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)
     sub.add_parser("reproduce", add_help=False, help="the paper's reproduction: `trainer reproduce` (see --help)")
+    sub.add_parser("animate", add_help=False, help="a GIF of the deforming finger from a bag (see --help)")
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["reproduce"]:  # the trainer owns it; `finger reproduce` is the same command
-        from trainer.cli import main as trainer_main
-
+    if argv[:1] == ["reproduce"]:  # the trainer package owns it; `finger reproduce` is the same command
+        try:
+            from trainer.cli import main as trainer_main
+        except ImportError:
+            print("finger reproduce: needs the trainer package (src/trainer), which is not installed", file=sys.stderr)
+            return 2
         return trainer_main(argv)
+    if argv[:1] == ["animate"]:
+        from .animate import main as animate_main
+
+        return animate_main(argv[1:])
     args = ap.parse_args(argv)
     return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag}[args.command](args)
 

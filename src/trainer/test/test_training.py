@@ -166,3 +166,21 @@ def test_the_controller_nodes_load_the_exported_files_and_close_the_loop(tmp_pat
                           capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "average" in done.stdout.lower()
+
+
+def test_reproduce_quick_trains_evaluates_from_bags_and_reports(tmp_path):
+    from finger_bringup.evaluate import read_run
+    from finger_bringup.metrics import tracking_metrics
+
+    done = subprocess.run([sys.executable, "-m", "trainer.cli", "reproduce", "--quick", "--only", "pi", "fmc_dqn",
+                           "--name", "r", "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags"),
+                           "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    report = (tmp_path / "results" / "r" / "report.md").read_text()
+    for key in ("pi", "fmc_dqn"):
+        run = read_run(tmp_path / "bags" / "r" / key)
+        assert len(run.t) == 401  # the whole test trajectory, every sample recorded
+        m = tracking_metrics(run.t, run.theta, run.theta_ref)
+        assert f"{m['mean_abs_deg']:.5f}" in report
+    assert "--quick run" in report and (tmp_path / "results" / "r" / "animation_pi.gif").is_file()
+    assert (tmp_path / "runs" / "r" / "fmc_dqn" / "fmc_dqn.yaml").is_file()

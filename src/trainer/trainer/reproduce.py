@@ -164,8 +164,24 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                         f"python {platform.python_version()}",
                 wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags))
     report = write_report(results, controllers, curves, meta, discussion=_discussion(budget_name))
+    _append_animation(report, bags, [c["key"] for c in controllers])
     _say(f"wrote {report} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
+
+
+def _append_animation(report: Path, bags: Path, keys: list[str]) -> None:
+    """The deforming finger of the best-ranked FMC run (else the first run), rendered from its bag."""
+    from finger_bringup.animate import animate
+
+    key = next((k for k in ("fmc_ddpg", "lstm_closed", "pi") if k in keys), keys[0] if keys else None)
+    if key is None:
+        return
+    out = report.parent / f"animation_{key}.gif"
+    info = animate(bags / key, out, fps=10, speed=2.0)
+    with report.open("a") as f:
+        f.write(f"\n## Animation\n\n![{key}]({out.name})\n\nThe finger under `{key}` on the test trajectory, "
+                f"rendered from its bag `{bags / key}` by `finger animate` ({info['frames']} frames, twice real "
+                f"time).\n")
 
 
 def _git_commit() -> str:
