@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "fmc_controller"
@@ -9,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/weights", ["weights/default.yaml"]),
+        ("share/" + package_name + "/weights", sorted(glob("weights/*.yaml"))),
         ("lib/" + package_name, ["lib_shims/pi_controller", "lib_shims/fmc_controller"]),
     ],
     install_requires=["setuptools", "numpy", "PyYAML"],

@@ -329,7 +329,7 @@ def fit(data: Dataset, hidden: int = 32, layers: int = 2, epochs: int = 1000, se
 
 def track(controller, trajectory, steps: int = 400, sim=None) -> dict:
     """Run a controller in closed loop with the simulator core, in process, from rest.
-    Errors e_k = θ_k − θʳ(k dt) for k = 0 .. steps−1 (as scripts/tune_pi.py)."""
+    Errors e_k = θ_k − θʳ(k dt) for k = 0 .. steps−1 (as trainer.rl.mean_abs_error_deg)."""
     from finger_sim.reference import preview
     if sim is None:
         from finger_sim import FingerConfig, FingerSim

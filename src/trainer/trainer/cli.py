@@ -64,7 +64,7 @@ def _env_kwargs(settings) -> dict:
     return dict(observation="errors" if settings.kind == "fmc" else "tip", memory_units=settings.memory_units,
                 action="discrete" if settings.algorithm == "dqn" else "continuous",
                 action_bound=settings.action_bound, increments=settings.increments,
-                reward_floor=settings.reward_floor)
+                reward_floor=settings.reward_floor, reward=settings.reward)
 
 
 def cmd_pi(args) -> int:
@@ -92,8 +92,17 @@ def cmd_lstm(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .reproduce import install_defaults, reproduce
 
+    if args.install_defaults:
+        name = args.name or ("reproduce_quick" if args.quick else "reproduce")
+        try:
+            written = install_defaults(args.out / name)
+        except ValueError as exc:
+            print(f"trainer reproduce: {exc}", file=sys.stderr)
+            return 2
+        print("\n".join(f"installed {p}" for p in written) or f"nothing trained in {args.out / name}")
+        return 0
     return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
                      seed=args.seed, only=args.only, reuse=args.reuse)
 
@@ -137,6 +146,8 @@ def main(argv=None) -> int:
     p.add_argument("--results", type=Path, default=Path("results"))
     p.add_argument("--only", nargs="*", help="only these controllers (keys as in the report: pi, fmc_ddpg, ...)")
     p.add_argument("--reuse", action="store_true", help="reuse trainings already in runs/<name>/ (re-evaluate)")
+    p.add_argument("--install-defaults", action="store_true",
+                   help="no run: copy runs/<name>/'s trained files over the source tree's shipped defaults")
     p.set_defaults(func=cmd_reproduce)
     args = ap.parse_args(argv)
     try:

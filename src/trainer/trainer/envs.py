@@ -10,7 +10,9 @@ fill the replay buffer with saturated transients that say nothing about tracking
   the paper's formula: an error of 0.01 rad = 0.57 deg costs 0.1 per step); always in
   ``info["paper_reward"]``. ``reward_floor`` (e.g. -10, |e| > 5.7 deg) clips what the agent
   learns from, so that the critic's regression is not dominated by the large errors of
-  transients it cannot avoid.
+  transients it cannot avoid. ``reward="absolute"``: the agent learns from -1000 |e| (1 deg in
+  rad) instead, equal to the paper's at |e| = 1 deg and linear in |e| like the paper's *measure*
+  of tracking (Table 5.1's average |e|), which the squared reward weighs towards large errors.
 - Action: the pressure increment. ``continuous``: a in [-1, 1], du = a * action_bound [Pa];
   ``discrete``: an index into ``increments`` (the paper's F = [f_0 ... f_m], Pa).
   u_t = clip(u_{t-1} + du, 0, p_max).
@@ -36,6 +38,8 @@ import numpy as np
 from finger_sim import FingerConfig, FingerSim, StepFailedError
 from finger_sim.reference import random_training
 
+REWARDS = ("squared", "absolute")
+ONE_DEGREE = math.radians(1.0)
 FAILURE_REWARD = -1000.0 * math.pi ** 2
 """Reward of a step the simulator refused (the episode ends): the worst possible tracking."""
 
@@ -94,7 +98,7 @@ class FingerTrackingEnv(gym.Env):
     def __init__(self, observation: str = "errors", memory_units: int = 4, action: str = "continuous",
                  action_bound: float = 2000.0, increments=(-2000.0, -500.0, -100.0, 0.0, 100.0, 500.0, 2000.0),
                  episode_steps: int = 400, error_unit: float = math.radians(1.0), ramp_in: float = 1.0,
-                 reward_floor: float | None = None,
+                 reward_floor: float | None = None, reward: str = "squared",
                  config: FingerConfig | None = None, sim: FingerSim | None = None, backend=None):
         if observation not in ("errors", "tip"):
             raise ValueError(f"observation must be 'errors' or 'tip', got {observation!r}")
@@ -109,6 +113,9 @@ class FingerTrackingEnv(gym.Env):
         if reward_floor is not None and not reward_floor < 0:
             raise ValueError(f"reward_floor must be < 0 (or None), got {reward_floor!r}")
         self.reward_floor = reward_floor
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
+        self.reward_kind = reward
         self.backend = backend or InProcessBackend(sim, config)
         self.dt, self.p_max = self.backend.dt, self.backend.p_max
         self.obs_kind, self.k, self.act_kind = observation, memory_units, action
@@ -170,6 +177,8 @@ class FingerTrackingEnv(gym.Env):
         self.errors[0] = e
         reward = -1000.0 * e * e
         info["paper_reward"] = reward
+        if self.reward_kind == "absolute":
+            reward = -1000.0 * ONE_DEGREE * abs(e)
         if self.reward_floor is not None:
             reward = max(reward, self.reward_floor)
         truncated = self.t >= self.episode_steps

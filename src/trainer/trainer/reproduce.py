@@ -184,6 +184,37 @@ def _append_animation(report: Path, bags: Path, keys: list[str]) -> None:
                 f"time).\n")
 
 
+def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
+    """Copy a finished run's trained files over the shipped defaults of the source tree (then
+    re-run scripts/bootstrap.sh to install them). Their provenance travels inside each file."""
+    runs, source = Path(runs), Path(source)
+    if not (source / "src" / "fmc_controller").is_dir():
+        raise ValueError(f"{source.resolve()} is not the repository root (no src/fmc_controller)")
+    written = []
+    weights = source / "src" / "fmc_controller" / "weights"
+    for key, target in (("fmc_ddpg", weights / "default.yaml"), ("fmc_dqn", weights / "fmc_dqn.yaml"),
+                        ("fmc_sac", weights / "fmc_sac.yaml")):
+        if (runs / key / f"{key}.yaml").is_file():
+            shutil.copyfile(runs / key / f"{key}.yaml", target)
+            written.append(target)
+    if (runs / "lstm" / "model" / "model.json").is_file():
+        target = source / "src" / "lstm_controller" / "models" / "default"
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.copytree(runs / "lstm" / "model", target)
+        written.append(target)
+    for algorithm in ("ddpg", "dqn", "sac"):
+        if (runs / f"rl_{algorithm}" / f"rl_{algorithm}" / "policy.json").is_file():
+            target = source / "src" / "trainer" / "policies" / algorithm
+            shutil.rmtree(target, ignore_errors=True)
+            shutil.copytree(runs / f"rl_{algorithm}" / f"rl_{algorithm}", target)
+            written.append(target)
+    if (runs / "pi" / "pi_controller.yaml").is_file():
+        target = source / "src" / "finger_bringup" / "config" / "pi_controller.yaml"
+        shutil.copyfile(runs / "pi" / "pi_controller.yaml", target)
+        written.append(target)
+    return written
+
+
 def _git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
