@@ -249,14 +249,21 @@ def test_live_evaluation_listens_to_a_running_graph():
     assert float(rows[-1].split("|")[2]) >= 0.0  # the average error column
 
 
-def test_fmc_from_the_default_weights_file_equals_the_pi_it_encodes():
-    """The shipped default FMC is the tuned PI written with four memory units: same loop, same bits."""
-    from finger_bringup.run_spec import NodeSpec
+def test_an_fmc_file_encoding_the_pi_runs_the_pi_s_loop_to_the_bit(tmp_path):
+    """The tuned PI written as a linear FMC with four memory units: same loop, same bits."""
+    import yaml
 
+    from finger_bringup.run_spec import NodeSpec
+    from fmc_controller import FiniteMemoryController, pi_controller, save_weights
+
+    gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
+    pi_fmc = pi_controller(gains["kp"], gains["ki"], gains["dt"], gains["p_max"])
+    four = FiniteMemoryController(pi_fmc.weights + (0.0, 0.0, 0.0), 0.0, "linear", 1.0, pi_fmc.p_max)
+    weights = save_weights(tmp_path / "pi_as_fmc.yaml", four, gains["dt"], {"algorithm": "the PI, for the test"})
     pi = run_and_monitor(spec("/eq_pi", sim={"max_steps": 60}))
     s = spec("/eq_fmc", sim={"max_steps": 60}, controllers=())
     s = s.with_node(NodeSpec(name="fmc_controller", package="fmc_controller", executable="fmc_controller",
-                             parameters=(config_dir() / "fmc_controller.yaml",)))
+                             parameters=(config_dir() / "fmc_controller.yaml", {"weights_file": str(weights)})))
     fmc = run_and_monitor(s)
     assert len(pi[0]) == 61 and np.array_equal(pi[1], fmc[1])
 

@@ -33,9 +33,13 @@ def test_round_trip_and_arithmetic(tmp_path):
     assert c2 == c
 
 
-def test_the_shipped_default_loads_and_says_it_is_untrained():
-    c, data = load_weights(DEFAULT)
-    assert c.memory_units == 4 and "not trained" in data["provenance"]["algorithm"]
+@pytest.mark.parametrize("name", ["default.yaml", "fmc_dqn.yaml", "fmc_sac.yaml"])
+def test_the_shipped_fmcs_load_and_carry_their_provenance(name):
+    path = DEFAULT.parent / name
+    c, data = load_weights(path)
+    prov = data["provenance"]
+    assert c.memory_units == 4 and prov["algorithm"].startswith(("FMC-DDPG", "FMC-DQN", "FMC-SAC"))
+    assert prov["complete"] and prov["training_samples"] > 0 and prov["episodes"] >= 1 and "seed" in prov
 
 
 @pytest.mark.parametrize("data, message", [

@@ -56,7 +56,11 @@ def write_pi(result: dict, folder: Path) -> dict[str, Path]:
     weights = save_weights(folder / "pi.yaml", pi_controller(kp, ki, result["dt"], result["p_max"]), result["dt"],
                            provenance)
     params = folder / "pi_controller.yaml"
-    params.write_text("# written by `trainer pi`: " + provenance["algorithm"] + "\n" + yaml.safe_dump(
+    header = (f"# Incremental PI (an FMC with two taps), written by `trainer pi` on {provenance['date']}:\n"
+              f"# grid search of {result['evaluations']} (kp, ki) pairs, in-process closed loop, 400 steps on\n"
+              f"# random_training(seed) for seeds {', '.join(map(str, result['seeds']))} (never the test trajectory):\n"
+              f"# best kp = {kp:g} Pa/rad, ki = {ki:g} Pa/(rad s), {provenance['score_deg']:.4f} deg mean |e| there.\n")
+    params.write_text(header + yaml.safe_dump(
         {"/**": {"ros__parameters": {"use_sim_time": True, "kp": float(kp), "ki": float(ki),
                                         "dt": float(result["dt"]), "p_max": float(result["p_max"])}}}, sort_keys=False))
     return dict(weights=weights, params=params)

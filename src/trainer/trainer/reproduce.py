@@ -163,7 +163,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
                 wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags))
-    report = write_report(results, controllers, curves, meta, discussion=_discussion(budget_name))
+    report = write_report(results, controllers, curves, meta, discussion=_ranking(controllers) + _discussion(budget_name))
     _append_animation(report, bags, [c["key"] for c in controllers])
     _say(f"wrote {report} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
@@ -215,6 +215,23 @@ def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
     return written
 
 
+def _ranking(controllers: list[dict]) -> str:
+    """Our ranking beside the paper's, from the bags (what the table says, in one line each)."""
+    from finger_bringup.evaluate import read_run
+    from finger_bringup.metrics import tracking_metrics
+
+    ours = []
+    for c in controllers:
+        r = read_run(c["bag"])
+        ours.append((tracking_metrics(r.t, r.theta, r.theta_ref)["mean_abs_deg"], c["label"], c["paper"]))
+    ours.sort()
+    paper = sorted((p, label) for _, label, p in ours if p is not None)
+    lines = ["- **Ranking, ours** (average error, best first): "
+             + ", ".join(f"{label} {e:.3f}" for e, label, _ in ours) + ".",
+             "- **Ranking, paper** (Table 5.1): " + ", ".join(f"{label} {p:.5f}" for p, label in paper) + "."]
+    return "\n".join(lines) + "\n"
+
+
 def _git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -244,6 +261,13 @@ DISCUSSION = """\
   references mostly picks the easiest reference); the paper's rule is `--selection episode`.
 - **Budgets.** 60 episodes per RL training (the paper's Fig. 1.1 shows 250 for the plain RL
   controllers): what fits this 2-core machine in minutes per controller.
+- **Reward.** The agents learn from the paper's squared error clipped at -1 per step (|e| > 1.8 deg):
+  unclipped, the critic's regression is dominated by the large errors of transients no controller
+  avoids (measured on FMC-DDPG: 1.3-1.4 deg unclipped, 0.82-0.84 deg clipped at -1, PI 0.70 deg, on
+  the test trajectory in process). The curves show the paper's unclipped reward. A squared error
+  still weighs the hard, fast segments most, while Table 5.1 averages |e|: the learned FMCs beat the
+  PI on the hardest training references and lose on the easy ones (measured per reference), and
+  they carry less integral action than the PI (their weights sum to about half the PI's -ki dt).
 - **FMC with DQN** exports a discrete FMC (argmax over per-increment linear scores); **FMC with SAC**
   has the paper's linear mean, squashed by SB3's tanh into the action bound.
 """
