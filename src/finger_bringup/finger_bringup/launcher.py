@@ -133,18 +133,23 @@ except (OSError, AttributeError):
 
 
 def _child_preexec(parent_pid: int):
-    """In the child, before exec: die with SIGTERM when the launcher dies (Linux).
+    """In the child, before exec: SIGINT back to its default (a launcher started from a background
+    shell inherits it ignored, and the nodes' clean stop is on SIGINT), and die with SIGTERM when
+    the launcher dies (Linux).
 
     The death signal follows the *thread* that forked: start a graph from a thread that outlives it.
     """
     sigterm = int(signal.SIGTERM)
 
     def setup() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        if _prctl is None:
+            return
         _prctl(_PR_SET_PDEATHSIG, sigterm, 0, 0, 0)
         if os.getppid() != parent_pid:          # the launcher died before prctl took effect
             os.kill(os.getpid(), sigterm)
 
-    return setup if _prctl is not None else None
+    return setup
 
 
 def _live_groups(pgids: Sequence[int]) -> set[int]:

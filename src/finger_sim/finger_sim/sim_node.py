@@ -44,6 +44,8 @@ NODE_SETTINGS = {
     "diagnostics_every": (20, "publish diagnostics every N steps", (1, 10**6)),
     "frame_id": ("finger_base", "frame of the tip position and the mesh (x along the finger, y across)", None),
 }
+LATENCY_WINDOW = 2000
+"""Steps whose command latency the diagnostics' median and p99 are computed over."""
 LIVE = {"lockstep_timeout", "timeout_policy", "republish_period", "mesh_every", "diagnostics_every", "max_steps"}
 
 
@@ -82,7 +84,9 @@ class FingerSimNode(Node):
         self.created = time.monotonic()
         self.newest_cmd = None  # realtime mode: latest accepted command
         self.step_wall = 0.0
-        self.latencies = collections.deque(maxlen=100_000)  # wall s from a state's publication to its command
+        # wall s from a state's publication to its command, over the last LATENCY_WINDOW steps: a
+        # bounded window keeps memory flat and the sort cheap for hours of running (the soak)
+        self.latencies = collections.deque(maxlen=LATENCY_WINDOW)
         self.first_command_at = None
 
         q = ri.CONTROL_QOS
