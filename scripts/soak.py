@@ -782,12 +782,8 @@ def report(soak: Soak, checks: list[dict], facts: dict) -> str:
               f"and this script.", "",
               md_table(["process", "pid", "samples", "start RSS [MB]", "end RSS [MB]", "slope [kB/min]",
                         "growth per 10 min [%]", "CPU [% of a core]"], rows), ""]
-    sims = [tr for name, _, tr in facts["memory"] if name.endswith("finger_sim #1") and tr]
-    if sims:
-        rates = [statistics.median(r["gross"] for r in v["rows"]) for v in facts["rates"].values() if v["rows"]]
-        if rates:
-            lines += [f"For scale: finger_sim keeps the latency of its last 100 000 steps in a deque (32 B a step "
-                      f"until full), {statistics.median(rates) * 60 * 32 / 1024:.0f} kB/min at this run's median rate.", ""]
+    lines += ["The simulator's latency statistics use a bounded window (finger_sim.sim_node.LATENCY_WINDOW "
+              "steps): it adds nothing after its first minute.", ""]
 
     rows = []
     for f in soak.fingers:
