@@ -70,12 +70,15 @@ def spec_of(tmp_path, *nodes, ends_with=None, **run):
     return parse_run_spec(data, tmp_path)
 
 
-def pids_of(path, timeout=5.0):
+def pids_of(path, timeout=20.0):
+    """The pids a child wrote (atomically: the file appears whole); the timeout only catches a hang."""
     deadline = time.monotonic() + timeout
-    while not path.exists():
-        assert time.monotonic() < deadline, f"{path.name} never appeared"
+    while True:
+        text = path.read_text() if path.exists() else ""
+        if text.split() and all(p.isdigit() for p in text.split()):
+            return [int(p) for p in text.split()]
+        assert time.monotonic() < deadline, f"{path.name} never held its pids (has {text!r})"
         time.sleep(0.01)
-    return [int(p) for p in path.read_text().split()]
 
 
 def gone(pid):
@@ -302,12 +305,14 @@ def test_ctrl_c_and_sigterm_stop_everything_and_reraise(tmp_path, prefix, sig, r
     before = signal.getsignal(signal.SIGTERM)
 
     def interrupt():
-        pids_of(tmp_path / "sim.pid"), pids_of(tmp_path / "spawner.pid")
-        os.kill(os.getpid(), sig)
+        try:
+            pids_of(tmp_path / "sim.pid"), pids_of(tmp_path / "spawner.pid")
+        finally:  # signal even if the pids never came: the test then fails on them, not on a timeout
+            os.kill(os.getpid(), sig)
 
     threading.Thread(target=interrupt, daemon=True).start()
     with pytest.raises(raised):
-        Launcher(spec, output=io.StringIO()).run(timeout=10)
+        Launcher(spec, output=io.StringIO()).run(timeout=60)
     pids = pids_of(tmp_path / "sim.pid") + pids_of(tmp_path / "spawner.pid")
     assert all(gone(p) for p in pids), pids
     assert signal.getsignal(signal.SIGTERM) is before
