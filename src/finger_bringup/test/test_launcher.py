@@ -300,9 +300,13 @@ def test_context_manager_stops_on_exit(tmp_path, prefix):
 
 
 @pytest.mark.parametrize("sig, raised", [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Terminated)])
-def test_ctrl_c_and_sigterm_stop_everything_and_reraise(tmp_path, prefix, sig, raised):
+def test_ctrl_c_and_sigterm_stop_everything_and_reraise(tmp_path, prefix, sig, raised, request):
     spec = spec_of(tmp_path, ("sim", "sleeper", "sim.pid"), ("spawner", "spawner", "spawner.pid"))
     before = signal.getsignal(signal.SIGTERM)
+    # a test process started in the background by a non-interactive shell inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: give it Python's own for this test
+    previous_sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous_sigint))
 
     def interrupt():
         try:
