@@ -170,27 +170,10 @@ def collect(n_samples: int = 20000, seed: int = 0, episode_steps: int = 400, sim
 
 
 def record_dataset(data: Dataset, folder, topic: str = "/lstm_data/state") -> Path:
-    """The samples as a bag a user can replay, plot or re-read: one JointState per theta_t
-    (position theta_t [rad], effort u_t [Pa], the pressure applied from t to t+1; no effort on an
-    episode's last sample), stamps at dt, episodes one second apart, each starting from rest."""
-    from rclpy.serialization import serialize_message
+    """The samples as a bag a user can replay, plot or re-read (finger_bringup.sample_bag)."""
+    from finger_bringup.sample_bag import write_episodes
 
-    from finger_bringup import ros_interface as ri
-    from finger_bringup.bag import BagWriter
-
-    folder = Path(folder)
-    dt_ns, t = int(round(data.dt * 1e9)), 0
-    with BagWriter(folder, compression="zstd") as w:
-        w.add_topic(topic, "sensor_msgs/msg/JointState")
-        for theta, u in zip(data.theta, data.u):
-            for k, angle in enumerate(theta):
-                msg = ri.state_msg(t, float(angle), 0.0, float(u[k]) if k < len(u) else 0.0)
-                if k == len(u):
-                    msg.effort = []
-                w.write(topic, serialize_message(msg), t, t)
-                t += dt_ns
-            t += 10**9
-    return folder
+    return write_episodes(folder, data.theta, data.u, data.dt, topic)
 
 
 # ----------------------------------------------------------------------------- training
