@@ -96,7 +96,9 @@ def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
         load_policy(tmp_path / "p")
 
 
-def test_an_interrupted_training_leaves_its_best_weights(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
+    """The signal may land anywhere, also inside a numba kernel of the simulator: the stop is cooperative."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "trainer.cli", "fmc", "--episodes", "100", "--mesh-nodes",
                              str(COARSE), "--out", str(tmp_path), "--name", "cut", "--no-progress",
@@ -108,7 +110,7 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path):
         while time.monotonic() < deadline and not (curve.is_file() and len(curve.read_text().splitlines()) >= 3):
             time.sleep(0.2)
         assert curve.is_file(), "no episode finished"
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         out, _ = proc.communicate(timeout=60)
     finally:
         proc.kill()

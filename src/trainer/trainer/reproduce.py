@@ -78,6 +78,8 @@ def _train_rl(runs: Path, key: str, kind: str, algorithm: str, episodes: int, se
 
     summary = train(Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed), runs, key,
                     progress=sys.stderr.isatty())
+    if summary["interrupted"]:  # its best so far stays in its folder, but the reproduction stops here
+        raise KeyboardInterrupt
     best = summary["best"]
     training = dict(samples=best["env_steps"], episodes=best["episode"], wall_time_s=best["wall_time_s"],
                     algorithm=summary["provenance"]["algorithm"],

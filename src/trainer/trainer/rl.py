@@ -30,6 +30,7 @@ import math
 import os
 import platform
 import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -340,6 +341,22 @@ class TrainingRun:
             w.writerows(self.history)
         tmp.replace(self.folder / "curve.csv")
 
+    def _install_stop_handlers(self) -> dict:
+        """SIGINT/SIGTERM ask the training to stop after the current step; a second one stops at once.
+
+        A cooperative stop, because an exception raised asynchronously inside a numba kernel (the
+        simulator) surfaces as a SystemError from deep in SB3 rather than as a KeyboardInterrupt.
+        """
+        if threading.current_thread() is not threading.main_thread():
+            return {}  # signals only reach the main thread; a caller in a thread handles its own
+
+        def request_stop(signum, frame):
+            if self.stop_requested:
+                raise Interrupted(f"signal {signum}, again")
+            self.stop_requested = True
+
+        return {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+
     def train(self) -> dict:
         """Runs the whole budget (or until interrupted); returns the summary (also summary.json)."""
         import torch
@@ -347,14 +364,20 @@ class TrainingRun:
         torch.set_num_threads(1)  # small networks: threads cost more than they give (measured)
         model = make_model(self.settings, self.train_env, tensorboard_log=str(self.folder / "tb"))
         interrupted = False
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        previous = self._install_stop_handlers()
         try:
             model.learn(total_timesteps=self.settings.episodes * self.env.episode_steps,
                         callback=_keeper_class()(self), tb_log_name="sb3", progress_bar=self.progress)
         except (KeyboardInterrupt, Interrupted):
             interrupted = True
+        except SystemError as e:  # an exception raised inside a numba kernel comes out wrapped
+            if not isinstance(e.__cause__ or e.__context__, (KeyboardInterrupt, Interrupted)):
+                raise
+            interrupted = True
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
+        interrupted = interrupted or self.stop_requested
         wall = time.perf_counter() - self.t0
         sim_s = getattr(self.env.backend, "step_seconds", None) if self.train_env is self.env else None
         timing = dict(total_s=round(wall, 2), validation_and_export_s=round(self.validation_seconds, 2))
@@ -376,8 +399,6 @@ class TrainingRun:
         return summary
 
 
-def _raise_interrupt(signum, frame):
-    raise Interrupted(f"signal {signum}")
 
 
 def export_best_provenance(artifact: Path, settings: Settings, provenance: dict) -> None:
