@@ -629,9 +629,10 @@ def judge(soak: Soak) -> tuple[list[dict], dict]:
             bad.append(f"{f.ns}: sent {soak.sent[f.ns]['refusable']} NaN/inf/negative commands, "
                        f"simulator refused {refused}")
     total = sum(s["refusable"] for s in soak.sent.values())
-    checks.append(dict(name="bad commands refused", ok=not bad and total > 0,
+    checks.append(dict(name="bad commands refused", ok=not bad,  # a fault-free soak sends none and refuses none
                        detail="; ".join(bad) or (f"{total} NaN/inf/negative commands sent, as many refused (the state "
-                                                 f"untouched); huge ones clamped or stale" if total else "none sent")))
+                                                 f"untouched); huge ones clamped or stale" if total
+                                                 else "none sent, none refused")))
 
     # recovery after each restart
     late = []
