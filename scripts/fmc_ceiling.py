@@ -10,8 +10,8 @@ then run once on the test trajectory, which the search never sees.
 
 If the best FMC found this way does not beat the PI on the test trajectory, the RL target "an
 FMC-DDPG better than the tuned PI" is not one more hyperparameter away: the PI is already near the
-optimum of the controller class on the training family. In process, on the default mesh; about
-3 s per evaluation on a 2-core machine.
+optimum of the controller class on the training family. In process, on the default mesh; an
+evaluation is six 400-step runs (5-9 s here), so the default takes 25-35 minutes on a 2-core machine.
 
     .venv/bin/python scripts/fmc_ceiling.py [--evals 100] [--out results/fmc_ceiling.json]
 """
