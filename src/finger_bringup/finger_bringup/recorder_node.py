@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from . import ros_interface as ri
 from .bag import BagError, BagWriter, qos_dict
+from .memory import fix_mmap_threshold
 
 #: the design's topics (relative to the namespace) and their types
 DESIGN_TOPICS = {
@@ -138,6 +139,7 @@ def _terminate(signum, frame):
 
 
 def main(args=None) -> int:
+    fix_mmap_threshold()  # long-lived: keep its memory flat
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)  # SIGTERM is ours
     signal.signal(signal.SIGTERM, _terminate)
     node = None

@@ -106,6 +106,9 @@ def run_node(name: str, make_node, args=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from .memory import fix_mmap_threshold
+
+    fix_mmap_threshold()  # long-lived: keep its memory flat
     rclpy.init(args=args)
     node = None
     try:

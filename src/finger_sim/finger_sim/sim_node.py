@@ -20,6 +20,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 
 from finger_bringup import ros_interface as ri
+from finger_bringup.memory import fix_mmap_threshold
 from geometry_msgs.msg import Point, PointStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
@@ -304,6 +305,7 @@ class FingerSimNode(Node):
 
 
 def main(args=None) -> int:
+    fix_mmap_threshold()  # a step's large numpy temporaries would otherwise fragment the heap
     rclpy.init(args=args)
     node = None
     code = 0
