@@ -1,6 +1,10 @@
 """Steps per second of FingerSim.step against the scikit-fem + spsolve baseline, on one core.
 
     PYTHONPATH=src/finger_sim python benchmarks/bench_step.py [--law neo_hookean] [--nodes 500] [--steps 400]
+    PYTHONPATH=src/finger_sim python benchmarks/bench_step.py --models [--steps 200]
+
+``--models`` times the physical models instead (quadratic triangles, wall contact, SDIRK2) on the
+same trajectory, so their cost can be set beside their accuracy (finger_characterize --fidelity).
 """
 import os
 
@@ -65,7 +69,12 @@ def main():
                     help="steps of ours (default two pressure periods of 200 steps)")
     ap.add_argument("--skfem-steps", type=int, default=None,
                     help="steps of the baseline (default steps // 2: one period, the same mean load)")
+    ap.add_argument("--models", action="store_true", help="time the element orders, contact and schemes instead")
     a = ap.parse_args()
+    if a.steps < 1:
+        ap.error(f"--steps {a.steps}: must be >= 1")
+    if a.models:
+        return models(a.steps)
     n_ours = a.steps
     n_ref = a.skfem_steps or max(a.steps // 2, 1)
     rows = []
@@ -91,6 +100,30 @@ def main():
     for mode, ours, base in rows:
         print(f"| finger_sim (numba + qdldl) | {mode} | {ours[0]:.1f} | {ours[1]:.2f} | {ours[0] / base[0]:.1f}x |")
         print(f"| scikit-fem + spsolve | {mode} | {base[0]:.1f} | {base[1]:.2f} | 1x |")
+
+
+MODELS = [  # (order, nodes, contact, scheme, substeps)
+    (1, 500, False, "euler", 1), (1, 500, True, "euler", 1),
+    (2, 1100, False, "euler", 1), (2, 1100, True, "euler", 1), (2, 1100, True, "sdirk2", 1),
+    (2, 1100, True, "sdirk2", 2), (2, 2000, True, "sdirk2", 1), (2, 4000, True, "sdirk2", 1),
+]
+
+
+def models(n_steps):
+    """Steps/s of each physical model over the same 0 -> 10 kPa -> 0 raised cosine (contact's range)."""
+    print(f"machine: {cpu_model()} ({platform.machine()}), 1 thread; Python {platform.python_version()}, "
+          f"numpy {np.__version__}, numba {numba.__version__}; {n_steps} steps of dt 0.05 s, "
+          f"0 -> 10 kPa -> 0 (1 - cos(2 pi k / 200)), newton mode")
+    print()
+    print("| order | nodes | contact | scheme | substeps | steps/s | Newton iterations/step |")
+    print("|---:|---:|---|---|---:|---:|---:|")
+    for order, nodes, contact, scheme, sub in MODELS:
+        cfg = FingerConfig().replace(**{"mesh_order": order, "mesh_nodes": nodes, "contact.enabled": contact,
+                                        "solver.scheme": scheme, "solver.substeps": sub, "limits.p_max": 10e3})
+        sim = FingerSim(cfg)
+        rate, its, _ = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_steps, 10e3))
+        print(f"| {order} | {sim.model.mesh.n_nodes} | {'on' if contact else 'off'} | {scheme} | {sub} | "
+              f"{rate:.1f} | {its:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

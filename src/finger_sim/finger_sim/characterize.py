@@ -1,9 +1,13 @@
 """Characterise the default finger: the figures and tables of docs/simulator.md.
 
     finger_characterize --out docs/figures
+    finger_characterize --fidelity [--max-nodes 16000]
 
 Static pressure-angle curves of both laws, step responses and their time-step error, and
-the mesh convergence of the static angle. Every number in docs/simulator.md comes from here.
+the mesh convergence of the static angle. ``--fidelity`` prints the study of the physical
+model instead: mesh refinement of both element orders with and without wall contact (with the
+Richardson limit of the three finest quadratic meshes), and the time-step error of both
+schemes at the control period. Every number in docs/simulator.md comes from here.
 """
 from __future__ import annotations
 
@@ -49,6 +53,102 @@ def mesh_convergence(config: FingerConfig, p: float, node_counts) -> list[tuple[
     return rows
 
 
+def richardson(h_values, theta_values) -> tuple[float, float, float]:
+    """(limit, observed order, error estimate) from three solutions on meshes of sizes h (coarse
+    to fine, h ~ 1/sqrt(nodes)), fitting theta = limit + c h^q through the three."""
+    from scipy.optimize import brentq
+
+    (h1, h2, h3), (t1, t2, t3) = h_values, theta_values
+    ratio = (t1 - t2) / (t2 - t3)
+    if not ratio > 0:
+        return t3, float("nan"), abs(t3 - t2)
+
+    def gap(q):
+        return (h1 ** q - h2 ** q) / (h2 ** q - h3 ** q) - ratio
+
+    try:
+        q = brentq(gap, 0.05, 8.0)
+    except ValueError:
+        return t3, float("nan"), abs(t3 - t2)
+    c = (t2 - t3) / (h2 ** q - h3 ** q)
+    limit = t3 - c * h3 ** q
+    return limit, q, abs(limit - t3)
+
+
+def static_angles(config: FingerConfig, pressures, step=1.25e3) -> tuple[int, list[float], float, float]:
+    """(nodes, static theta at each pressure, smallest gap [m], seconds) by continuation in 1.25 kPa steps."""
+    t0 = time.perf_counter()
+    m = FingerModel(config)
+    s, out, gap = m.initial_state(), [], np.inf
+    for p in np.arange(step, max(pressures) + 0.5 * step, step):
+        s = m.equilibrium(s, p)
+        o = m.observe(s)
+        gap = min(gap, o.min_gap)
+        if any(abs(p - q) < 1e-6 for q in pressures):
+            out.append(o.tip_angle)
+    return m.mesh.n_nodes, out, gap, time.perf_counter() - t0
+
+
+def rise_time(theta: np.ndarray, dt: float) -> float:
+    """63 % rise time of a step response sampled every dt from t = dt, by linear interpolation."""
+    target = 0.632 * theta[-1]
+    k = int(np.argmax(theta >= target))
+    if k == 0:
+        return dt * target / theta[0]
+    return (k + (target - theta[k - 1]) / (theta[k] - theta[k - 1])) * dt
+
+
+def fidelity(max_nodes: int, p_max: float) -> None:
+    """Print the fidelity study: refinement of both orders with and without contact, time steps of both schemes."""
+    deg = np.degrees
+    with_contact = (p_max / 4, p_max / 2, p_max)
+    without = (5e3, 12.5e3, 25e3)
+    print(f"# finger fidelity study (neo_hookean; contact studied to p_max = {p_max / 1e3:g} kPa)\n")
+    for contact, pressures in ((True, with_contact), (False, without)):
+        print(f"## static tip angle, contact {'on' if contact else 'off'}\n")
+        print("| order | nodes | " + " | ".join(f"θ({p / 1e3:g} kPa) [deg]" for p in pressures)
+              + " | smallest gap [mm] | time [s] |")
+        print("|---:|---:|" + "---:|" * len(pressures) + "---:|---:|")
+        p2_rows = []
+        for order, counts in ((1, (500, 2000, 8000)), (2, (1100, 2000, 4000, 8000, 16000, 32000))):
+            for n in counts:
+                if n > max_nodes:
+                    continue
+                cfg = FingerConfig().replace(**{"mesh_order": order, "mesh_nodes": n, "contact.enabled": contact,
+                                                "limits.p_max": max(pressures)})
+                nodes, angles, gap, sec = static_angles(cfg, pressures)
+                if order == 2:
+                    p2_rows.append((nodes, angles))
+                print(f"| {order} | {nodes} | " + " | ".join(f"{deg(a):.3f}" for a in angles)
+                      + f" | {gap * 1e3:.3f} | {sec:.1f} |", flush=True)
+        if len(p2_rows) >= 3:
+            h = [1.0 / np.sqrt(r[0]) for r in p2_rows[-3:]]
+            lims = [richardson(h, [r[1][k] for r in p2_rows[-3:]]) for k in range(len(pressures))]
+            print("| Richardson (3 finest P2) | | " + " | ".join(f"{deg(L):.2f} ± {deg(e):.2f} (q = {q:.2f})" for L, q, e in lims)
+                  + " | | |")
+            for nodes, angles in p2_rows:
+                print(f"| P2 {nodes} against the limit | | " + " | ".join(f"{(a / L - 1) * 100:+.1f} %" for a, (L, _, _) in zip(angles, lims))
+                      + " | | |")
+        print()
+    print("## step response against the time-converged one (order 2, 1 100 nodes, contact on, dt = 0.05 s)\n")
+    print("| step to | scheme | substeps | θ(0.25 s) | θ(0.5 s) | θ(1 s) | 63 % rise [s] | error at 0.25 / 0.5 / 1 s, rise | steps/s |")
+    print("|---:|---|---:|---:|---:|---:|---:|---|---:|")
+    base = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True, "limits.p_max": p_max})
+    mesh = FingerModel(base).mesh
+    for p in (p_max / 2, p_max):
+        ref = None
+        for scheme, sub in (("sdirk2", 64), ("euler", 1), ("euler", 4), ("sdirk2", 1), ("sdirk2", 2), ("sdirk2", 4)):
+            model = FingerModel(base.replace(**{"solver.scheme": scheme, "solver.substeps": sub}), mesh=mesh)
+            t0 = time.perf_counter()
+            theta = step_response(model, p, 60)
+            rate = 60 / (time.perf_counter() - t0)
+            row = np.array([theta[4], theta[9], theta[19], rise_time(theta, base.solver.dt)])
+            ref = row if ref is None else ref
+            err = " / ".join(f"{e:+.1f} %" for e in 100 * (row / ref - 1))
+            print(f"| {p / 1e3:g} kPa | {scheme} | {sub} | {deg(row[0]):.2f} | {deg(row[1]):.2f} | {deg(row[2]):.2f} | "
+                  f"{row[3]:.3f} | {err if sub < 64 else 'reference'} | {rate:.1f} |", flush=True)
+
+
 def _finish(fig, ax, path, xlabel, ylabel, title):
     """Label, grid and legend a one-axes figure, save it and free it."""
     import matplotlib.pyplot as plt
@@ -67,7 +167,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="finger_characterize", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("docs/figures"))
     ap.add_argument("--max-nodes", type=int, default=16000, help="finest mesh of the convergence study")
+    ap.add_argument("--fidelity", action="store_true",
+                    help="print the fidelity study (both element orders, contact, both schemes) instead")
+    ap.add_argument("--contact-p-max", type=float, default=10e3,
+                    help="[Pa] the pressure range of the fidelity study with contact (default 10 kPa)")
     args = ap.parse_args(argv)
+    if args.max_nodes < 500:
+        ap.error(f"--max-nodes {args.max_nodes}: must be >= 500")
+    if args.fidelity:
+        fidelity(args.max_nodes, args.contact_p_max)
+        return 0
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -32,7 +32,10 @@ class SolverConfig:
     dt: float = 0.05
     """Control period [s]: one call of step() advances by dt."""
     substeps: int = 1
-    """Implicit Euler steps per control period."""
+    """Implicit steps (stages of the scheme) per control period."""
+    scheme: str = "euler"
+    """'euler' (backward Euler: first order, one Newton solve per substep) or 'sdirk2'
+    (Alexander's two-stage SDIRK: second order, L-stable, two solves per substep)."""
     mode: str = "newton"
     """'newton' (iterate to tolerance) or 'linearized' (one linear solve per substep, as SOFA's EulerImplicit)."""
     newton_rtol: float = 1e-6
@@ -50,6 +53,24 @@ class SolverConfig:
 
 
 @dataclass(frozen=True)
+class ContactConfig:
+    enabled: bool = False
+    """Frictionless self-contact of the outer walls (the facing walls of the slits): a smooth
+    log barrier in the incremental potential. Without it the walls pass through each other from
+    about 10 kPa on the default mesh (docs/simulator.md); off by default only until the shipped
+    controllers are re-trained on the plant with contact."""
+    activation_distance: float = 1e-4
+    """Gap [m] below which the barrier acts (IPC's d-hat): the walls never come closer than
+    0 and start to push at this gap. 0.1 mm, 5 % of the 2 mm slit."""
+    stiffness: float = 0.15
+    """Barrier stiffness kappa over E * depth [-] (E the silicone's modulus): the contact force
+    of a pair is -kappa b'(d). 0.15 makes a pair as stiff as one element at half the activation
+    distance (IPC's rule: kappa b''(dhat/2) = E depth, b''(dhat/2) = 2 ln 2 + 5)."""
+    search_radius: float = 4e-3
+    """Node-segment pairs closer than this at rest [m] are the contact candidates."""
+
+
+@dataclass(frozen=True)
 class LimitsConfig:
     p_max: float = 25e3
     """Largest accepted chamber gauge pressure [Pa]; commands are clamped to [0, p_max]."""
@@ -64,7 +85,11 @@ class FingerConfig:
     """Target node count of the mesh (the mesher lands within 5 %)."""
     mesh_min_angle: float = 30.0
     """Smallest triangle angle [deg] the mesher guarantees."""
+    mesh_order: int = 1
+    """1: linear (3-node) triangles; 2: quadratic (6-node) triangles, which do not lock in the
+    bending of the thin walls."""
     material: MaterialConfig = field(default_factory=MaterialConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     gravity: tuple[float, float] = (0.0, 0.0)
@@ -157,6 +182,14 @@ def _check(c: FingerConfig):
     need(math.isfinite(s.dt) and 0 < s.dt <= 1.0, "solver.dt", s.dt, "in (0, 1] s")
     need(1 <= s.substeps <= 1000, "solver.substeps", s.substeps, "in [1, 1000]")
     need(s.mode in ("newton", "linearized"), "solver.mode", s.mode, "'newton' or 'linearized'")
+    need(s.scheme in SCHEMES, "solver.scheme", s.scheme, " or ".join(repr(k) for k in SCHEMES))
+    need(c.mesh_order in (1, 2), "mesh_order", c.mesh_order, "1 (linear) or 2 (quadratic triangles)")
+    k = c.contact
+    need(math.isfinite(k.activation_distance) and 0 < k.activation_distance < 0.25 * c.geometry.slit_width,
+         "contact.activation_distance", k.activation_distance, f"in (0, {0.25 * c.geometry.slit_width:g}) m (a quarter of the slit)")
+    need(math.isfinite(k.stiffness) and k.stiffness > 0, "contact.stiffness", k.stiffness, "> 0")
+    need(math.isfinite(k.search_radius) and k.search_radius >= 2 * k.activation_distance, "contact.search_radius",
+         k.search_radius, f">= 2 * contact.activation_distance = {2 * k.activation_distance:g} m")
     need(0 < s.newton_rtol < 1, "solver.newton_rtol", s.newton_rtol, "in (0, 1)")
     need(s.newton_atol > 0, "solver.newton_atol", s.newton_atol, "> 0 N")
     need(1 <= s.max_iterations <= 1000, "solver.max_iterations", s.max_iterations, "in [1, 1000]")
@@ -178,9 +211,11 @@ RANGES = {
     "solver.dt": (1e-5, 1.0), "solver.substeps": (1, 1000), "solver.newton_rtol": (1e-14, 0.1),
     "solver.newton_atol": (1e-15, 1.0), "solver.max_iterations": (1, 1000),
     "solver.rayleigh_mass": (0.0, 1e3), "solver.rayleigh_stiffness": (0.0, 10.0),
-    "limits.p_max": (1.0, 1e7), "limits.max_rate": (0.0, 1e9),
+    "limits.p_max": (1.0, 1e7), "limits.max_rate": (0.0, 1e9), "mesh_order": (1, 2),
+    "contact.activation_distance": (1e-7, 5e-4), "contact.stiffness": (1e-6, 1e6), "contact.search_radius": (1e-6, 0.1),
 }
-CHOICES = {"material.law": tuple(LAWS), "solver.mode": ("newton", "linearized")}
+SCHEMES = ("sdirk2", "euler")
+CHOICES = {"material.law": tuple(LAWS), "solver.mode": ("newton", "linearized"), "solver.scheme": SCHEMES}
 
 
 def setting_table(config: FingerConfig | None = None) -> list[tuple[str, Any, str]]:

@@ -86,20 +86,36 @@ class Mesh:
     nodes: np.ndarray
     """(n, 2) rest positions [m]."""
     triangles: np.ndarray
-    """(m, 3) node indices, counter-clockwise."""
+    """(m, 3) corner node indices, counter-clockwise (the linear view of the mesh, for plots)."""
     region: np.ndarray
     """(m,) SOFT or LIMITING."""
     chambers: tuple[np.ndarray, ...]
-    """Per chamber, its wall nodes in order, counter-clockwise around the cavity."""
+    """Per chamber, its wall nodes in order, counter-clockwise around the cavity (for order 2:
+    vertex, mid-side, vertex, mid-side, ...)."""
     clamped: np.ndarray
     """Nodes on the base face x = 0."""
     tip_face: np.ndarray
     """Nodes on the tip face x = length, sorted by y."""
     info: dict = field(default_factory=dict)
+    elements: np.ndarray | None = None
+    """(m, 3) for linear triangles, (m, 6) for quadratic ones: [v0, v1, v2, m01, m12, m20], the
+    corners counter-clockwise then the mid-side nodes of edges 0-1, 1-2, 2-0. None means ``triangles``."""
+    boundary: np.ndarray | None = None
+    """(s, 2) outer-boundary segments (a, b) with the solid on the left of a -> b; for order 2
+    each curved edge is given as its two halves through the mid-side node (the contact polyline)."""
 
     @property
     def n_nodes(self) -> int:
         return len(self.nodes)
+
+    @property
+    def order(self) -> int:
+        return 2 if self.connectivity.shape[1] == 6 else 1
+
+    @property
+    def connectivity(self) -> np.ndarray:
+        """The element connectivity the finite elements use (``elements``, else ``triangles``)."""
+        return self.triangles if self.elements is None else self.elements
 
 
 _CLAMP, _TIP, _OUTER, _INTERFACE = 2, 3, 4, 5
@@ -117,11 +133,18 @@ def _outline(g: FingerGeometry) -> list[tuple[float, float]]:
     return pts
 
 
-def build_mesh(geometry: FingerGeometry, target_nodes: int = 500, min_angle: float = 30.0) -> Mesh:
-    """Mesh the section with a quality constraint; the element size is chosen for about target_nodes."""
+def build_mesh(geometry: FingerGeometry, target_nodes: int = 500, min_angle: float = 30.0, order: int = 1) -> Mesh:
+    """Mesh the section with a quality constraint; the element size is chosen for about target_nodes.
+
+    ``order`` 2 asks Triangle for 6-node triangles ('o2'): every boundary of the section is
+    straight, so the mid-side nodes Triangle puts at the edge midpoints lie on the geometry.
+    target_nodes counts every node, mid-side ones included.
+    """
     g = geometry
     if target_nodes < 50:
-        raise ValueError(f"mesh.target_nodes must be >= 50, got {target_nodes}")
+        raise ValueError(f"mesh_nodes must be >= 50, got {target_nodes}")
+    if order not in (1, 2):
+        raise ValueError(f"mesh_order must be 1 or 2, got {order!r}")
     outline = _outline(g)
     vertices: list[tuple[float, float]] = []
     segments: list[tuple[int, int]] = []
@@ -165,30 +188,48 @@ def build_mesh(geometry: FingerGeometry, target_nodes: int = 500, min_angle: flo
                                   [g.length / 2, (yl + g.spine) / 2, SOFT, 0.0]]))
     # A quality mesh has about two triangles per node, but the thin walls add nodes of their
     # own: correct the area bound a few times until the node count is within 5 % of the target.
-    out = _triangulate_to_target(pslg, f"pq{min_angle:g}AQ", solid_area / (2.0 * target_nodes), target_nodes, 1.5)
+    switches = f"pq{min_angle:g}AQ" + ("o2" if order == 2 else "")
+    # a 6-node mesh has about four times the nodes of the 3-node one on the same triangles
+    out = _triangulate_to_target(pslg, switches, solid_area * order ** 2 / (2.0 * target_nodes), target_nodes, 1.5)
     nodes = np.asarray(out["vertices"], dtype=float)
-    tris = np.asarray(out["triangles"], dtype=np.int64)
+    conn = np.asarray(out["triangles"], dtype=np.int64)
+    if order == 2:
+        conn = conn[:, [0, 1, 2, 5, 3, 4]]  # Triangle lists the mid-sides opposite corners 0, 1, 2
     region = np.asarray(out["triangle_attributes"][:, 0]).round().astype(np.int64)
     seg = np.asarray(out["segments"], dtype=np.int64)
     seg_mark = np.asarray(out["segment_markers"]).ravel()
 
-    nodes, tris, seg = _renumber(nodes, tris, seg)
-    tris = _counter_clockwise(nodes, tris)
+    nodes, conn, seg = _renumber(nodes, conn, seg)
+    conn = _counter_clockwise(nodes, conn)
     clamped, tip = _end_faces(nodes, g.length)
-    chambers = tuple(_loop(seg[seg_mark == _CHAMBER0 + i], nodes) for i in range(g.n_chambers))
-    info = dict(target_nodes=target_nodes, min_angle=min_angle,
-                n_nodes=len(nodes), n_triangles=len(tris))
-    return Mesh(nodes, tris, region, chambers, clamped, tip, info)
+    mid = _midside_map(conn)
+    chambers = tuple(_with_midsides(_loop(seg[seg_mark == _CHAMBER0 + i], nodes), mid)
+                     for i in range(g.n_chambers))
+    outer = np.isin(seg_mark, (_CLAMP, _TIP, _OUTER))
+    info = dict(target_nodes=target_nodes, min_angle=min_angle, order=order,
+                n_nodes=len(nodes), n_triangles=len(conn))
+    return Mesh(nodes, conn[:, :3].copy(), region, chambers, clamped, tip, info,
+                elements=conn if order == 2 else None, boundary=_boundary_polyline(conn, seg[outer], mid))
+
+
+MESH_TOLERANCE = 4.0  # a mesh more than 4 times off its target is refused, not silently given
 
 
 def _triangulate_to_target(pslg, switches, max_area, target_nodes, exponent):
-    """Triangulate, correcting the area bound until the node count is within 5 % of the target."""
+    """Triangulate, correcting the area bound until the node count is within 5 % of the target.
+
+    The thin walls and the angle bound set a smallest mesh: a target far below it cannot be
+    honoured and is refused (ValueError) rather than silently met with a mesh many times larger.
+    """
     for _ in range(12):
         out = triangle.triangulate(pslg, f"{switches}a{max_area:.15f}")
         n = len(out["vertices"])
         if abs(n - target_nodes) <= 0.05 * target_nodes:
             break
         max_area *= (n / target_nodes) ** exponent
+    if not target_nodes / MESH_TOLERANCE <= n <= target_nodes * MESH_TOLERANCE:
+        raise ValueError(f"the closest mesh the angle bound allows has {n} nodes against the {target_nodes} asked "
+                         f"(more than {MESH_TOLERANCE:g} times off)")
     return out
 
 
@@ -211,8 +252,10 @@ def _renumber(nodes, tris, seg):
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     n = len(nodes)
-    i = tris[:, [0, 1, 2, 1, 2, 0]].ravel()
-    j = tris[:, [1, 2, 0, 0, 1, 2]].ravel()
+    k = tris.shape[1]
+    pairs = [(a, b) for a in range(k) for b in range(k) if a != b]
+    i = tris[:, [a for a, _ in pairs]].ravel()
+    j = tris[:, [b for _, b in pairs]].ravel()
     graph = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     order = reverse_cuthill_mckee(graph, symmetric_mode=True)
     new_of_old = np.empty(n, dtype=np.int64)
@@ -225,8 +268,52 @@ def _counter_clockwise(nodes, tris):
     cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     tris = tris.copy()
     flip = cross < 0
-    tris[flip] = tris[flip][:, [0, 2, 1]]
+    # swapping corners 1 and 2 turns [m01, m12, m20] into [m02, m21, m10] = [m20, m12, m01]
+    tris[flip] = tris[flip][:, [0, 2, 1] if tris.shape[1] == 3 else [0, 2, 1, 5, 4, 3]]
     return tris
+
+
+def _midside_map(conn) -> dict[tuple[int, int], int]:
+    """(smaller corner, larger corner) -> mid-side node, for 6-node triangles; empty for 3-node ones."""
+    if conn.shape[1] != 6:
+        return {}
+    mid = {}
+    for (a, b), m in (((0, 1), 3), ((1, 2), 4), ((2, 0), 5)):
+        for u, v, w in zip(conn[:, a], conn[:, b], conn[:, m]):
+            mid[(min(u, v), max(u, v))] = int(w)
+    return mid
+
+
+def _with_midsides(loop, mid):
+    """A corner loop with each edge's mid-side node inserted after its first corner (order 2)."""
+    if not mid:
+        return loop
+    out = []
+    for a, b in zip(loop, np.roll(loop, -1)):
+        out += [int(a), mid[(min(a, b), max(a, b))]]
+    return np.array(out, dtype=np.int64)
+
+
+def _boundary_polyline(conn, seg, mid):
+    """Directed outer-boundary segments with the solid on their left, split at mid-side nodes.
+
+    A boundary edge belongs to one triangle, whose counter-clockwise order gives the direction.
+    """
+    owner = {}
+    for t in conn[:, :3]:
+        for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+            owner[(int(a), int(b))] = True
+    out = []
+    for a, b in seg:
+        a, b = int(a), int(b)
+        if (a, b) not in owner:
+            a, b = b, a
+        if mid:
+            m = mid[(min(a, b), max(a, b))]
+            out += [(a, m), (m, b)]
+        else:
+            out.append((a, b))
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
 
 
 def _loop(edges: np.ndarray, nodes: np.ndarray) -> np.ndarray:
@@ -252,15 +339,20 @@ def _loop(edges: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     return loop
 
 
-def build_rectangle_mesh(length: float, height: float, target_nodes: int, min_angle: float = 30.0) -> Mesh:
+def build_rectangle_mesh(length: float, height: float, target_nodes: int, min_angle: float = 30.0,
+                         order: int = 1) -> Mesh:
     """A plain clamped strip, for verification against beam theory: no chambers, one material."""
     corners = np.array([(0.0, 0.0), (length, 0.0), (length, height), (0.0, height)])
     pslg = dict(vertices=corners, segments=np.array([(0, 1), (1, 2), (2, 3), (3, 0)]))
-    out = _triangulate_to_target(pslg, f"pq{min_angle:g}Q", length * height / (2.0 * target_nodes), target_nodes, 1.2)
+    switches = f"pq{min_angle:g}Q" + ("o2" if order == 2 else "")
+    out = _triangulate_to_target(pslg, switches, length * height * order ** 2 / (2.0 * target_nodes), target_nodes, 1.2)
     nodes = np.asarray(out["vertices"], dtype=float)
-    tris = np.asarray(out["triangles"], dtype=np.int64)
-    nodes, tris, _ = _renumber(nodes, tris, np.zeros((0, 2), np.int64))
-    tris = _counter_clockwise(nodes, tris)
+    conn = np.asarray(out["triangles"], dtype=np.int64)
+    if order == 2:
+        conn = conn[:, [0, 1, 2, 5, 3, 4]]
+    nodes, conn, _ = _renumber(nodes, conn, np.zeros((0, 2), np.int64))
+    conn = _counter_clockwise(nodes, conn)
     clamped, tip = _end_faces(nodes, length)
-    return Mesh(nodes, tris, np.full(len(tris), SOFT), (), clamped, tip,
-                dict(target_nodes=target_nodes, n_nodes=len(nodes), n_triangles=len(tris)))
+    return Mesh(nodes, conn[:, :3].copy(), np.full(len(conn), SOFT), (), clamped, tip,
+                dict(target_nodes=target_nodes, n_nodes=len(nodes), n_triangles=len(conn), order=order),
+                elements=conn if order == 2 else None, boundary=np.zeros((0, 2), np.int64))

@@ -1,10 +1,13 @@
 """The finger: a model built once, a state that moves, and ``step`` between them.
 
-Dynamics: M a + C v + g(x) = f_p(x, p) + M gravity, with g the internal force (the
-gradient of the strain energy), f_p the follower chamber pressure, lumped mass M and
-Rayleigh damping C = alpha M + beta K(x_n), K taken at the start of each substep. Each
-substep is one backward-Euler step, solved by Newton with the exact (symmetric) tangent
-M/h^2 + C/h + K(x) - p depth d2A/dx2, or by one linear solve in ``linearized`` mode.
+Dynamics: M a + C v + g(x) + f_c(x) = f_p(x, p) + M gravity, with g the internal force (the
+gradient of the strain energy), f_c the self-contact force (the gradient of a log barrier on
+the gaps between facing walls), f_p the follower chamber pressure, lumped mass M and Rayleigh
+damping C = alpha M + beta K(x_n), K taken at the start of each substep. Each substep is one
+SDIRK2 (or backward-Euler) stage, v = c_v (x - x_n) - b_v and a = c_a (x - x_n) - b_a, so
+it is the minimum of one incremental potential, solved by Newton with the exact (symmetric)
+tangent (c_a + alpha c_v) M + beta c_v K_n + K(x) + K_c(x) - p depth d2A/dx2, or by one
+linear solve in ``linearized`` mode.
 """
 from __future__ import annotations
 
@@ -16,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import qdldl
 
-from . import assembly, pressure
+from . import assembly, contact, pressure
 from .config import FingerConfig
-from .errors import ElementInversionError, FingerSimError, InvalidCommandError, NewtonDivergenceError
+from .errors import ConfigError, ElementInversionError, FingerSimError, InvalidCommandError, NewtonDivergenceError
 from .geometry import LIMITING, Mesh, build_mesh
 from .materials import COROTATIONAL as COROTATIONAL_LAW
 from .materials import LAWS, lame
@@ -76,6 +79,13 @@ class Observation:
     chamber_volume: float
     """Total cavity volume [m^3] (areas times depth)."""
     pressure: float
+    contact_force: float = 0.0
+    """Total normal force [N] the facing walls exert on each other (sum over contact pairs)."""
+    contact_pressure: float = 0.0
+    """Largest contact pressure [Pa]: a node's contact force over its share of the wall (half
+    its two boundary segments) times depth."""
+    min_gap: float = math.inf
+    """Smallest distance [m] between a wall node and a facing wall segment (inf: no contact candidates)."""
 
 
 @dataclass(frozen=True)
@@ -95,7 +105,9 @@ class StepResult:
 
 
 MAX_REFINEMENT = 4  # a failing substep is halved at most four times (1/16 of it)
-STATIC_RTOL = 1e-10  # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
+STATIC_RTOL = 1e-10
+SDIRK_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)  # the L-stable choice of the two-stage SDIRK
+  # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
 class FingerModel:
@@ -103,37 +115,62 @@ class FingerModel:
 
     def __init__(self, config: FingerConfig | None = None, mesh: Mesh | None = None):
         self.config = c = config or FingerConfig()
-        self.mesh = m = mesh or build_mesh(c.geometry, c.mesh_nodes, c.mesh_min_angle)
+        if mesh is None:
+            try:
+                mesh = build_mesh(c.geometry, c.mesh_nodes, c.mesh_min_angle, c.mesh_order)
+            except (ValueError, RuntimeError) as exc:
+                raise ConfigError(f"mesh_nodes = {c.mesh_nodes}, mesh_order = {c.mesh_order}: the mesher "
+                                  f"cannot build this mesh ({exc})") from None
+        elif mesh.order != c.mesh_order:
+            raise ConfigError(f"the mesh given has order {mesh.order}, the setting mesh_order is {c.mesh_order}")
+        self.mesh = m = mesh
         self.law = LAWS[c.material.law]
         depth = c.geometry.depth
         mu_s, lam_s = lame(c.material.young, c.material.poisson)
         mu_l, lam_l = lame(c.material.young * c.material.limiting_stiffness_ratio, c.material.limiting_poisson)
         limiting = m.region == LIMITING
         self.elements = e = assembly.make_elements(
-            m.nodes, m.triangles, depth, np.where(limiting, mu_l, mu_s), np.where(limiting, lam_l, lam_s))
-        self.pattern = pat = assembly.make_pattern(m.n_nodes, m.triangles, m.clamped)
-        # lumped mass: a third of each triangle's mass to each of its nodes
-        node_mass = np.zeros(m.n_nodes)
-        np.add.at(node_mass, m.triangles.ravel(), np.repeat(c.material.density * e.volume / 3.0, 3))
-        self.node_mass = node_mass
+            m.nodes, m.connectivity, depth, np.where(limiting, mu_l, mu_s), np.where(limiting, lam_l, lam_s))
+        # self-contact: the node-segment pairs of the outer wall that may meet, fixed at rest so
+        # that the matrix pattern (and its symbolic factorisation) never changes
+        k = c.contact
+        segments = m.boundary if m.boundary is not None else np.zeros((0, 2), np.int64)
+        if k.enabled and len(segments):
+            self.contact_pairs = contact.find_candidates(m.nodes, segments, k.search_radius)
+        else:
+            self.contact_pairs = contact.ContactPairs(np.zeros(0, np.int64), np.zeros((0, 2), np.int64))
+        self._pair_nodes = np.ascontiguousarray(
+            np.column_stack([self.contact_pairs.node, self.contact_pairs.seg]).astype(np.int64).reshape(-1, 3))
+        self._kappa = k.stiffness * c.material.young * depth
+        self._dhat = k.activation_distance
+        self.pattern = pat = assembly.make_pattern(m.n_nodes, m.connectivity, m.clamped, (self._pair_nodes,))
+        self._pair_slots = assembly.block_slots(pat, self._pair_nodes)
+        self._pair_hess = np.zeros((len(self._pair_nodes), 6, 6))
+        # each boundary node's share of the wall [m], for the contact pressure
+        tributary = np.zeros(m.n_nodes)
+        if len(segments):
+            seg_len = np.linalg.norm(m.nodes[segments[:, 1]] - m.nodes[segments[:, 0]], axis=1)
+            np.add.at(tributary, segments.ravel(), np.repeat(0.5 * seg_len, 2))
+        self._tributary = tributary
+        self.node_mass = node_mass = assembly.lumped_mass(e, c.material.density, m.n_nodes)
         self.mass_free = np.repeat(node_mass, 2)[pat.dof_of_free]
-        # pressure stiffness: constant entries, scaled by -p * depth at each assembly
-        entries = [pressure.area_hessian_entries(loop) for loop in m.chambers] or [(np.zeros(0, int),) * 2 + (np.zeros(0),)]
-        r, cl, v = (np.concatenate(a) for a in zip(*entries))
+        # pressure: A(x) as weighted cross products; its stiffness has constant entries, scaled by -p * depth
+        self._area_terms = pressure.all_cross_terms(m.chambers, m.order)
+        r, cl, v = pressure.area_hessian_entries(*self._area_terms)
         fr, fc = pat.free_of_dof[r], pat.free_of_dof[cl]
         keep = (fr >= 0) & (fc >= 0) & (fr <= fc)
         self._area_slots = assembly.find_slots(pat, fr[keep], fc[keep])
         self._area_vals = v[keep]
-        self._loop_nodes = np.concatenate(m.chambers) if m.chambers else np.zeros(0, np.int64)
-        self._loop_start = np.cumsum([0] + [len(c) for c in m.chambers]).astype(np.int64)
         self._tip_bottom, self._tip_top = m.tip_face[0], m.tip_face[-1]
         self._base_centre = np.array([0.0, 0.5 * c.geometry.height])
         self._rest_tip_dir = m.nodes[self._tip_top] - m.nodes[self._tip_bottom]
         self._solver = None
-        self._converged_tangent = (None, None)  # (x, K(x)) of the last converged substep
+        self._converged_tangent = (None, None)  # (x, K(x)) of the last converged stage
+        self._scheme = c.solver.scheme
         # energies below this are round-off: the element terms of E cancel to ~eps * sum V mu
         self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
-        self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + repr(c.to_dict()).encode()).hexdigest()[:16]
+        self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + np.ascontiguousarray(m.connectivity).tobytes()
+                                 + repr(c.to_dict()).encode()).hexdigest()[:16]
 
     # ---- state -------------------------------------------------------------------------
     def initial_state(self) -> FingerState:
@@ -153,8 +190,22 @@ class FingerModel:
         omega = -(d[0] * dv[1] - d[1] * dv[0]) / (d @ d)
         tip = 0.5 * (x[self._tip_top] + x[self._tip_bottom])
         chord = tip - self._base_centre
-        volume = self.config.geometry.depth * pressure.total_area(x, self._loop_nodes, self._loop_start)
-        return Observation(state.time, theta, omega, -math.atan2(chord[1], chord[0]), tip, volume, state.pressure)
+        volume = self.config.geometry.depth * pressure.area(x, *self._area_terms)
+        force, peak, gap = self.contact_state(x)
+        return Observation(state.time, theta, omega, -math.atan2(chord[1], chord[0]), tip, volume, state.pressure,
+                           force, peak, gap)
+
+    def contact_state(self, x) -> tuple[float, float, float]:
+        """(total contact force [N], peak contact pressure [Pa], smallest gap [m]) at positions x."""
+        pn = self._pair_nodes
+        if not len(pn):
+            return 0.0, 0.0, math.inf
+        f = contact.pair_forces(x, pn[:, 0], pn[:, 1:], self._dhat, self._kappa)
+        per_node = np.zeros(len(x))
+        np.add.at(per_node, pn[:, 0], f)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pressure_of_node = np.where(self._tributary > 0, per_node / (self._tributary * self.config.geometry.depth), 0.0)
+        return float(f.sum()), float(pressure_of_node.max()), float(contact.min_distance(x, pn[:, 0], pn[:, 1:]))
 
     def min_J(self, state: FingerState) -> float:
         return float(assembly.min_jacobian(state.x, self.elements.tris, self.elements.grad))
@@ -165,18 +216,42 @@ class FingerModel:
         e = self.elements
         g = np.zeros_like(x)
         data = np.zeros(self.pattern.nnz)
-        mj = assembly.assemble_internal(self.law, x, e.tris, e.grad, e.volume, e.mu, e.lam,
+        mj = assembly.assemble_internal(self.law, x, e.tris, e.grad, e.weight, e.mu, e.lam,
                                         self.pattern.elem_slot, g, data, with_tangent)
         return g, data, mj
 
     def strain_energy(self, x) -> float:
         e = self.elements
-        return float(assembly.internal_energy(self.law, x, e.tris, e.grad, e.volume, e.mu, e.lam))
+        return float(assembly.internal_energy(self.law, x, e.tris, e.grad, e.weight, e.mu, e.lam))
+
+    def contact_energy(self, x) -> float:
+        """The barrier's energy [J]: 0 while every gap exceeds the activation distance, inf at contact."""
+        pn = self._pair_nodes
+        return float(contact.energy(x, pn[:, 0], pn[:, 1:], self._dhat, self._kappa)) if len(pn) else 0.0
+
+    def add_contact(self, x, force, data):
+        """force += the barrier's gradient (minus the contact force); data += its exact Hessian
+        (data None: the Hessian blocks are kept for ``scatter_contact_hessian``)."""
+        pn = self._pair_nodes
+        if not len(pn):
+            return
+        contact.add_gradient_and_hessian(x, pn[:, 0], pn[:, 1:], self._dhat, self._kappa, force, self._pair_hess)
+        if data is not None:
+            self.scatter_contact_hessian(data)
+
+    def scatter_contact_hessian(self, data):
+        """data += the contact Hessian blocks of the last ``add_contact``."""
+        if len(self._pair_nodes):
+            assembly.scatter_blocks(data, self._pair_slots, self._pair_hess)
+
+    def chamber_area(self, x) -> float:
+        """Area [m^2] the chamber walls enclose (their edges straight or quadratic)."""
+        return float(pressure.area(x, *self._area_terms))
 
     def pressure_force(self, x, p):
         """Follower force (n, 2) of gauge pressure p on every chamber wall."""
         f = np.zeros_like(x)
-        pressure.add_total_area_gradient(x, self._loop_nodes, self._loop_start, p * self.config.geometry.depth, f)
+        pressure.add_area_gradient(x, *self._area_terms, p * self.config.geometry.depth, f)
         return f
 
     def add_pressure_stiffness(self, data, p):
@@ -225,16 +300,59 @@ class FingerModel:
         return StepResult(new, self.observe(new), requested, p, why, iterations, mj, refinements)
 
     def _substep(self, state0, x, v, p, h, depth=0):
-        """One backward-Euler substep; if Newton fails, the substep is done as two halves (up to 1/16)."""
+        """One substep of the scheme; if Newton fails, it is done as two halves (down to 1/16)."""
         try:
-            x_new, its = self._implicit_euler(state0, x, v, p, h)
-            return x_new, (x_new - x) / h, its, 0
+            if self._scheme == "euler":
+                x_new, its = self._implicit_step(state0, x, p, h, (1.0 / h, None, 1.0 / h ** 2, v / h), start=x + h * v)
+                return x_new, (x_new - x) / h, its, 0
+            return (*self._sdirk2(state0, x, v, p, h), 0)
         except NewtonDivergenceError:
             if depth >= MAX_REFINEMENT:
                 raise
         x1, v1, i1, r1 = self._substep(state0, x, v, p, h / 2, depth + 1)
         x2, v2, i2, r2 = self._substep(state0, x1, v1, p, h / 2, depth + 1)
         return x2, v2, i1 + i2, 1 + r1 + r2
+
+    def _sdirk2(self, state0, x_n, v_n, p, h):
+        """Alexander's two-stage SDIRK (gamma = 1 - 1/sqrt 2): second order, L-stable and stiffly
+        accurate, and one-step. Both stages are implicit (backward-Euler-like) solves, so the
+        stiff wall modes are damped in each; a multistep BDF2 would be only first order here,
+        since its history straddles the jump of the pressure command at every control period,
+        and TR-BDF2's trapezoidal stage rings on that jump.
+
+            stage 1: x1 = x_n + g h v1,                  v1 = v_n + g h a1
+            stage 2: x2 = x_n + h ((1-g) v1 + g v2),     v2 = v_n + h ((1-g) a1 + g a2)
+
+        Each stage is one incremental potential with v = c_v (x - x_n) - b_v and a = c_a (x - x_n) - b_a.
+        """
+        gh = SDIRK_GAMMA * h
+        predictor = self._valid_or(x_n + gh * v_n, x_n)
+        x1, i1 = self._implicit_step(state0, x_n, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v_n / gh),
+                                     start=predictor, damping_at=predictor)
+        v1 = (x1 - x_n) / gh
+        a1 = (v1 - v_n) / gh
+        b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
+        b_a = (b_v + v_n + (1.0 - SDIRK_GAMMA) * h * a1) / gh
+        coef = (1.0 / gh, b_v, 1.0 / gh ** 2, b_a)
+        predictor = self._valid_or(x_n + h * v1, x1)
+        try:
+            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=predictor, damping_at=predictor)
+        except NewtonDivergenceError:  # the predictor overshoots after a sudden jump: start from x1
+            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=x1, damping_at=predictor)
+        return x2, (x2 - x_n) / gh - b_v, i1 + i2
+
+    def _valid_or(self, x, fallback):
+        """x if no element is inverted there and it crosses no wall from fallback, else fallback."""
+        ok = (assembly.min_jacobian(x, self.elements.tris, self.elements.grad) > 0.0
+              and self._cross_free_fraction(fallback, (x - fallback).ravel()[self.pattern.dof_of_free]) >= 1.0)
+        return x if ok else fallback
+
+    def _material_tangent(self, x):
+        """K(x) in the pattern (material part only); from the last converged stage when it ended at x."""
+        cached_x, cached_K = self._converged_tangent
+        if cached_x is not None and np.array_equal(cached_x, x):
+            return cached_K
+        return self.internal_force(x)[1]
 
     def _solve(self, data, rhs):
         """LDL^T of the system matrix; the ordering and symbolic analysis are done once per model."""
@@ -246,40 +364,58 @@ class FingerModel:
             self._solver.update(self._matrix, upper=True)
         return self._solver.solve(rhs)
 
-    def equilibrium(self, state: FingerState, pressure_pa: float, max_steps: int = 5000) -> FingerState:
-        """Static equilibrium g(x) = f_p(x) under a pressure: the quasi-static pressure-angle curve.
+    def equilibrium(self, state: FingerState, pressure_pa: float, max_steps: int = 5000, depth: int = 0) -> FingerState:
+        """Static equilibrium g(x) + f_c(x) = f_p(x) under a pressure: the quasi-static pressure-angle curve.
 
         Static Newton with the energy line search first; if it fails (under pressure the bending
         mode is far softer than the tangent at rest suggests, and a large jump overshoots), the
         path is relaxed by backward-Euler steps with the velocity dropped after each
         (pseudo-transient continuation, the damping acting as a trust region), then finished by
-        a static Newton to the solver's tolerance.
+        a static Newton to the solver's tolerance. If that fails too, the pressure is raised from
+        the state's in halves.
         """
         self.check_state(state)
         p = float(pressure_pa)
-        zero = np.zeros_like(state.x)
         try:
-            x, _ = self._implicit_euler(state, state.x, zero, p, None, newton=True, rtol=STATIC_RTOL)
+            x = self._relax(state, state.x, p, max_steps)
+        except NewtonDivergenceError:
+            # contact makes the path non-smooth: continue in two halves (down to 1/16 of the jump)
+            if depth >= MAX_REFINEMENT:
+                raise
+            half = self.equilibrium(state, 0.5 * (state.pressure + p), max_steps, depth + 1)
+            x = self.equilibrium(half, p, max_steps, depth + 1).x
+        zero = np.zeros_like(state.x)
+        return FingerState(x, zero.copy(), p, state.time, state.step, self.id)
+
+    def _relax(self, state, x, p, max_steps):
+        """Static Newton from x; if it fails, pseudo-transient continuation, then static Newton."""
+        zero = np.zeros_like(x)
+        try:
+            return self._implicit_step(state, x, p, None, None, newton=True, rtol=STATIC_RTOL)[0]
         except NewtonDivergenceError:
             h = max(self.config.solver.rayleigh_stiffness, 1e-3)
-            x = state.x
             for _ in range(max_steps):
-                x_new, _ = self._implicit_euler(state, x, zero, p, h, newton=True)
+                x_new, _ = self._implicit_step(state, x, p, h, (1.0 / h, None, 1.0 / h ** 2, zero), newton=True)
                 moved = np.abs(x_new - x).max()
                 x = x_new
                 if moved < 1e-7 * self.config.geometry.length:
                     break
-            x, _ = self._implicit_euler(state, x, zero, p, None, newton=True, rtol=STATIC_RTOL)
-        return FingerState(x, zero.copy(), p, state.time, state.step, self.id)
+            return self._implicit_step(state, x, p, None, None, newton=True, rtol=STATIC_RTOL)[0]
 
-    def _implicit_euler(self, state0, x_n, v_n, p, h, newton=None, rtol=None):
-        """Positions after one backward-Euler substep of length h (h=None: static equilibrium).
+    def _implicit_step(self, state0, x_n, p, h, coef, start=None, newton=None, rtol=None, damping_at=None):
+        """Positions after one implicit stage of length h (h=None: static equilibrium).
 
-        The substep minimises the incremental potential
-            E(x) = |dx|^2_M (1/h^2 + alpha/h)/2 - dx.M v_n/h + dx.K_n dx beta/(2h) + W(x) - p depth A(x) - dx.f_g,
-        dx = x - x_n, whose gradient is the backward-Euler residual and whose Hessian is the
-        tangent. Newton steps are kept by an Armijo backtracking on E, which also keeps the
-        Neo-Hookean law away from inverted elements (E = inf there).
+        With v = c_v dx - b_v and a = c_a dx - b_a (dx = x - x_n; ``coef`` = (c_v, b_v, c_a, b_a)), the
+        stage minimises the incremental potential
+            E(x) = dx.[(c_a + alpha c_v) M + beta c_v K_n] dx / 2 - dx.[M (b_a + alpha b_v) + beta K_n b_v]
+                   + W(x) + B(x) - p depth A(x) - dx.f_g,
+        with W the strain energy and B the contact barrier; its gradient is the stage's residual
+        and its Hessian the tangent. Newton steps are kept by an Armijo backtracking on E, which
+        also keeps the Neo-Hookean law away from inverted elements (E = inf there), and every
+        trial is first cut to the largest fraction of the step that crosses no wall. K_n is the
+        material tangent at ``damping_at`` (default x_n): SDIRK2 takes it at each stage's
+        predictor, so that the damping matrix lags the stage by O(h^2), not O(h); when Newton
+        starts there, its first assembly is that tangent and costs nothing.
         """
         c, pat = self.config, self.pattern
         s = c.solver
@@ -288,15 +424,19 @@ class FingerModel:
         free = pat.dof_of_free
         mass = self.mass_free
         f_grav = (self.node_mass[:, None] * np.asarray(c.gravity)[None, :]).ravel()[free]
+        alpha, beta = s.rayleigh_mass, s.rayleigh_stiffness
+        b_v = b_v_free = None
         if h is None:
             beta = 0.0
             inertia_rhs = np.zeros(pat.n_free)
             diag_coef = np.zeros(pat.n_free)
+            c_v = 0.0
         else:
-            beta = s.rayleigh_stiffness
-            inertia_rhs = mass * (v_n.ravel()[free] / h)
-            diag_coef = mass * (1.0 / h ** 2 + s.rayleigh_mass / h)
-        K_damp = None
+            c_v, b_v, c_a, b_a = coef
+            b_v_free = None if b_v is None else np.ascontiguousarray(b_v.ravel()[free])
+            inertia_rhs = mass * (b_a.ravel()[free] + (0.0 if b_v_free is None else alpha * b_v_free))
+            diag_coef = mass * (c_a + alpha * c_v)
+        K_n = None
         damp_force = np.empty(pat.n_free)
 
         def potential(x):
@@ -304,34 +444,40 @@ class FingerModel:
             W = self.strain_energy(x)
             if not np.isfinite(W):
                 return np.inf
-            E = 0.5 * np.dot(diag_coef * dx, dx) - np.dot(inertia_rhs + f_grav, dx) + W
-            E -= p * self.config.geometry.depth * pressure.total_area(x, self._loop_nodes, self._loop_start)
-            if K_damp is not None:
-                E += 0.5 * np.dot(dx, assembly.sym_matvec(pat.indptr, pat.indices, K_damp, dx, damp_force))
+            E = 0.5 * np.dot(diag_coef * dx, dx) - np.dot(inertia_rhs + f_grav, dx) + W + self.contact_energy(x)
+            E -= p * self.config.geometry.depth * self.chamber_area(x)
+            if K_n is not None:
+                E += 0.5 * beta * c_v * np.dot(dx, assembly.sym_matvec(pat.indptr, pat.indices, K_n, dx, damp_force))
             return E
 
-        # Newton starts from the constant-velocity predictor (where it inverts nothing), and
-        # takes K(x_n) from the previous substep's last assembly; one linearised step starts at x_n.
+        # Newton starts from ``start`` (a predictor) where it inverts and crosses nothing, else
+        # from x_n, and takes K(x_n) from the previous stage's last assembly; one linearised
+        # step starts at x_n and takes K(x_n) from its first assembly.
         x = x_n
-        if newton and h is not None:
-            x = x_n + h * v_n
-            if not assembly.min_jacobian(x, self.elements.tris, self.elements.grad) > 0.0:
-                x = x_n
-            if beta > 0:
-                cached_x, cached_K = self._converged_tangent
-                same = cached_x is not None and np.array_equal(cached_x, x_n)
-                K_damp = (beta / h) * (cached_K if same else self.internal_force(x_n)[1])
+        damped = h is not None and beta > 0
+        if newton and start is not None:
+            if (assembly.min_jacobian(start, self.elements.tris, self.elements.grad) > 0.0
+                    and self._cross_free_fraction(x_n, (start - x_n).ravel()[free]) >= 1.0):
+                x = start
+        if damped and (newton or damping_at is not None) and not (damping_at is not None and x is damping_at):
+            K_n = self._material_tangent(x_n if damping_at is None else damping_at)
         ref = None
         rnorm = np.inf
+        base_rhs = inertia_rhs
         for it in range(1, s.max_iterations + 1):
             g, data, mj = self.internal_force(x)
-            if K_damp is None and h is not None and beta > 0:
-                K_damp = (beta / h) * data  # x is x_n here
+            if damped and K_n is None:
+                K_n = data.copy()  # x is the first iterate, the damping point, here
+            if damped and it == 1:
+                if b_v is not None:  # the damping of the stage's b_v: beta K_n b_v
+                    inertia_rhs = base_rhs + beta * assembly.sym_matvec(pat.indptr, pat.indices, K_n, b_v_free,
+                                                                        np.empty(pat.n_free))
+            self.add_contact(x, g, None)
             f_p = self.pressure_force(x, p).ravel()[free]
             dx = (x - x_n).ravel()[free]
             r = diag_coef * dx - inertia_rhs + g.ravel()[free] - f_p - f_grav
-            if K_damp is not None:
-                r += assembly.sym_matvec(pat.indptr, pat.indices, K_damp, dx, damp_force)
+            if K_n is not None:
+                r += beta * c_v * assembly.sym_matvec(pat.indptr, pat.indices, K_n, dx, damp_force)
             if ref is None:
                 ref = max(np.linalg.norm(f_p + f_grav), np.linalg.norm(inertia_rhs), s.newton_atol)
             rnorm = np.linalg.norm(r)
@@ -341,9 +487,10 @@ class FingerModel:
             if newton and (rnorm <= s.newton_atol or rnorm <= rtol * ref):
                 self._converged_tangent = (x, data)
                 return x, it - 1
+            self.scatter_contact_hessian(data)
             data[pat.diag_slot] += diag_coef
-            if K_damp is not None:
-                data += K_damp
+            if K_n is not None:
+                data += (beta * c_v) * K_n
             self.add_pressure_stiffness(data, p)
             step = self._solve(data, -r)
             far = newton and rnorm > 1e-3 * ref
@@ -379,29 +526,40 @@ class FingerModel:
                 return step
         return -r / diag.max()
 
+    def _cross_free_fraction(self, x, step) -> float:
+        """The largest t <= 1 (continuous collision detection, with a margin) for which x + s step,
+        s in [0, t], keeps every wall node off the facing wall."""
+        pn = self._pair_nodes
+        if not len(pn):
+            return 1.0
+        d = np.zeros_like(x)
+        d.ravel()[self.pattern.dof_of_free] = step
+        return float(contact.max_step(x, d, pn[:, 0], pn[:, 1:]))
+
     def _line_search(self, x, step, r, potential, far):
         """x + t step, t halved until E decreases enough (Armijo) and no Neo-Hookean element inverts.
 
-        The energy test is used only far from the solution and while the expected decrease
-        stands clear of the round-off of E (whose terms cancel to about eps * sum V mu); near the
-        solution, or if no trial passes it, the full step guarded against inversion is taken.
+        t starts at the largest fraction of the step that crosses no wall. The energy test is
+        used only far from the solution and while the expected decrease stands clear of the
+        round-off of E (whose terms cancel to about eps * sum V mu); near the solution, or if no
+        trial passes it, the full (wall-safe) step guarded against inversion is taken.
         """
+        t0 = self._cross_free_fraction(x, step)
         slope = float(np.dot(r, step))
         if far and -slope > self._energy_resolution:
             E0 = potential(x)
-            t = 1.0
+            t = t0
             for _ in range(30):
                 trial = x.copy()
                 trial.ravel()[self.pattern.dof_of_free] += t * step
                 if potential(trial) <= E0 + 1e-4 * t * slope:
                     return trial
                 t *= 0.5
-        return self._uninverted(x, step)
+        return self._uninverted(x, step, t0)
 
-    def _uninverted(self, x, step):
+    def _uninverted(self, x, step, t=1.0):
         """x + t step with t halved until no element is inverted (the Neo-Hookean energy needs J > 0)."""
         e, free = self.elements, self.pattern.dof_of_free
-        t = 1.0
         for _ in range(30):
             trial = x.copy()
             trial.ravel()[free] += t * step

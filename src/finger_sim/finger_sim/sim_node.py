@@ -287,8 +287,10 @@ class FingerSimNode(Node):
             loop = time.monotonic() - self.first_command_at
             values["loop_steps_per_s"] = f"{len(lat) / loop:.1f}" if loop > 0 else "0"
         if result is not None:
+            o = result.observation
             values.update(newton_iterations=result.newton_iterations, min_J=f"{result.min_J:.4f}",
-                          pressure=f"{result.pressure_applied:.1f}")
+                          pressure=f"{result.pressure_applied:.1f}", contact_force_N=f"{o.contact_force:.4g}",
+                          contact_pressure_Pa=f"{o.contact_pressure:.4g}", min_gap_m=f"{o.min_gap:.4g}")
         self.pub_diag.publish(ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message, values))
 
     def _mesh_marker(self) -> Marker:
