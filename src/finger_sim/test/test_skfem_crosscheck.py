@@ -39,3 +39,27 @@ def test_tip_angle_matches_skfem(law, mode):
     assert ours_angles[-1] > 0.3  # the finger really bends
     np.testing.assert_allclose(ours_angles, ref_angles, rtol=0, atol=1e-8)
     np.testing.assert_allclose(ours.state.x, ref.positions(), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("law, pressure", [("neo_hookean", 5e3), ("neo_hookean", 12.5e3), ("corotational", 5e3)])
+def test_quadratic_static_angle_matches_skfem_p2(law, pressure):
+    """Our 6-node triangles against scikit-fem's ElementTriP2 (quadrature order 4, the curved-wall
+    area by Gauss quadrature) on the same mesh, contact off: the same static tip angle."""
+    import skfem_p2
+
+    from finger_sim.materials import lame
+    from finger_sim.model import FingerModel
+
+    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "material.law": law})
+    ours = FingerModel(cfg)
+    m, mat = ours.mesh, cfg.material
+    soft = lame(mat.young, mat.poisson)
+    stiff = lame(mat.young * mat.limiting_stiffness_ratio, mat.limiting_poisson)
+    ref = skfem_p2.SkfemP2Finger(m.nodes, m.connectivity, m.region, m.chambers, m.clamped, [soft[0], stiff[0]],
+                                 [soft[1], stiff[1]], cfg.geometry.depth, law=law,
+                                 tip_nodes=(m.tip_face[0], m.tip_face[-1]))
+    theta_ref, _ = ref.static_angle(pressure)
+    s = ours.initial_state()
+    for p in np.arange(1.25e3, pressure + 1.0, 1.25e3):
+        s = ours.equilibrium(s, p)
+    assert ours.observe(s).tip_angle == pytest.approx(theta_ref, abs=1e-8)
