@@ -4,15 +4,18 @@
     sim = FingerSim(FingerConfig())
     result = sim.step(20e3)          # one control period at 20 kPa
     result.observation.tip_angle     # rad
+    StepSensitivity(sim.model, state_before, result).jvp(d_command=1.0)   # d(next state)/dp
 """
 from .config import FingerConfig, LimitsConfig, MaterialConfig, SolverConfig
 from .errors import (ConfigError, ElementInversionError, FingerSimError, InvalidCommandError,
                      NewtonDivergenceError, StepFailedError)
 from .geometry import FingerGeometry, Mesh, build_mesh
 from .model import FingerModel, FingerSim, FingerState, Observation, StepResult
+from .sensitivity import SensitivityError, StepSensitivity, tracking_cost_and_gradient
 
 __all__ = [
     "ConfigError", "ElementInversionError", "FingerConfig", "FingerGeometry", "FingerModel", "FingerSim",
     "FingerSimError", "FingerState", "InvalidCommandError", "LimitsConfig", "MaterialConfig", "Mesh",
-    "NewtonDivergenceError", "Observation", "SolverConfig", "StepFailedError", "StepResult", "build_mesh",
+    "NewtonDivergenceError", "Observation", "SensitivityError", "SolverConfig", "StepFailedError", "StepResult",
+    "StepSensitivity", "build_mesh", "tracking_cost_and_gradient",
 ]
