@@ -101,6 +101,30 @@ def test_lockstep_is_repeatable_to_the_bit_and_the_pi_tracks_a_slow_reference():
     assert m["mean_abs_deg"] < 0.5 and m["max_abs_deg"] < 2.0, m
 
 
+def test_the_physical_model_runs_as_a_node_and_reports_contact_on_diagnostics():
+    """Quadratic triangles, wall contact and SDIRK2 set as ROS parameters; the walls touch at
+    10 kPa and the simulator reports its contact force, pressure and gap on /diagnostics."""
+    s = spec("/physical", sim={"startup_timeout": 60.0, "mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True,
+                               "solver.scheme": "sdirk2", "limits.p_max": 10000.0, "diagnostics_every": 1},
+             controllers=(), reference=False)
+    probe = Probe("/physical")
+    try:
+        with Launcher(s, env=child_env()).start():
+            assert probe.spin_until(lambda: 0 in probe.states, timeout=60.0), "no first state"
+            dt_ns = 50_000_000
+            for k in range(12):
+                probe.pub.publish(ri.pressure_msg(k * dt_ns, 10000.0))
+                assert probe.spin_until(lambda: (k + 1) * dt_ns in probe.states), f"no state after step {k}"
+            assert probe.spin_until(lambda: any(
+                kv.key == "contact_force_N" and float(kv.value) > 0 for st in probe.diagnostics for kv in st.values))
+            keys = {kv.key for st in probe.diagnostics for kv in st.values}
+            assert {"contact_force_N", "contact_pressure_Pa", "min_gap_m"} <= keys
+            gaps = [float(kv.value) for st in probe.diagnostics for kv in st.values if kv.key == "min_gap_m"]
+            assert min(gaps) > 0
+    finally:
+        probe.close()
+
+
 def test_bad_commands_from_a_stranger_are_refused_and_the_node_keeps_serving():
     s = spec("/stranger", sim={"startup_timeout": 60.0}, controllers=(), reference=False)
     probe = Probe("/stranger")

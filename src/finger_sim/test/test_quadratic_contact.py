@@ -196,3 +196,18 @@ def test_bad_new_settings_name_the_setting_and_the_limit(change, message):
 def test_a_mesh_the_mesher_cannot_build_is_refused_in_one_line():
     with pytest.raises(ConfigError, match="mesh_nodes"):
         FingerModel(FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 50}))
+
+
+def test_physical_model_reaches_60_degree_chord_without_inversion(p2_model):
+    """Quadratic triangles with contact, statically and through SDIRK2 steps, to a 60 deg chord."""
+    m = p2_model
+    s, p = m.initial_state(), 0.0
+    while m.observe(s).chord_angle < math.radians(60):
+        p += 1.25e3
+        assert p <= m.config.limits.p_max, "chord angle 60 deg not reached"
+        s = m.equilibrium(s, p)
+        assert m.min_J(s) > 0.5 and m.observe(s).min_gap > 0
+    sim = FingerSim(m.config.replace(**{"solver.scheme": "sdirk2"}))
+    for _ in range(40):
+        r = sim.step(p)
+    assert math.degrees(r.observation.chord_angle) > 59.5 and r.min_J > 0.5 and r.observation.min_gap > 0
