@@ -22,6 +22,7 @@ setup(
         "console_scripts": [
             "finger_ramp = finger_sim.ramp:main",
             "finger_characterize = finger_sim.characterize:main",
+            "finger_rom = finger_sim.rom:main",
             "finger_sim = finger_sim.sim_node:main",
             "reference_publisher = finger_sim.reference_node:main",
         ],

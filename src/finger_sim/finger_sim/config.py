@@ -94,6 +94,9 @@ class FingerConfig:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     gravity: tuple[float, float] = (0.0, 0.0)
     """Body acceleration [m/s^2] in the section's plane; (0, -9.81) hangs the finger flat."""
+    rom_file: str = ""
+    """A reduced-order model (.npz from finger_rom) of exactly this configuration's full model, run
+    in its place; '' runs the full finite-element model."""
 
     def __post_init__(self):
         _check(self)

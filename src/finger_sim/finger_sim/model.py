@@ -169,8 +169,10 @@ class FingerModel:
         self._scheme = c.solver.scheme
         # energies below this are round-off: the element terms of E cancel to ~eps * sum V mu
         self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
+        settings = c.to_dict()
+        settings.pop("rom_file")  # a reduced model of this model runs with the same states
         self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + np.ascontiguousarray(m.connectivity).tobytes()
-                                 + repr(c.to_dict()).encode()).hexdigest()[:16]
+                                 + repr(settings).encode()).hexdigest()[:16]
 
     # ---- state -------------------------------------------------------------------------
     def initial_state(self) -> FingerState:
@@ -573,7 +575,13 @@ class FingerSim:
     """A model and its current state: the object a node or an environment holds."""
 
     def __init__(self, config: FingerConfig | None = None, model: FingerModel | None = None):
-        self.model = model or FingerModel(config)
+        if model is None:
+            model = FingerModel(config)
+            if model.config.rom_file:  # the reduced model of that full model runs in its place
+                from .rom import load_rom
+
+                model = load_rom(model.config.rom_file, model)
+        self.model = model
         self.state = self.model.initial_state()
         self.last: StepResult | None = None
 

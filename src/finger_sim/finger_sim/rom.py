@@ -1,0 +1,611 @@
+"""A reduced-order finger built from, and validated against, the full finite-element model.
+
+Offline (``build_rom``): the full model (quadratic triangles, wall contact) is run on training
+pressure histories; a Galerkin basis Phi (r mass-orthonormal POD modes of the displacements)
+spans its motion, x = X + Phi q; an empirical cubature rule (a few hundred of the model's
+quadrature points with new non-negative weights, chosen by a greedy non-negative least squares
+on the snapshots' reduced internal forces) replaces the sum over every element. Online
+(``ReducedFinger``): each stage of the same time scheme is the minimum of the same incremental
+potential restricted to q: the cubature's strain energy (F = I + G_p q at each point, G_p fixed),
+the exact chamber area (a quadratic in x, hence in q), the contact barrier on the reconstructed
+positions of the wall nodes (every candidate pair of the full model, with its continuous
+collision test), mass (the identity: Phi is mass-orthonormal), Rayleigh damping and gravity.
+The cost per Newton iteration is that of the cubature points and the active contact pairs, not
+of the mesh.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+from scipy.optimize import nnls
+
+from . import contact, pressure
+from .errors import ElementInversionError, FingerSimError, InvalidCommandError, NewtonDivergenceError
+from .materials import energy_density, stress_and_tangent
+from .model import MAX_REFINEMENT, SDIRK_GAMMA, FingerModel, FingerState, StepResult
+
+
+class RomError(FingerSimError, ValueError):
+    """A reduced model that cannot be built or used (bad settings, a file of another model)."""
+
+
+# ---- numba kernels over the cubature points ------------------------------------------------
+@nb.njit(cache=True)
+def _point_F(q, G, p, F):
+    for i in range(4):
+        s = 0.0
+        for j in range(q.shape[0]):
+            s += G[p, i, j] * q[j]
+        F[i] = s
+    F[0] += 1.0
+    F[3] += 1.0
+
+
+@nb.njit(cache=True)
+def reduced_energy(law, q, G, w, mu, lam):
+    F = np.empty(4)
+    W = 0.0
+    for p in range(G.shape[0]):
+        _point_F(q, G, p, F)
+        W += w[p] * energy_density(law, F, mu[p], lam[p])
+    return W
+
+
+@nb.njit(cache=True)
+def reduced_force_and_tangent(law, q, G, w, mu, lam, force, tangent, with_tangent):
+    """force += sum_p w_p G_p^T P(F_p), tangent += sum_p w_p G_p^T C_p G_p; returns the smallest J."""
+    r = q.shape[0]
+    F = np.empty(4)
+    P = np.empty(4)
+    C = np.empty((4, 4))
+    CG = np.empty((4, r))
+    min_J = np.inf
+    for p in range(G.shape[0]):
+        _point_F(q, G, p, F)
+        J = stress_and_tangent(law, F, mu[p], lam[p], P, C)
+        if J < min_J:
+            min_J = J
+            if J <= 0.0 and law == 1:
+                return J
+        for j in range(r):
+            force[j] += w[p] * (G[p, 0, j] * P[0] + G[p, 1, j] * P[1] + G[p, 2, j] * P[2] + G[p, 3, j] * P[3])
+        if not with_tangent:
+            continue
+        for a in range(4):
+            for j in range(r):
+                CG[a, j] = w[p] * (C[a, 0] * G[p, 0, j] + C[a, 1] * G[p, 1, j] + C[a, 2] * G[p, 2, j]
+                                   + C[a, 3] * G[p, 3, j])
+        for i in range(r):
+            g0, g1, g2, g3 = G[p, 0, i], G[p, 1, i], G[p, 2, i], G[p, 3, i]
+            for j in range(i, r):
+                tangent[i, j] += g0 * CG[0, j] + g1 * CG[1, j] + g2 * CG[2, j] + g3 * CG[3, j]
+    if with_tangent:
+        for i in range(r):
+            for j in range(i):
+                tangent[i, j] = tangent[j, i]
+    return min_J
+
+
+@nb.njit(cache=True)
+def point_force_columns(law, Q, G, w, mu, lam, out):
+    """out[s r + j, p] = w_p (G_p^T P(F_p(q_s)))_j: the columns the cubature is fitted on."""
+    r = Q.shape[1]
+    F = np.empty(4)
+    P = np.empty(4)
+    C = np.empty((4, 4))
+    for s in range(Q.shape[0]):
+        for p in range(G.shape[0]):
+            _point_F(Q[s], G, p, F)
+            stress_and_tangent(law, F, mu[p], lam[p], P, C)
+            for j in range(r):
+                out[s * r + j, p] = w[p] * (G[p, 0, j] * P[0] + G[p, 1, j] * P[1] + G[p, 2, j] * P[2]
+                                            + G[p, 3, j] * P[3])
+
+
+@nb.njit(cache=True)
+def reduce_pair_hessians(hess, local, phi_c, out):
+    """out += sum over pairs of Phi_pair^T H_pair Phi_pair (pairs with a zero block are skipped)."""
+    r = phi_c.shape[2]
+    B = np.empty((6, r))
+    HB = np.empty((6, r))
+    for k in range(hess.shape[0]):
+        if hess[k, 0, 0] == 0.0 and hess[k, 1, 1] == 0.0 and hess[k, 2, 2] == 0.0:
+            continue
+        for a in range(3):
+            for c in range(2):
+                for j in range(r):
+                    B[2 * a + c, j] = phi_c[local[k, a], c, j]
+        for a in range(6):
+            for j in range(r):
+                t = 0.0
+                for b in range(6):
+                    t += hess[k, a, b] * B[b, j]
+                HB[a, j] = t
+        for i in range(r):
+            for j in range(i, r):
+                t = 0.0
+                for a in range(6):
+                    t += B[a, i] * HB[a, j]
+                out[i, j] += t
+                if j != i:
+                    out[j, i] += t
+
+
+# ---- offline --------------------------------------------------------------------------------
+def training_pressures(p_max: float, dt: float, seed: int = 0) -> list[np.ndarray]:
+    """Pressure histories that cover the range and the rates a controller asks for: steps up and
+    down to four levels, raised cosines of 0.2 to 2 Hz, and a random staircase."""
+    rng = np.random.default_rng(seed)
+    out = [np.r_[np.full(30, f * p_max), np.zeros(30)] for f in (0.25, 0.5, 0.75, 1.0)]
+    k = np.arange(200)
+    out += [0.5 * p_max * (1 - np.cos(2 * np.pi * f * k * dt)) for f in (0.2, 0.5, 1.0, 2.0)]
+    out.append(np.repeat(rng.uniform(0.0, p_max, 20), 10))
+    return out
+
+
+def collect_snapshots(model: FingerModel, histories) -> tuple[np.ndarray, np.ndarray]:
+    """(displacements (s, n_free), velocities (s, n_free)) of the full model along each history from rest."""
+    free = model.pattern.dof_of_free
+    U, V = [], []
+    for history in histories:
+        state = model.initial_state()
+        for p in history:
+            state = model.step(state, float(p)).state
+            U.append((state.x - model.mesh.nodes).ravel()[free])
+            V.append(state.v.ravel()[free])
+    return np.array(U), np.array(V)
+
+
+def pod_basis(model: FingerModel, U: np.ndarray, modes: int) -> tuple[np.ndarray, float]:
+    """(Phi (n_free, r) with Phi^T M Phi = I, the fraction of the snapshots' energy left out)."""
+    L = np.sqrt(model.mass_free)
+    u, s, _ = np.linalg.svd((U * L).T, full_matrices=False)
+    if modes > len(s):
+        raise RomError(f"rom modes = {modes}: the {len(U)} snapshots give at most {len(s)} modes")
+    left = float(1.0 - np.sum(s[:modes] ** 2) / np.sum(s ** 2))
+    return u[:, :modes] / L[:, None], left
+
+
+def point_gradients(model: FingerModel, phi_free: np.ndarray):
+    """G (m q, 4, r) with F = I + G q at every quadrature point, and the points' weights, mu, lambda."""
+    e = model.elements
+    n_nodes = model.mesh.n_nodes
+    phi = np.zeros((2 * n_nodes, phi_free.shape[1]))
+    phi[model.pattern.dof_of_free] = phi_free
+    phi = phi.reshape(n_nodes, 2, -1)
+    m, nq = e.weight.shape
+    # F_ij = sum_a x_a,i dN_a/dX_j  ->  dF_ij/dq = sum_a phi[a, i, :] grad[e, q, a, j]
+    G = np.einsum("eaik,eqaj->eqijk", phi[e.tris], e.grad).reshape(m * nq, 4, -1)
+    return (np.ascontiguousarray(G), e.weight.ravel().copy(), np.repeat(e.mu, nq), np.repeat(e.lam, nq))
+
+
+def greedy_cubature(A: np.ndarray, tol: float, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sparse non-negative xi with |A xi - A 1| <= tol |A 1|: the empirical cubature rule.
+
+    Greedy: the point whose column best matches the residual joins, then the weights of the
+    chosen points are refitted by non-negative least squares (points at weight 0 leave)."""
+    b = A.sum(axis=1)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    chosen: list[int] = []
+    xi = np.zeros(0)
+    residual = b.copy()
+    while np.linalg.norm(residual) > tol * np.linalg.norm(b):
+        if len(chosen) >= max_points:
+            raise RomError(f"the cubature needs more than {max_points} points for a relative force error of {tol:g}")
+        score = (A.T @ residual) / scale
+        score[chosen] = -np.inf
+        batch = max(1, len(chosen) // 10)  # a few at a time: each refit costs a least squares
+        chosen += [int(i) for i in np.argsort(score)[::-1][:batch]]
+        xi, _ = nnls(A[:, chosen], b, maxiter=50 * len(chosen))
+        keep = xi > 0
+        chosen = [c for c, k in zip(chosen, keep) if k]
+        xi = xi[keep]
+        residual = b - A[:, chosen] @ xi
+    return np.array(chosen, np.int64), xi
+
+
+@dataclass
+class RomReport:
+    """How the reduced model was made and how far it is from the full one."""
+
+    modes: int
+    snapshots: int
+    energy_left_out: float
+    cubature_points: int
+    quadrature_points: int
+    seconds: dict = field(default_factory=dict)
+
+
+def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histories=None,
+              max_snapshots: int = 200, max_points: int = 2000) -> "ReducedFinger":
+    """Run the full model on ``histories`` (default ``training_pressures``), fit the basis and the cubature."""
+    if not 1 <= modes <= 200:
+        raise RomError(f"rom modes = {modes} is out of range: in [1, 200]")
+    if not 0 < tolerance < 1:
+        raise RomError(f"rom tolerance = {tolerance!r} is out of range: in (0, 1)")
+    t0 = time.perf_counter()
+    c = full.config
+    histories = histories if histories is not None else training_pressures(c.limits.p_max, c.solver.dt)
+    U, _ = collect_snapshots(full, histories)
+    t1 = time.perf_counter()
+    phi, left = pod_basis(full, U, modes)
+    G, w, mu, lam = point_gradients(full, phi)
+    pick = np.linspace(0, len(U) - 1, min(max_snapshots, len(U))).round().astype(int)
+    Q = (U[pick] * full.mass_free) @ phi  # q of the snapshots: Phi^T M u
+    A = np.empty((len(pick) * modes, len(w)))
+    point_force_columns(full.law, np.ascontiguousarray(Q), G, w, mu, lam, A)
+    chosen, xi = greedy_cubature(A, tolerance, max_points)
+    t2 = time.perf_counter()
+    report = RomReport(modes, len(U), left, len(chosen), len(w),
+                       dict(snapshots=t1 - t0, basis_and_cubature=t2 - t1))
+    return ReducedFinger(full, phi, G[chosen], w[chosen] * xi, mu[chosen], lam[chosen], report)
+
+
+# ---- online ---------------------------------------------------------------------------------
+class ReducedFinger:
+    """The reduced model: the full model's interface (step, observe, initial_state, limit, ...)."""
+
+    def __init__(self, full: FingerModel, phi_free, G, w, mu, lam, report: RomReport | None = None):
+        self.full = full
+        self.config = full.config
+        self.mesh = full.mesh
+        self.law = full.law
+        self.report = report
+        self.id = full.id  # states are full states: a ROM and its full model can exchange them
+        self.phi = np.ascontiguousarray(phi_free)  # (n_free, r)
+        self.G, self.w = np.ascontiguousarray(G), np.ascontiguousarray(w)
+        self.mu, self.lam = np.ascontiguousarray(mu), np.ascontiguousarray(lam)
+        r = self.modes = self.phi.shape[1]
+        pat, depth = full.pattern, self.config.geometry.depth
+        n_nodes = full.mesh.n_nodes
+        full_phi = np.zeros((2 * n_nodes, r))
+        full_phi[pat.dof_of_free] = self.phi
+        self._phi_nodes = full_phi.reshape(n_nodes, 2, r)
+        self._Mphi = self.phi * full.mass_free[:, None]  # q = Phi^T M u
+        # the chamber area is a quadratic in x, so in q: A0 + a.q + q.H q / 2
+        X = full.mesh.nodes
+        self._area0 = full.chamber_area(X)
+        grad_A = full.pressure_force(X, 1.0).ravel()[pat.dof_of_free] / depth
+        self._area_grad = self.phi.T @ grad_A
+        hess = np.zeros((r, r))
+        for j in range(r):
+            dx = np.zeros_like(X)
+            dx.ravel()[pat.dof_of_free] = self.phi[:, j]
+            col = (full.pressure_force(X + dx, 1.0) - full.pressure_force(X, 1.0)).ravel()[pat.dof_of_free] / depth
+            hess[:, j] = self.phi.T @ col  # exact: the area's gradient is linear in x
+        self._area_hess = 0.5 * (hess + hess.T)
+        grav = (full.node_mass[:, None] * np.asarray(self.config.gravity)[None, :]).ravel()[pat.dof_of_free]
+        self._grav = self.phi.T @ grav
+        # contact on the reconstructed wall nodes
+        pairs = full._pair_nodes
+        self._contact_nodes = np.unique(pairs) if len(pairs) else np.zeros(0, np.int64)
+        local = np.searchsorted(self._contact_nodes, pairs) if len(pairs) else np.zeros((0, 3), np.int64)
+        self._pair_local = np.ascontiguousarray(local.astype(np.int64))
+        self._phi_c = np.ascontiguousarray(self._phi_nodes[self._contact_nodes])
+        self._X_c = X[self._contact_nodes]
+        self._pair_hess = np.zeros((len(pairs), 6, 6))
+        self._dhat, self._kappa = full._dhat, full._kappa
+        self._energy_resolution = full._energy_resolution
+        self._converged = (None, None, np.inf)  # (q, reduced tangent, min J) of the last converged stage
+        self._min_J = np.inf
+
+    # ---- files ---------------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """An .npz with the basis, the cubature, the full model's id and the build report."""
+        report = dataclasses.asdict(self.report) if self.report else {}
+        arrays = dict(phi=self.phi, G=self.G, w=self.w, mu=self.mu, lam=self.lam)
+        digest = _digest(arrays)
+        meta = dict(format="finger_rom/1", full_model_id=self.full.id, sha256=digest, report=report,
+                    config=self.config.replace(rom_file="").to_dict())
+        with open(path, "wb") as f:
+            np.savez(f, meta=json.dumps(meta), **arrays)
+
+    # ---- the full model's interface ----------------------------------------------------------
+    def initial_state(self) -> FingerState:
+        return self.full.initial_state()
+
+    def check_state(self, state: FingerState) -> None:
+        self.full.check_state(state)
+
+    def observe(self, state):
+        return self.full.observe(state)
+
+    def limit(self, command, previous):
+        return self.full.limit(command, previous)
+
+    def min_J(self, state) -> float:
+        return float(self._internal(self.to_q(state.x), False)[2])
+
+    # ---- coordinates -------------------------------------------------------------------------
+    def to_q(self, x) -> np.ndarray:
+        return self._Mphi.T @ (x - self.mesh.nodes).ravel()[self.full.pattern.dof_of_free]
+
+    def to_x(self, q) -> np.ndarray:
+        x = self.mesh.nodes.copy()
+        x.ravel()[self.full.pattern.dof_of_free] += self.phi @ q
+        return x
+
+    def _contact_x(self, q):
+        return self._X_c + self._phi_c @ q
+
+    # ---- physics in q --------------------------------------------------------------------------
+    def _internal(self, q, with_tangent=True):
+        r = self.modes
+        f, K = np.zeros(r), np.zeros((r, r))
+        mj = reduced_force_and_tangent(self.law, q, self.G, self.w, self.mu, self.lam, f, K, with_tangent)
+        return f, K, mj
+
+    def _contact(self, q, with_hessian=True):
+        """(barrier energy, gradient (r,), Hessian (r, r))."""
+        r = self.modes
+        if not len(self._pair_local):
+            return 0.0, np.zeros(r), np.zeros((r, r))
+        xc = self._contact_x(q)
+        pl = self._pair_local
+        E = float(contact.energy(xc, pl[:, 0], pl[:, 1:], self._dhat, self._kappa))
+        g = np.zeros_like(xc)
+        H = np.zeros((r, r))
+        if E > 0.0 or with_hessian:
+            contact.add_gradient_and_hessian(xc, pl[:, 0], pl[:, 1:], self._dhat, self._kappa, g, self._pair_hess)
+            if with_hessian:
+                reduce_pair_hessians(self._pair_hess, pl, self._phi_c, H)
+        return E, np.einsum("cik,ci->k", self._phi_c, g), H
+
+    def _area(self, q):
+        return self._area0 + self._area_grad @ q + 0.5 * q @ self._area_hess @ q
+
+    def _cross_free_fraction(self, q, dq) -> float:
+        if not len(self._pair_local):
+            return 1.0
+        pl = self._pair_local
+        return float(contact.max_step(self._contact_x(q), self._phi_c @ dq, pl[:, 0], pl[:, 1:]))
+
+    # ---- stepping --------------------------------------------------------------------------------
+    def step(self, state: FingerState, command: float) -> StepResult:
+        """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+        try:
+            requested = float(command)
+        except (TypeError, ValueError):
+            raise InvalidCommandError(f"pressure command must be a number, got {command!r}") from None
+        if not math.isfinite(requested):
+            raise InvalidCommandError(f"pressure command is {requested}: refused, state unchanged")
+        self.check_state(state)
+        p, why = self.limit(requested, state.pressure)
+        s = self.config.solver
+        h = s.dt / s.substeps
+        q = self.to_q(state.x)
+        qd = self._Mphi.T @ state.v.ravel()[self.full.pattern.dof_of_free]
+        iterations, refinements = 0, 0
+        for _ in range(s.substeps):
+            q, qd, its, splits = self._substep(state, q, qd, p, h)
+            iterations += its
+            refinements += splits
+        x = self.to_x(q)
+        v = np.zeros_like(x)
+        v.ravel()[self.full.pattern.dof_of_free] = self.phi @ qd
+        new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id)
+        mj = self._converged[2]
+        if not mj > 0.0:
+            raise ElementInversionError(f"element inverted (min J = {mj:.3g}) at p = {p:.6g} Pa in the reduced model",
+                                        state.copy(), p, dict(min_J=mj))
+        return StepResult(new, self.observe(new), requested, p, why, iterations, mj, refinements)
+
+    def _substep(self, state0, q, qd, p, h, depth=0):
+        try:
+            if self.config.solver.scheme == "euler":
+                q1, its = self._stage(state0, q, p, h, (1.0 / h, None, 1.0 / h ** 2, qd / h), q + h * qd,
+                                      damping_at_start=False)
+                return q1, (q1 - q) / h, its, 0
+            gh = SDIRK_GAMMA * h
+            q1, i1 = self._stage(state0, q, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, qd / gh), q + gh * qd)
+            v1 = (q1 - q) / gh
+            a1 = (v1 - qd) / gh
+            b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
+            b_a = (b_v + qd + (1.0 - SDIRK_GAMMA) * h * a1) / gh
+            q2, i2 = self._stage(state0, q, p, h, (1.0 / gh, b_v, 1.0 / gh ** 2, b_a), q + h * v1, fallback=q1)
+            return q2, (q2 - q) / gh - b_v, i1 + i2, 0
+        except NewtonDivergenceError:
+            if depth >= MAX_REFINEMENT:
+                raise
+        q1, v1, i1, r1 = self._substep(state0, q, qd, p, h / 2, depth + 1)
+        q2, v2, i2, r2 = self._substep(state0, q1, v1, p, h / 2, depth + 1)
+        return q2, v2, i1 + i2, 1 + r1 + r2
+
+    def _stage(self, state0, q_n, p, h, coef, start, fallback=None, damping_at_start=True):
+        """Newton on the stage's incremental potential in q (see FingerModel._implicit_step); the
+        damping matrix at Newton's first iterate (SDIRK2's predictor) or at q_n (backward Euler)."""
+        s = self.config.solver
+        depth = self.config.geometry.depth
+        alpha, beta = s.rayleigh_mass, s.rayleigh_stiffness
+        c_v, b_v, c_a, b_a = coef
+        b_v = np.zeros_like(q_n) if b_v is None else b_v
+        diag = c_a + alpha * c_v
+        rhs = b_a + alpha * b_v
+        x = q_n
+        for candidate in (start, fallback):
+            if candidate is not None and self._cross_free_fraction(q_n, candidate - q_n) >= 1.0:
+                x = candidate
+                break
+        f, K, mj = self._internal(x, True)
+        if not mj > 0.0:  # the predictor inverts an element at a cubature point: start at q_n
+            x = q_n
+            f, K, mj = self._internal(x, True)
+        K_n = None
+        if beta > 0:
+            cq, cK, _ = self._converged
+            if damping_at_start:
+                K_n = K
+            elif cq is not None and np.array_equal(cq, q_n):
+                K_n = cK
+            else:
+                K_n = self._internal(q_n, True)[1]
+        if K_n is not None:
+            rhs = rhs + beta * K_n @ b_v
+
+        def potential(q):
+            dq = q - q_n
+            W = reduced_energy(self.law, q, self.G, self.w, self.mu, self.lam)
+            if not np.isfinite(W):
+                return np.inf
+            E = 0.5 * diag * dq @ dq - dq @ (rhs + self._grav) + W + self._contact(q, False)[0] - p * depth * self._area(q)
+            if K_n is not None:
+                E += 0.5 * beta * c_v * dq @ K_n @ dq
+            return E
+
+        ref = None
+        rnorm = np.inf
+        for it in range(1, s.max_iterations + 1):
+            if it > 1:
+                f, K, mj = self._internal(x, True)
+            _, gc, Hc = self._contact(x, True)
+            dq = x - q_n
+            r = diag * dq - rhs + f + gc - p * depth * (self._area_grad + self._area_hess @ x) - self._grav
+            if K_n is not None:
+                r += beta * c_v * K_n @ dq
+            if ref is None:
+                ref = max(np.linalg.norm(p * depth * (self._area_grad + self._area_hess @ x) + self._grav),
+                          np.linalg.norm(rhs), s.newton_atol)
+            rnorm = np.linalg.norm(r)
+            if not np.isfinite(rnorm):
+                raise NewtonDivergenceError(f"non-finite residual at p = {p:.6g} Pa (reduced model)", state0.copy(), p)
+            if rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref:
+                self._converged = (x, K, mj)
+                return x, it - 1
+            A = K + Hc + diag * np.eye(self.modes) - p * depth * self._area_hess
+            if K_n is not None:
+                A += beta * c_v * K_n
+            step = np.linalg.solve(A, -r)
+            if not np.dot(r, step) < 0.0:  # indefinite: shift the diagonal until the step descends
+                for mu_shift in (1e-2, 1e-1, 1.0, 10.0, 100.0):
+                    step = np.linalg.solve(A + mu_shift * np.abs(np.diag(A)).max() * np.eye(self.modes), -r)
+                    if np.dot(r, step) < 0.0:
+                        break
+            t = self._cross_free_fraction(x, step)
+            E0 = potential(x)
+            slope = float(np.dot(r, step))
+            for _ in range(30):
+                trial = x + t * step
+                E1 = potential(trial)
+                if E1 <= E0 + 1e-4 * t * slope or (-slope <= self._energy_resolution and np.isfinite(E1)):
+                    break
+                t *= 0.5
+            else:
+                raise NewtonDivergenceError(f"no Newton step reduces the energy at p = {p:.6g} Pa (reduced model)",
+                                            state0.copy(), p)
+            x = trial
+        raise NewtonDivergenceError(f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
+                                    f"(reduced model, residual {rnorm:.3g})", state0.copy(), p)
+
+
+def _digest(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(arrays[k]).tobytes())
+    return h.hexdigest()
+
+
+def load_rom(path, full: FingerModel) -> ReducedFinger:
+    """The reduced model in ``path`` for this full model; one-line RomError if it is not one, is
+    damaged, or was built from another mesh or configuration."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            meta = json.loads(str(f["meta"]))
+            arrays = {k: f[k].copy() for k in ("phi", "G", "w", "mu", "lam")}
+    except (OSError, KeyError, ValueError) as exc:
+        raise RomError(f"{path}: not a reduced finger model ({exc})") from None
+    if meta.get("format") != "finger_rom/1":
+        raise RomError(f"{path}: format {meta.get('format')!r}, expected 'finger_rom/1'")
+    if _digest(arrays) != meta.get("sha256"):
+        raise RomError(f"{path}: its arrays do not match their sha256 (damaged file)")
+    if meta.get("full_model_id") != full.id:
+        raise RomError(f"{path}: built from another full model (id {meta.get('full_model_id')}, this one {full.id}): "
+                       "rebuild it with finger_rom for these settings")
+    if arrays["phi"].shape[0] != full.pattern.n_free:
+        raise RomError(f"{path}: its basis has {arrays['phi'].shape[0]} dofs, the model {full.pattern.n_free}")
+    report = meta.get("report") or {}
+    return ReducedFinger(full, arrays["phi"], arrays["G"], arrays["w"], arrays["mu"], arrays["lam"],
+                         RomReport(**report) if report else None)
+
+
+def compare(full: FingerModel, rom: ReducedFinger, history) -> dict:
+    """Tip-angle difference [deg] between the reduced and the full model along a pressure history, and their speeds."""
+    out = {}
+    for name, model in (("full", full), ("rom", rom)):
+        state, theta = model.initial_state(), []
+        t0 = time.perf_counter()
+        for p in history:
+            r = model.step(state, float(p))
+            state = r.state
+            theta.append(r.observation.tip_angle)
+        out[name] = (np.degrees(theta), len(history) / (time.perf_counter() - t0))
+    err = np.abs(out["rom"][0] - out["full"][0])
+    return dict(max_deg=float(err.max()), mean_deg=float(err.mean()), range_deg=float(np.ptp(out["full"][0])),
+                full_steps_per_s=out["full"][1], rom_steps_per_s=out["rom"][1])
+
+
+def validation_history(p_max: float, dt: float, n: int = 200) -> np.ndarray:
+    """A history unlike the training ones: a 0.7 Hz sine on a rising offset with a step half-way."""
+    k = np.arange(n)
+    return np.clip(0.4 * p_max + 0.35 * p_max * np.sin(2 * np.pi * 0.7 * k * dt) + 0.25 * p_max * (k > n // 2),
+                   0.0, p_max)
+
+
+def main(argv=None) -> int:
+    """finger_rom: build a reduced model from the full one of a configuration, validate it, save it."""
+    from .config import FingerConfig
+    from .errors import ConfigError
+
+    ap = argparse.ArgumentParser(prog="finger_rom", description=main.__doc__.split(":", 1)[1].strip())
+    ap.add_argument("--out", type=Path, required=True, help="the .npz to write")
+    ap.add_argument("--config", type=Path, help="a finger YAML (FingerConfig keys); default: the defaults")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a setting of the full model, e.g. mesh_order=2 (YAML values; repeatable)")
+    ap.add_argument("--modes", type=int, default=30)
+    ap.add_argument("--tolerance", type=float, default=1e-3, help="relative force error of the cubature")
+    args = ap.parse_args(argv)
+    import yaml
+
+    try:
+        data = yaml.safe_load(args.config.read_text()) if args.config else {}
+        config = FingerConfig.from_dict(data)
+        changes = {}
+        for item in args.set:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+            changes[key.strip()] = yaml.safe_load(value)
+        config = config.replace(**changes, rom_file="")
+        full = FingerModel(config)
+        print(f"finger_rom: full model {full.mesh.n_nodes} nodes, order {config.mesh_order}, contact "
+              f"{'on' if config.contact.enabled else 'off'}, {config.solver.scheme}; collecting snapshots", flush=True)
+        rom = build_rom(full, args.modes, args.tolerance)
+        check = compare(full, rom, validation_history(config.limits.p_max, config.solver.dt))
+        rom.save(args.out)
+    except (FingerSimError, OSError, yaml.YAMLError) as exc:
+        print(f"finger_rom: {exc}", file=sys.stderr)
+        return 2
+    r = rom.report
+    print(f"finger_rom: {r.modes} modes (energy left out {r.energy_left_out:.2e}), {r.cubature_points} of "
+          f"{r.quadrature_points} quadrature points, from {r.snapshots} snapshots in "
+          f"{sum(r.seconds.values()):.0f} s")
+    print(f"finger_rom: on the validation history the tip angle differs from the full model's by "
+          f"{check['mean_deg']:.3f} deg on average, {check['max_deg']:.3f} deg at most (range {check['range_deg']:.1f} deg); "
+          f"{check['rom_steps_per_s']:.0f} steps/s against {check['full_steps_per_s']:.0f}")
+    print(f"finger_rom: wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

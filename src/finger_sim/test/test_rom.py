@@ -1,0 +1,91 @@
+"""The reduced-order finger against the full model it is built from."""
+import numpy as np
+import pytest
+
+from finger_sim import FingerConfig, FingerModel, FingerSim
+from finger_sim.rom import (RomError, ReducedFinger, build_rom, compare, load_rom, pod_basis, point_gradients,
+                            training_pressures, validation_history)
+
+P_MAX = 10e3
+
+
+@pytest.fixture(scope="module")
+def full():
+    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True,
+                                    "limits.p_max": P_MAX})
+    return FingerModel(cfg)
+
+
+@pytest.fixture(scope="module")
+def rom(full):
+    histories = training_pressures(P_MAX, 0.05)
+    return build_rom(full, modes=30, tolerance=1e-3, histories=[h[::2] for h in histories], max_snapshots=80)
+
+
+def test_reduced_forces_equal_the_projected_full_ones(full, rom):
+    """With every quadrature point (weight 1) the reduced internal force is Phi^T g(X + Phi q) exactly;
+    the contact gradient and the chamber area are exact on the reconstructed positions."""
+    every = ReducedFinger(full, rom.phi, *point_gradients(full, rom.phi))
+    q = rom.to_q(full.equilibrium(full.initial_state(), 8e3).x)
+    x = rom.to_x(q)
+    free = full.pattern.dof_of_free
+    g = full.internal_force(x)[0]
+    np.testing.assert_allclose(every._internal(q)[0], rom.phi.T @ g.ravel()[free], rtol=0,
+                               atol=1e-9 * np.abs(rom.phi.T @ g.ravel()[free]).max())
+    gc = np.zeros_like(x)
+    full.add_contact(x, gc, None)
+    assert np.abs(gc).max() > 0  # the walls touch at 8 kPa
+    np.testing.assert_allclose(rom._contact(q)[1], rom.phi.T @ gc.ravel()[free], rtol=0, atol=1e-9 * np.abs(gc).max())
+    assert rom._area(q) == pytest.approx(full.chamber_area(x), rel=1e-12)
+    np.testing.assert_allclose(rom.phi.T @ (full.mass_free[:, None] * rom.phi), np.eye(rom.modes), atol=1e-12)
+
+
+def test_the_cubature_is_sparse_and_the_reduced_model_follows_the_full_one(full, rom):
+    assert rom.report.cubature_points < 0.2 * rom.report.quadrature_points
+    check = compare(full, rom, validation_history(P_MAX, 0.05, 120))
+    # about 1 % of the angle range on average; the largest differences are the first steps after a jump
+    assert check["mean_deg"] < 0.02 * check["range_deg"] and check["max_deg"] < 0.08 * check["range_deg"], check
+
+
+def test_walls_never_cross_in_the_reduced_model(rom):
+    sim = FingerSim(model=rom)
+    for _ in range(30):
+        r = sim.step(P_MAX)
+        assert r.observation.min_gap > 0
+    assert r.observation.contact_force > 0
+
+
+def test_a_saved_rom_runs_bit_for_bit_and_through_the_settings(full, rom, tmp_path):
+    path = tmp_path / "rom.npz"
+    rom.save(path)
+    again = load_rom(path, full)
+    history = validation_history(P_MAX, 0.05, 20)
+    a, b = FingerSim(model=rom), FingerSim(model=again)
+    for p in history:
+        assert np.array_equal(a.step(p).state.x, b.step(p).state.x)
+    sim = FingerSim(full.config.replace(rom_file=str(path)))
+    assert isinstance(sim.model, ReducedFinger) and sim.model.modes == rom.modes
+
+
+def test_a_rom_of_another_model_or_a_damaged_file_is_refused(full, rom, tmp_path):
+    path = tmp_path / "rom.npz"
+    rom.save(path)
+    other = FingerModel(full.config.replace(**{"material.young": 0.6e6}), mesh=full.mesh)
+    with pytest.raises(RomError, match="another full model"):
+        load_rom(path, other)
+    data = dict(np.load(path))
+    data["w"] = data["w"] * 1.01
+    np.savez(tmp_path / "bad.npz", **data)
+    with pytest.raises(RomError, match="sha256"):
+        load_rom(tmp_path / "bad.npz", full)
+    (tmp_path / "junk.npz").write_text("junk")
+    with pytest.raises(RomError, match="junk.npz"):
+        load_rom(tmp_path / "junk.npz", full)
+
+
+def test_bad_rom_settings_are_one_line_errors(full):
+    with pytest.raises(RomError, match="modes"):
+        build_rom(full, modes=0)
+    U = np.zeros((3, full.pattern.n_free))
+    with pytest.raises(RomError, match="at most 3 modes"):
+        pod_basis(full, U, 5)
