@@ -56,7 +56,7 @@ import numpy as np
 import scipy.sparse as sp
 import triangle
 from scipy.sparse.linalg import splu
-from skfem import Basis, BilinearForm, ElementTriP2, ElementVector, Functional, LinearForm, MeshTri
+from skfem import Basis, BilinearForm, ElementTriP1, ElementTriP2, ElementVector, Functional, LinearForm, MeshTri
 from skfem.helpers import ddot, det, grad, identity
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -85,6 +85,9 @@ _GAUSS_S = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
 _GAUSS_W = np.array([5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0])
 _EDGE_N = np.stack([_GAUSS_S * (_GAUSS_S - 1.0) / 2.0, 1.0 - _GAUSS_S ** 2, _GAUSS_S * (_GAUSS_S + 1.0) / 2.0])  # (3 nodes, 3 q)
 _EDGE_dN = np.stack([_GAUSS_S - 0.5, -2.0 * _GAUSS_S, _GAUSS_S + 0.5])
+# straight 2-node edges of the P1 cross-check mode: N_a = (1 - s)/2, N_b = (1 + s)/2
+_EDGE_N1 = np.stack([(1.0 - _GAUSS_S) / 2.0, (1.0 + _GAUSS_S) / 2.0])
+_EDGE_dN1 = np.stack([np.full(3, -0.5), np.full(3, 0.5)])
 
 
 def default_lame(young=0.55e6, poisson=0.45, limiting_ratio=30.0, limiting_poisson=0.3):
@@ -104,6 +107,10 @@ class SkfemP2Finger:
     SOFT / LIMITING. chamber_loops: per cavity, node indices vertex, mid-side, vertex, ... going
     counter-clockwise around it. clamped: node indices on x = 0. mu_of_region / lam_of_region:
     Lame parameters indexed by region id. depth: section depth [m].
+
+    Cross-check mode: ``tri6`` of shape (m, 3) (corner nodes only, counter-clockwise) runs the
+    same code with ``ElementVector(ElementTriP1())``; its chamber loops are then vertex-only and
+    their straight edges use 2-node edge shape functions in the same Gauss quadrature.
     """
 
     def __init__(self, nodes, tri6, region, chamber_loops, clamped, mu_of_region, lam_of_region, depth,
@@ -128,15 +135,19 @@ class SkfemP2Finger:
         cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
         if np.any(cross <= 0):
             raise ValueError("tri6 corners must be counter-clockwise")
+        self.quadratic = tri6.shape[1] == 6
+        if not self.quadratic and tri6.shape[1] != 3:
+            raise ValueError("tri6 must have 6 (P2) or 3 (P1 cross-check) columns")
+        scalar = ElementTriP2 if self.quadratic else ElementTriP1
         self.mesh = MeshTri(np.ascontiguousarray(nodes[corners].T), np.ascontiguousarray(t.T))
-        self.basis = Basis(self.mesh, ElementVector(ElementTriP2()), intorder=intorder)
+        self.basis = Basis(self.mesh, ElementVector(scalar()), intorder=intorder)
         self.n_dofs = self.basis.N
         dof = np.full((n, 2), -1, np.int64)
         dof[corners] = self.basis.nodal_dofs.T
         facets = self.mesh.facets  # (2, n_facets), sorted vertex pairs
         key = facets[0].astype(np.int64) * len(corners) + facets[1]
         order = np.argsort(key)
-        for (i, j), k in (((0, 1), 3), ((1, 2), 4), ((2, 0), 5)):
+        for (i, j), k in (((0, 1), 3), ((1, 2), 4), ((2, 0), 5)) if self.quadratic else ():
             va, vb = np.minimum(t[:, i], t[:, j]), np.maximum(t[:, i], t[:, j])
             pos = np.searchsorted(key[order], va * len(corners) + vb)
             f = order[pos]
@@ -186,7 +197,7 @@ class SkfemP2Finger:
         self.free = self.basis.complement_dofs(dof[clamped].ravel())
         # ---- HRZ-lumped mass
         self.density = float(density)
-        sbasis = Basis(self.mesh, ElementTriP2(), intorder=intorder)
+        sbasis = Basis(self.mesh, scalar(), intorder=intorder)
         dx = sbasis.dx  # (m, nqp) quadrature weights times |det J|
         diag = np.stack([np.sum(sbasis.basis[i][0].value ** 2 * dx, axis=1) for i in range(sbasis.Nbfun)])  # (6, m)
         elem_mass = density * self.depth * np.sum(dx, axis=1)
@@ -196,22 +207,28 @@ class SkfemP2Finger:
         # scalar P2 dofs: vertices then facets, same order as the vector basis' components
         self.mass = np.zeros(self.n_dofs)
         self.mass[self.basis.nodal_dofs] = node_mass_sdof[sbasis.nodal_dofs[0]][None, :].repeat(2, 0)
-        self.mass[self.basis.facet_dofs] = node_mass_sdof[sbasis.facet_dofs[0]][None, :].repeat(2, 0)
+        if self.quadratic:
+            self.mass[self.basis.facet_dofs] = node_mass_sdof[sbasis.facet_dofs[0]][None, :].repeat(2, 0)
         self.rayleigh_mass, self.rayleigh_stiffness = rayleigh_mass, rayleigh_stiffness
         # ---- pressure: the quadratic chamber edges (a, m, b) and the constant d2A/dx2
         edges = []
         for loop in chamber_loops:
             loop = np.asarray(loop, np.int64)
+            if not self.quadratic:
+                edges.append(np.stack([loop, np.roll(loop, -1)], axis=1))
+                continue
             if len(loop) % 2:
                 raise ValueError("a chamber loop must alternate vertex, mid-side node, ...")
             edges.append(np.stack([loop[0::2], loop[1::2], np.roll(loop[0::2], -1)], axis=1))
         self.chamber_loops = [np.asarray(l, np.int64) for l in chamber_loops]
-        self.edges = np.concatenate(edges) if edges else np.zeros((0, 3), np.int64)
-        B = 0.5 * np.einsum("q,iq,jq->ij", _GAUSS_W, _EDGE_N, _EDGE_dN)
+        ke = 3 if self.quadratic else 2
+        self._eN, self._edN = (_EDGE_N, _EDGE_dN) if self.quadratic else (_EDGE_N1, _EDGE_dN1)
+        self.edges = np.concatenate(edges) if edges else np.zeros((0, ke), np.int64)
+        B = 0.5 * np.einsum("q,iq,jq->ij", _GAUSS_W, self._eN, self._edN)
         B = B - B.T  # d2A/dx_i dy_j of one edge
-        ex, ey = dof[self.edges, 0], dof[self.edges, 1]  # (E, 3)
-        rows = np.concatenate([np.repeat(ex, 3, axis=1).ravel(), np.tile(ey, (1, 3)).ravel()])
-        cols = np.concatenate([np.tile(ey, (1, 3)).ravel(), np.repeat(ex, 3, axis=1).ravel()])
+        ex, ey = dof[self.edges, 0], dof[self.edges, 1]  # (E, ke)
+        rows = np.concatenate([np.repeat(ex, ke, axis=1).ravel(), np.tile(ey, (1, ke)).ravel()])
+        cols = np.concatenate([np.tile(ey, (1, ke)).ravel(), np.repeat(ex, ke, axis=1).ravel()])
         vals = np.concatenate([np.tile(B.ravel(), len(self.edges)), np.tile(B.ravel(), len(self.edges))])
         self.area_hessian = sp.coo_matrix((vals, (rows, cols)), shape=(self.n_dofs, self.n_dofs)).tocsr()
         # ---- tip face corners: bottom and top node on x = max
@@ -291,8 +308,8 @@ class SkfemP2Finger:
 
     def _edge_geometry(self, x):
         xy = x[self.dof][self.edges]  # (E, 3 nodes, 2)
-        pq = np.einsum("ekd,kq->eqd", xy, _EDGE_N)  # positions at the Gauss points
-        tq = np.einsum("ekd,kq->eqd", xy, _EDGE_dN)  # d/ds
+        pq = np.einsum("ekd,kq->eqd", xy, self._eN)  # positions at the Gauss points
+        tq = np.einsum("ekd,kq->eqd", xy, self._edN)  # d/ds
         return pq, tq
 
     def chamber_area(self, x=None) -> float:
@@ -304,15 +321,16 @@ class SkfemP2Finger:
         """The enclosed area of each loop separately [m^2]."""
         pq, tq = self._edge_geometry(self.X if x is None else x)
         per_edge = 0.5 * np.sum(_GAUSS_W[None, :] * (pq[..., 0] * tq[..., 1] - pq[..., 1] * tq[..., 0]), axis=1)
-        counts = [len(l) // 2 for l in self.chamber_loops]
+        counts = [len(l) // (2 if self.quadratic else 1) for l in self.chamber_loops]
         return np.array([s.sum() for s in np.split(per_edge, np.cumsum(counts)[:-1])])
 
     def area_gradient(self, x) -> np.ndarray:
         """dA/dx by the same 3-point Gauss rule."""
         pq, tq = self._edge_geometry(x)
         w = 0.5 * _GAUSS_W
-        gx = np.einsum("q,kq,eq->ek", w, _EDGE_N, tq[..., 1]) - np.einsum("q,kq,eq->ek", w, _EDGE_dN, pq[..., 1])
-        gy = np.einsum("q,kq,eq->ek", w, _EDGE_dN, pq[..., 0]) - np.einsum("q,kq,eq->ek", w, _EDGE_N, tq[..., 0])
+        N, dN = self._eN, self._edN
+        gx = np.einsum("q,kq,eq->ek", w, N, tq[..., 1]) - np.einsum("q,kq,eq->ek", w, dN, pq[..., 1])
+        gy = np.einsum("q,kq,eq->ek", w, dN, pq[..., 0]) - np.einsum("q,kq,eq->ek", w, N, tq[..., 0])
         g = np.zeros(self.n_dofs)
         np.add.at(g, self.dof[self.edges, 0], gx)
         np.add.at(g, self.dof[self.edges, 1], gy)
@@ -563,21 +581,32 @@ def _solid_area(g):
     return a - sum((r[2] - r[0]) * (r[3] - r[1]) for r in map(g.chamber_rect, range(g.n_chambers)))
 
 
-GRADING_EXPONENT = 0.75
-"""gamma of the grading law h(d) = h0 (d / R)^gamma: 1 - lambda / 2 with lambda ~ 0.54 the
-stress-singularity exponent of a 270 deg traction-free corner, rounded up (P2: errors O(h^2)
-away from the corners need mu < lambda / 2 in Babuska's r^(1 - mu) grading)."""
-GRADING_RADIUS = 2.0e-3
-"""R [m]: the walls' thickness; beyond it the mesh is uniform."""
+GRADINGS = {
+    # geometric grading: element size proportional to the distance from the nearest corner
+    # (h = h0 d / R within R of it) down to a floor h0 * floor; d measured from the triangle's
+    # nearest vertex, so the triangles at a corner get the floor
+    "geometric": dict(R=1.0e-3, gamma=1.0, floor=1.0 / 50.0, distance="vertex"),
+    # Babuska-type power grading h = h0 (d / R)^0.75 (gamma = 1 - mu with mu = 0.25 ~ lambda / 2,
+    # lambda ~ 0.54 the exponent of a 270 deg traction-free corner), d from the centroid, no
+    # floor: the corner elements stop shrinking where their centroid distance meets the law
+    # (h_min ~ h0^4 / R^3)
+    "power": dict(R=2.0e-3, gamma=0.75, floor=0.0, distance="centroid"),
+}
+"""The grading laws of ``p2_finger_mesh``: per-triangle area bound a0 * clip(d / R, floor, 1)^(2 gamma)."""
 
 
-def _grade(out, pts, a0, min_angle, passes=10, R=GRADING_RADIUS, gam=GRADING_EXPONENT):
-    """Refine a corner-node mesh with Triangle ('r' + per-triangle area bounds) towards pts."""
+def _grade(out, pts, a0, min_angle, R, gamma, floor, distance, passes=40):
+    """Refine a corner-node mesh with Triangle ('r' + per-triangle area bounds) towards pts
+    until every triangle meets a0 * clip(d / R, floor, 1)^(2 gamma) (at most `passes` passes)."""
     for _ in range(passes):
         v, t = out["vertices"], out["triangles"]
-        c = v[t].mean(axis=1)
-        d = np.min(np.linalg.norm(c[:, None, :] - pts[None, :, :], axis=2), axis=1)
-        bound = a0 * np.minimum(1.0, d / R) ** (2.0 * gam)
+        if distance == "centroid":
+            c = v[t].mean(axis=1)
+            d = np.min(np.linalg.norm(c[:, None, :] - pts[None, :, :], axis=2), axis=1)
+        else:
+            dv = np.min(np.linalg.norm(v[:, None, :] - pts[None, :, :], axis=2), axis=1)
+            d = dv[t].min(axis=1)
+        bound = a0 * np.clip(d / R, floor, 1.0) ** (2.0 * gamma)
         e1, e2 = v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]
         area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         if np.all(area <= 1.05 * bound):
@@ -590,33 +619,36 @@ def _grade(out, pts, a0, min_angle, passes=10, R=GRADING_RADIUS, gam=GRADING_EXP
 
 
 def p2_finger_mesh(target_nodes, min_angle=30.0, graded=False, geometry: FingerGeometry | None = None,
-                   a0=None, passes=10, grading_radius=GRADING_RADIUS, grading_exponent=GRADING_EXPONENT,
-                   points=None) -> P2Mesh:
+                   a0=None, grading="geometric", points=None, **grading_overrides) -> P2Mesh:
     """Mesh the finger section with 6-node triangles (Triangle's 'o2'), about target_nodes nodes in all.
 
     PSLG as geometry.build_mesh: the outline with the slits, the limiting-layer interface
     segment, the seven chamber rectangles as holes, two regions. Uniform: one quality pass
-    'pq<min_angle>Aa<a0>'. Graded (``graded=True``): the uniform mesh of area bound a0 is refined
-    by repeated Triangle passes 'rpq<min_angle>aA' with the per-triangle bound
+    'pq<min_angle>Aa<a0>', a0 the area bound. Graded (``graded=True``): that mesh is refined by
+    repeated Triangle passes 'rpq<min_angle>aA' with the per-triangle area bound
 
-        a(d) = a0 * min(1, d / R)^(2 gamma),  R = GRADING_RADIUS = 2 mm, gamma = GRADING_EXPONENT = 0.75,
+        a(d) = a0 * clip(d / R, floor, 1)^(2 gamma)     (element size h(d) = h0 clip(d/R, floor, 1)^gamma)
 
-    d the distance from the triangle's centroid to the nearest point of ``singular_points``
-    (i.e. element size h ~ h0 (d/R)^0.75 near the corners), until every triangle meets its bound
-    (at most 10 passes; the corner elements stop shrinking on their own as their centroids
-    approach the corner). The 6-node triangles are made by a last 'ro2' pass that adds no
-    vertex. a0 is corrected until the node count is within 3 % of target_nodes.
+    d the distance of the triangle to the nearest of ``singular_points`` (the 40 re-entrant
+    corners and 4 clamp / interface corners), until every triangle meets its bound. The law is
+    ``GRADINGS[grading]`` (keys R, gamma, floor, distance; each may be overridden by keyword):
+    'geometric' (default): R = 1 mm, gamma = 1, floor = 1/50, d from the nearest vertex, i.e.
+    elements as large as their distance to the corner (times h0 / R), the corner elements h0/50;
+    'power': R = 2 mm, gamma = 0.75, no floor, d from the centroid. The 6-node triangles come
+    from a last 'rpo2Y' pass that adds no vertex. a0 (unless given) is corrected until the node
+    count is within 3 % of target_nodes.
     """
     g = geometry or FingerGeometry()
     pslg = _pslg(g)
     pts = singular_points(g) if points is None else np.asarray(points, float)
     fixed = a0 is not None
+    law = dict(GRADINGS[grading], **grading_overrides)
     # nodes ~ 2 * triangles for P2 (one vertex per two triangles plus 3/2 edges per triangle)
     a0 = _solid_area(g) / (0.5 * target_nodes) if a0 is None else float(a0)
     for _ in range(20):
         out = triangle.triangulate(pslg, f"pq{min_angle:g}Aa{a0:.15f}Q")
         if graded:
-            out = _grade(out, pts, a0, min_angle, passes, grading_radius, grading_exponent)
+            out = _grade(out, pts, a0, min_angle, **law)
         n_est = len(out["vertices"]) + _n_edges(out["triangles"])
         if fixed or abs(n_est - target_nodes) <= 0.03 * target_nodes:
             break
@@ -656,10 +688,21 @@ def p2_finger_mesh(target_nodes, min_angle=30.0, graded=False, geometry: FingerG
     tip_corners = (int(tip[np.argmin(nodes[tip, 1])]), int(tip[np.argmax(nodes[tip, 1])]))
     e1, e2 = nodes[tri6[:, 1]] - nodes[tri6[:, 0]], nodes[tri6[:, 2]] - nodes[tri6[:, 0]]
     h = np.sqrt(np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) * 2.0 / math.sqrt(3.0))
-    info = dict(target_nodes=target_nodes, graded=graded, min_angle=min_angle, n_nodes=len(nodes),
+    info = dict(target_nodes=target_nodes, graded=graded, grading=dict(law, name=grading) if graded else None,
+                min_angle=min_angle, n_nodes=len(nodes),
                 n_triangles=len(tri6), n_vertices=len(out["vertices"]), a0=a0, h_min=float(h.min()),
                 h_max=float(h.max()))
     return P2Mesh(nodes, tri6, region, loops, clamped, tip_corners, g.depth, info)
+
+
+def p1_finger_mesh(target_nodes, min_angle=30.0, geometry: FingerGeometry | None = None) -> P2Mesh:
+    """The main simulator's linear-triangle mesh (``geometry.build_mesh``), for the P1 cross-check
+    mode: ``tri6`` holds the 3 corners and the chamber loops only vertices."""
+    g = geometry or FingerGeometry()
+    m = _geometry.build_mesh(g, target_nodes, min_angle)
+    tip = (int(m.tip_face[0]), int(m.tip_face[-1]))
+    return P2Mesh(m.nodes, m.triangles, m.region, list(m.chambers), m.clamped, tip, g.depth,
+                  dict(m.info, h_min=float("nan"), h_max=float("nan")))
 
 
 def _n_edges(t):

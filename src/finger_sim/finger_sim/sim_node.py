@@ -71,7 +71,10 @@ class FingerSimNode(Node):
     def __init__(self):
         super().__init__("finger_sim")
         self._declare()
-        self.sim = FingerSim(self._finger_config())
+        try:
+            self.sim = FingerSim(self._finger_config())
+        except FingerSimError as exc:  # a mesh the mesher cannot build, a reduced model of another model
+            raise SettingError(str(exc)) from None
         cfg = self.sim.model.config
         self.dt_ns = int(round(cfg.solver.dt * 1e9))
         self.k = 0
