@@ -465,6 +465,7 @@ class ReducedFinger:
 
         ref = None
         rnorm = np.inf
+        E_x = None  # the potential at x, known after a line search
         for it in range(1, s.max_iterations + 1):
             if it > 1:
                 f, K, mj = self._internal(x, True)
@@ -492,7 +493,7 @@ class ReducedFinger:
                     if np.dot(r, step) < 0.0:
                         break
             t = self._cross_free_fraction(x, step)
-            E0 = potential(x)
+            E0 = potential(x) if E_x is None else E_x
             slope = float(np.dot(r, step))
             for _ in range(30):
                 trial = x + t * step
@@ -503,7 +504,7 @@ class ReducedFinger:
             else:
                 raise NewtonDivergenceError(f"no Newton step reduces the energy at p = {p:.6g} Pa (reduced model)",
                                             state0.copy(), p)
-            x = trial
+            x, E_x = trial, E1
         raise NewtonDivergenceError(f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
                                     f"(reduced model, residual {rnorm:.3g})", state0.copy(), p)
 
