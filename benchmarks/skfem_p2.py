@@ -611,8 +611,11 @@ def _grade(out, pts, a0, min_angle, R, gamma, floor, distance, passes=40):
         area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         if np.all(area <= 1.05 * bound):
             break
+        # at most a quarter of its area per pass: Triangle applies a triangle's bound to all of
+        # it, so a corner triangle asked for the floor at once would be filled with floor-sized
+        # elements; quartering lets the bounds follow the distances as the mesh refines
         src = dict(vertices=v, triangles=t, segments=out["segments"], segment_markers=out["segment_markers"],
-                   triangle_attributes=out["triangle_attributes"], triangle_max_area=bound,
+                   triangle_attributes=out["triangle_attributes"], triangle_max_area=np.maximum(bound, 0.25 * area),
                    holes=out.get("holes", np.zeros((0, 2))))
         out = triangle.triangulate(src, f"rpq{min_angle:g}aAQ")
     return out

@@ -7,7 +7,7 @@ import pytest
 from finger_sim import (ConfigError, ElementInversionError, FingerConfig, FingerModel, FingerSim, FingerSimError,
                         FingerState, InvalidCommandError, NewtonDivergenceError, build_mesh)
 from finger_sim.geometry import FingerGeometry
-from finger_sim.pressure import cavity_area
+from finger_sim.pressure import loop_area
 
 
 def test_mesh_is_deterministic_and_near_its_target():
@@ -89,8 +89,8 @@ def test_time_step_convergence():
     assert abs(diffs[-1]) < 0.02  # h = 3 ms against 1.5 ms: about 0.7 deg
 
 
-def test_save_restore_reproduces_a_trajectory_bit_for_bit(coarse_model, tmp_path):
-    sim = FingerSim(model=coarse_model)
+def test_save_restore_reproduces_a_trajectory_bit_for_bit(any_order_model, tmp_path):
+    sim = FingerSim(model=any_order_model)
     commands = 2e4 * np.abs(np.sin(np.arange(60) * 0.1))
     for p in commands[:20]:
         sim.step(p)
@@ -103,7 +103,7 @@ def test_save_restore_reproduces_a_trajectory_bit_for_bit(coarse_model, tmp_path
     third = [sim.step(p).state.x.copy() for p in commands[20:]]
     assert all(np.array_equal(a, b) and np.array_equal(a, c) for a, b, c in zip(first, second, third))
     sim.reset()
-    assert np.array_equal(sim.state.x, coarse_model.mesh.nodes) and sim.state.time == 0.0
+    assert np.array_equal(sim.state.x, any_order_model.mesh.nodes) and sim.state.time == 0.0
 
 
 def test_restore_refuses_a_state_of_another_model(coarse_model, default_model, tmp_path):
@@ -116,8 +116,8 @@ def test_restore_refuses_a_state_of_another_model(coarse_model, default_model, t
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), "high", None])
-def test_invalid_command_is_refused_and_state_untouched(coarse_model, bad):
-    sim = FingerSim(model=coarse_model)
+def test_invalid_command_is_refused_and_state_untouched(any_order_model, bad):
+    sim = FingerSim(model=any_order_model)
     sim.step(1e4)
     before = sim.state.copy()
     with pytest.raises(InvalidCommandError):
@@ -125,8 +125,8 @@ def test_invalid_command_is_refused_and_state_untouched(coarse_model, bad):
     assert np.array_equal(sim.state.x, before.x) and sim.state.time == before.time
 
 
-def test_pressure_limits_are_applied_and_reported(coarse_model):
-    m = coarse_model
+def test_pressure_limits_are_applied_and_reported(any_order_model):
+    m = any_order_model
     s = m.initial_state()
     r = m.step(s, -5.0)
     assert r.pressure_applied == 0.0 and r.clamped == "min"
@@ -139,9 +139,9 @@ def test_pressure_limits_are_applied_and_reported(coarse_model):
     assert r.pressure_applied == pytest.approx(1e4 * 0.05) and r.clamped == "rate"
 
 
-def test_newton_failure_carries_the_state_before_the_step(coarse_model):
-    m = FingerModel(coarse_model.config.replace(**{"solver.max_iterations": 1, "solver.newton_rtol": 1e-14}),
-                    mesh=coarse_model.mesh)
+def test_newton_failure_carries_the_state_before_the_step(any_order_model):
+    m = FingerModel(any_order_model.config.replace(**{"solver.max_iterations": 1, "solver.newton_rtol": 1e-14}),
+                    mesh=any_order_model.mesh)
     s = m.initial_state()
     with pytest.raises(NewtonDivergenceError, match="did not converge in 1 iterations") as info:
         m.step(s, 2e4)
@@ -159,12 +159,12 @@ def test_inversion_raises_with_the_state_before():
     assert np.array_equal(info.value.state.x, s.x)
 
 
-def test_chamber_volume_grows_with_pressure(coarse_model):
-    m = coarse_model
+def test_chamber_volume_grows_with_pressure(any_order_model):
+    m = any_order_model
     s = m.equilibrium(m.initial_state(), 1e4)
     v0, v1 = m.observe(m.initial_state()).chamber_volume, m.observe(s).chamber_volume
     assert v1 > v0
-    assert v1 == pytest.approx(m.config.geometry.depth * sum(cavity_area(s.x, c) for c in m.mesh.chambers))
+    assert v1 == pytest.approx(m.config.geometry.depth * sum(loop_area(s.x, c, m.mesh.order) for c in m.mesh.chambers))
 
 
 @pytest.mark.parametrize("change, message", [
