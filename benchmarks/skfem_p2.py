@@ -33,16 +33,21 @@ Solvers
     level solved by Newton on the total potential Pi(x) = W(x) - p depth A(x) with an Armijo
     backtracking on Pi while far from the solution (else the full step, halved only to keep the
     Neo-Hookean elements uninverted at the quadrature points), started from a secant predictor
-    through the two previous levels, to ||r_free|| <= rtol * ||f_p,free|| (rtol = 1e-10).
+    through the two previous levels, to ||r_free|| <= rtol * ||f_p,free|| (rtol = 1e-10; or,
+    below 1e3 rtol, once the residual stops halving: round-off). From rest the increments
+    start at dp / 8 and double up to dp (the first kilopascal rotates the tip most).
     ``step``: backward Euler with Rayleigh damping alpha M + beta K(x_n), the incremental
     potential of ``skfem_finger.py``, and HRZ-lumped mass (the diagonal of each element's
     consistent P2 mass matrix, scaled to the element's mass: 3/57 of it at each corner and 16/57
     at each mid-side node of a straight-sided triangle). Linear solves: SuperLU
-    (``scipy.sparse.linalg.splu``, COLAMD ordering).
+    (``scipy.sparse.linalg.splu`` in symmetric mode, MMD(A^T + A) ordering, diagonal pivots),
+    with one step of iterative refinement.
 
 Mesher
     ``p2_finger_mesh`` meshes the section with Triangle's 6-node ('o2') output, uniformly or
-    graded towards the corner singularities (see its docstring for the grading law).
+    graded towards the corner singularities (``GRADINGS`` and its docstring give the laws).
+    ``p1_finger_mesh`` + a (m, 3) connectivity run the same code on linear triangles
+    (``ElementTriP1``) as a cross-check against the main simulator's P1 figures.
 """
 from __future__ import annotations
 
@@ -341,8 +346,11 @@ class SkfemP2Finger:
 
     def _solve(self, A, b):
         t0 = time.perf_counter()
-        lu = splu(A.tocsc(), permc_spec="COLAMD")
+        A = A.tocsc()
+        # symmetric mode: diagonal pivots and the MMD(A^T + A) ordering (the matrices are symmetric)
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
         du = lu.solve(b)
+        du += lu.solve(b - A @ du)  # one step of iterative refinement (graded meshes: cond ~ 1e8)
         self.stats["solves"] += 1
         self.stats["t_solve"] += time.perf_counter() - t0
         return du
@@ -582,14 +590,12 @@ def _solid_area(g):
 
 
 GRADINGS = {
-    # geometric grading: element size proportional to the distance from the nearest corner
-    # (h = h0 d / R within R of it) down to a floor h0 * floor; d measured from the triangle's
-    # nearest vertex, so the triangles at a corner get the floor
-    "geometric": dict(R=1.0e-3, gamma=1.0, floor=1.0 / 50.0, distance="vertex"),
+    # geometric grading: element size proportional to the distance d from the nearest corner
+    # (h = h0 d / R within R of it) down to the floor h0 * floor
+    "geometric": dict(R=2.0e-3, gamma=1.0, floor=1.0 / 50.0, distance="centroid"),
     # Babuska-type power grading h = h0 (d / R)^0.75 (gamma = 1 - mu with mu = 0.25 ~ lambda / 2,
-    # lambda ~ 0.54 the exponent of a 270 deg traction-free corner), d from the centroid, no
-    # floor: the corner elements stop shrinking where their centroid distance meets the law
-    # (h_min ~ h0^4 / R^3)
+    # lambda ~ 0.54 the exponent of a 270 deg traction-free corner), no floor: the corner
+    # elements stop shrinking where their centroid distance meets the law (h_min ~ h0^4 / R^3)
     "power": dict(R=2.0e-3, gamma=0.75, floor=0.0, distance="centroid"),
 }
 """The grading laws of ``p2_finger_mesh``: per-triangle area bound a0 * clip(d / R, floor, 1)^(2 gamma)."""
@@ -622,7 +628,7 @@ def _grade(out, pts, a0, min_angle, R, gamma, floor, distance, passes=40):
 
 
 def p2_finger_mesh(target_nodes, min_angle=30.0, graded=False, geometry: FingerGeometry | None = None,
-                   a0=None, grading="geometric", points=None, **grading_overrides) -> P2Mesh:
+                   a0=None, grading="power", points=None, **grading_overrides) -> P2Mesh:
     """Mesh the finger section with 6-node triangles (Triangle's 'o2'), about target_nodes nodes in all.
 
     PSLG as geometry.build_mesh: the outline with the slits, the limiting-layer interface
@@ -635,9 +641,12 @@ def p2_finger_mesh(target_nodes, min_angle=30.0, graded=False, geometry: FingerG
     d the distance of the triangle to the nearest of ``singular_points`` (the 40 re-entrant
     corners and 4 clamp / interface corners), until every triangle meets its bound. The law is
     ``GRADINGS[grading]`` (keys R, gamma, floor, distance; each may be overridden by keyword):
-    'geometric' (default): R = 1 mm, gamma = 1, floor = 1/50, d from the nearest vertex, i.e.
-    elements as large as their distance to the corner (times h0 / R), the corner elements h0/50;
-    'power': R = 2 mm, gamma = 0.75, no floor, d from the centroid. The 6-node triangles come
+    'power' (default): R = 2 mm, gamma = 0.75, no floor (Babuska's grading; the corner elements
+    stop shrinking near h0^4 / R^3); 'geometric': R = 2 mm, gamma = 1, floor = 1/50: elements
+    of size h0 d / R, the corner elements h0 / 50 (about 20k nodes at h0 = 1.5 mm: use it with
+    a given a0 and floor, as p2_reference.py's corner study does, rather than a node target). d is measured from the triangle's centroid
+    (``distance="vertex"``: from its nearest vertex). A pass refines a triangle to at most a
+    quarter of its area, so that the bounds follow the distances as the mesh refines. The 6-node triangles come
     from a last 'rpo2Y' pass that adds no vertex. a0 (unless given) is corrected until the node
     count is within 3 % of target_nodes.
     """

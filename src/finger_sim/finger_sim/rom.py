@@ -153,11 +153,13 @@ def training_pressures(p_max: float, dt: float, seed: int = 0) -> list[np.ndarra
     return out
 
 
-def collect_snapshots(model: FingerModel, histories) -> tuple[np.ndarray, np.ndarray]:
+def collect_snapshots(model: FingerModel, histories, progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(displacements (s, n_free), velocities (s, n_free)) of the full model along each history from rest."""
     free = model.pattern.dof_of_free
     U, V = [], []
-    for history in histories:
+    for i, history in enumerate(histories):
+        if progress:
+            print(f"finger_rom: history {i + 1} of {len(histories)} ({len(history)} steps)", flush=True)
         state = model.initial_state()
         for p in history:
             state = model.step(state, float(p)).state
@@ -228,7 +230,7 @@ class RomReport:
 
 
 def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histories=None,
-              max_snapshots: int = 200, max_points: int = 2000) -> "ReducedFinger":
+              max_snapshots: int = 200, max_points: int = 2000, progress: bool = False) -> "ReducedFinger":
     """Run the full model on ``histories`` (default ``training_pressures``), fit the basis and the cubature."""
     if not 1 <= modes <= 200:
         raise RomError(f"rom modes = {modes} is out of range: in [1, 200]")
@@ -237,8 +239,10 @@ def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histo
     t0 = time.perf_counter()
     c = full.config
     histories = histories if histories is not None else training_pressures(c.limits.p_max, c.solver.dt)
-    U, _ = collect_snapshots(full, histories)
+    U, _ = collect_snapshots(full, histories, progress)
     t1 = time.perf_counter()
+    if progress:
+        print(f"finger_rom: {len(U)} snapshots in {t1 - t0:.0f} s; fitting the basis and the cubature", flush=True)
     phi, left = pod_basis(full, U, modes)
     G, w, mu, lam = point_gradients(full, phi)
     pick = np.linspace(0, len(U) - 1, min(max_snapshots, len(U))).round().astype(int)
@@ -591,7 +595,7 @@ def main(argv=None) -> int:
         full = FingerModel(config)
         print(f"finger_rom: full model {full.mesh.n_nodes} nodes, order {config.mesh_order}, contact "
               f"{'on' if config.contact.enabled else 'off'}, {config.solver.scheme}; collecting snapshots", flush=True)
-        rom = build_rom(full, args.modes, args.tolerance)
+        rom = build_rom(full, args.modes, args.tolerance, progress=True)
         check = compare(full, rom, validation_history(config.limits.p_max, config.solver.dt))
         rom.save(args.out)
     except (FingerSimError, OSError, yaml.YAMLError) as exc:
