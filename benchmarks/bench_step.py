@@ -3,6 +3,9 @@
     PYTHONPATH=src/finger_sim python benchmarks/bench_step.py [--law neo_hookean] [--nodes 500] [--steps 400]
     PYTHONPATH=src/finger_sim python benchmarks/bench_step.py --models [--steps 200]
 
+``--p2-static`` times a static solve of the quadratic model (contact off) against scikit-fem's
+ElementTriP2 on the same mesh (benchmarks/skfem_p2.py), which reaches the same angle to 1e-8 rad:
+the time to the same static error.
 ``--models`` times the physical models instead (quadratic triangles, wall contact, SDIRK2) on the
 same trajectory, so their cost can be set beside their accuracy (finger_characterize --fidelity).
 """
@@ -70,11 +73,14 @@ def main():
     ap.add_argument("--skfem-steps", type=int, default=None,
                     help="steps of the baseline (default steps // 2: one period, the same mean load)")
     ap.add_argument("--models", action="store_true", help="time the element orders, contact and schemes instead")
+    ap.add_argument("--p2-static", action="store_true", help="time a quadratic static solve against scikit-fem P2")
     a = ap.parse_args()
     if a.steps < 1:
         ap.error(f"--steps {a.steps}: must be >= 1")
     if a.models:
         return models(a.steps)
+    if a.p2_static:
+        return p2_static(a.nodes)
     n_ours = a.steps
     n_ref = a.skfem_steps or max(a.steps // 2, 1)
     rows = []
@@ -124,6 +130,37 @@ def models(n_steps):
         rate, its, _ = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_steps, 10e3))
         print(f"| {order} | {sim.model.mesh.n_nodes} | {'on' if contact else 'off'} | {scheme} | {sub} | "
               f"{rate:.1f} | {its:.2f} |", flush=True)
+
+
+def p2_static(nodes, pressure=12.5e3):
+    """Seconds to the static angle at 12.5 kPa by 1.25 kPa continuation: ours against scikit-fem P2, same mesh."""
+    import skfem_p2
+
+    from finger_sim.materials import lame
+    from finger_sim.model import FingerModel
+
+    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": nodes})
+    ours = FingerModel(cfg)
+    m, mat = ours.mesh, cfg.material
+    soft, stiff = lame(mat.young, mat.poisson), lame(mat.young * mat.limiting_stiffness_ratio, mat.limiting_poisson)
+    ref = skfem_p2.SkfemP2Finger(m.nodes, m.connectivity, m.region, m.chambers, m.clamped, [soft[0], stiff[0]],
+                                 [soft[1], stiff[1]], cfg.geometry.depth, tip_nodes=(m.tip_face[0], m.tip_face[-1]))
+    s = ours.equilibrium(ours.initial_state(), 1.25e3)  # compile and warm up
+    t0 = time.perf_counter()
+    s = ours.initial_state()
+    for p in np.arange(1.25e3, pressure + 1.0, 1.25e3):
+        s = ours.equilibrium(s, p)
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    theta_ref, _ = ref.static_angle(pressure)
+    t_ref = time.perf_counter() - t0
+    theta = ours.observe(s).tip_angle
+    print(f"machine: {cpu_model()}, 1 thread; quadratic finger, {m.n_nodes} nodes, contact off, static at "
+          f"{pressure / 1e3:g} kPa by 1.25 kPa continuation")
+    print()
+    print("| implementation | θ [deg] | seconds | speed-up of ours |\n|---|---:|---:|---:|")
+    print(f"| finger_sim (numba + qdldl) | {np.degrees(theta):.8f} | {t_ours:.3f} | {t_ref / t_ours:.1f}x |")
+    print(f"| scikit-fem ElementTriP2 + SuperLU | {np.degrees(theta_ref):.8f} | {t_ref:.3f} | 1x |")
 
 
 if __name__ == "__main__":
