@@ -450,7 +450,7 @@ class ReducedFinger:
             cq, cK, _ = self._converged
             if damping_at_start:
                 K_n = K
-            elif cq is not None and np.array_equal(cq, q_n):
+            elif cq is not None and cK is not None and np.array_equal(cq, q_n):
                 K_n = cK
             else:
                 K_n = self._internal(q_n, True)[1]
@@ -470,9 +470,13 @@ class ReducedFinger:
         ref = None
         rnorm = np.inf
         E_x = None  # the potential at x, known after a line search
+        refresh, K_at_x = False, True
+        previous = np.inf
         for it in range(1, s.max_iterations + 1):
             if it > 1:
-                f, K, mj = self._internal(x, True)
+                # chord Newton: the material tangent is refreshed only when the residual stalls
+                f, K_new, mj = self._internal(x, refresh)
+                K, K_at_x = (K_new, True) if refresh else (K, False)
             _, gc, Hc = self._contact(x, True)
             dq = x - q_n
             r = diag * dq - rhs + f + gc - p * depth * (self._area_grad + self._area_hess @ x) - self._grav
@@ -485,8 +489,10 @@ class ReducedFinger:
             if not np.isfinite(rnorm):
                 raise NewtonDivergenceError(f"non-finite residual at p = {p:.6g} Pa (reduced model)", state0.copy(), p)
             if rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref:
-                self._converged = (x, K, mj)
+                self._converged = (x, K if K_at_x else None, mj)
                 return x, it - 1
+            refresh = rnorm > 0.25 * previous
+            previous = rnorm
             A = K + Hc + diag * np.eye(self.modes) - p * depth * self._area_hess
             if K_n is not None:
                 A += beta * c_v * K_n
