@@ -35,9 +35,12 @@ relay() {
 trap 'relay INT' INT
 trap 'relay TERM' TERM
 status=0
-while kill -0 "${child}" 2>/dev/null; do
-  # returns early (status > 128) when a trapped signal arrives; the loop then waits again
+while :; do
+  # returns early (status > 128) when a trapped signal arrives while the child runs: wait again.
+  # (Waiting first, not testing the child first: a child that has already exited still has
+  # its status collected, where a `kill -0` test would have skipped the wait and returned 0.)
   wait "${child}" && status=0 || status=$?
+  kill -0 "${child}" 2>/dev/null || break
 done
 # `ros2 run` may end before its node has finished shutting down (closing a bag): wait for the
 # rest of the group too, since the container's other processes are killed when PID 1 exits
