@@ -204,7 +204,7 @@ class SkfemP2Finger:
         self.density = float(density)
         sbasis = Basis(self.mesh, scalar(), intorder=intorder)
         dx = sbasis.dx  # (m, nqp) quadrature weights times |det J|
-        diag = np.stack([np.sum(sbasis.basis[i][0].value ** 2 * dx, axis=1) for i in range(sbasis.Nbfun)])  # (6, m)
+        diag = np.stack([np.sum(np.asarray(sbasis.basis[i][0]) ** 2 * dx, axis=1) for i in range(sbasis.Nbfun)])  # (6, m)
         elem_mass = density * self.depth * np.sum(dx, axis=1)
         lumped = diag * (elem_mass / diag.sum(axis=0))[None, :]
         node_mass_sdof = np.zeros(sbasis.N)
