@@ -89,3 +89,19 @@ def test_bad_rom_settings_are_one_line_errors(full):
     U = np.zeros((3, full.pattern.n_free))
     with pytest.raises(RomError, match="at most 3 modes"):
         pod_basis(full, U, 5)
+
+
+def test_the_shipped_reduced_model_fits_its_settings():
+    """The committed reduced model of the 8k-node physical finger loads against the settings beside
+    it: a change of any default that changes that full model would make it refuse to load."""
+    import yaml
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "roms"
+    settings = yaml.safe_load((folder / "p2_8k_contact_sdirk2x2.yaml").read_text())
+    cfg = FingerConfig.from_dict(settings).replace(rom_file=str(folder / "p2_8k_contact_sdirk2x2.npz"))
+    sim = FingerSim(cfg)
+    assert isinstance(sim.model, ReducedFinger) and sim.model.modes == 30
+    for _ in range(10):
+        r = sim.step(8e3)
+    assert r.observation.contact_force > 0 and r.observation.min_gap > 0
