@@ -211,3 +211,21 @@ def test_physical_model_reaches_60_degree_chord_without_inversion(p2_model):
     for _ in range(40):
         r = sim.step(p)
     assert math.degrees(r.observation.chord_angle) > 59.5 and r.min_J > 0.5 and r.observation.min_gap > 0
+
+
+def test_physical_static_curve_is_monotone_and_a_step_settles_on_it(p2_model):
+    """The curve to the contact p_max (10 kPa) rises smoothly, and an SDIRK2 step response from rest
+    settles on its static angle without overshoot (the walls in contact)."""
+    m = FingerModel(p2_model.config.replace(**{"limits.p_max": 10e3, "solver.scheme": "sdirk2"}), mesh=p2_model.mesh)
+    s, angles = m.initial_state(), [0.0]
+    for p in np.linspace(1e3, 10e3, 10):
+        s = m.equilibrium(s, p)
+        angles.append(m.observe(s).tip_angle)
+    d = np.diff(angles)
+    assert np.all(d > 0) and np.all(np.abs(np.diff(d)) < 0.6 * d[1:]), np.degrees(angles)
+    assert 80 < math.degrees(angles[-1]) < 120
+    sim = FingerSim(model=m)
+    theta = np.array([sim.step(10e3).observation.tip_angle for _ in range(60)])
+    # a step's Newton tolerance (1e-6 of the load) leaves about 0.02 deg in the soft bending mode
+    assert theta[-1] == pytest.approx(angles[-1], abs=1e-3)
+    assert theta.max() <= angles[-1] * 1.01
