@@ -275,8 +275,8 @@ class FingerModel:
             p, why = lim.p_max, "max"
         return p, why
 
-    def step(self, state: FingerState, command: float) -> StepResult:
-        """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+    def accept(self, state: FingerState, command) -> tuple[float, float, str]:
+        """(command as a float, pressure applied, limit that acted) or InvalidCommandError; checks the state."""
         try:
             requested = float(command)
         except (TypeError, ValueError):
@@ -284,7 +284,11 @@ class FingerModel:
         if not math.isfinite(requested):
             raise InvalidCommandError(f"pressure command is {requested}: refused, state unchanged")
         self.check_state(state)
-        p, why = self.limit(requested, state.pressure)
+        return (requested, *self.limit(requested, state.pressure))
+
+    def step(self, state: FingerState, command: float) -> StepResult:
+        """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+        requested, p, why = self.accept(state, command)
         s = self.config.solver
         h = s.dt / s.substeps
         x, v, iterations, refinements = state.x, state.v, 0, 0

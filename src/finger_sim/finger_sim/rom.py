@@ -19,7 +19,6 @@ import argparse
 import dataclasses
 import hashlib
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -29,8 +28,8 @@ import numba as nb
 import numpy as np
 from scipy.optimize import nnls
 
-from . import contact, pressure
-from .errors import ElementInversionError, FingerSimError, InvalidCommandError, NewtonDivergenceError
+from . import contact
+from .errors import ElementInversionError, FingerSimError, NewtonDivergenceError
 from .materials import energy_density, stress_and_tangent
 from .model import MAX_REFINEMENT, SDIRK_GAMMA, FingerModel, FingerState, StepResult
 
@@ -378,14 +377,7 @@ class ReducedFinger:
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, state: FingerState, command: float) -> StepResult:
         """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
-        try:
-            requested = float(command)
-        except (TypeError, ValueError):
-            raise InvalidCommandError(f"pressure command must be a number, got {command!r}") from None
-        if not math.isfinite(requested):
-            raise InvalidCommandError(f"pressure command is {requested}: refused, state unchanged")
-        self.check_state(state)
-        p, why = self.limit(requested, state.pressure)
+        requested, p, why = self.full.accept(state, command)
         s = self.config.solver
         h = s.dt / s.substeps
         q = self.to_q(state.x)

@@ -6,11 +6,7 @@ import pytest
 
 from finger_sim import ConfigError, FingerConfig, FingerModel, FingerSim
 from finger_sim.pressure import loop_area
-
-
-def _full(model, data):
-    A = model.pattern.matrix(data).toarray()
-    return A + A.T - np.diag(np.diag(A))
+from test_physics_fd import _full, _plus_minus
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +54,7 @@ def test_quadratic_internal_force_and_tangent(law):
     h = 1e-8
     for _ in range(3):
         d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = x.copy(), x.copy()
-        xp.ravel()[free] += h * d
-        xm.ravel()[free] -= h * d
+        xp, xm = _plus_minus(x, free, h * d)
         assert (model.strain_energy(xp) - model.strain_energy(xm)) / (2 * h) == pytest.approx(g.ravel()[free] @ d, rel=1e-5)
         fd = (model.internal_force(xp, False)[0] - model.internal_force(xm, False)[0]).ravel()[free] / (2 * h)
         np.testing.assert_allclose(K @ d, fd, rtol=0, atol=1e-5 * np.abs(fd).max())
@@ -78,9 +72,7 @@ def test_quadratic_pressure_load_and_its_stiffness(p2_model):
     h = 1e-8
     for _ in range(3):
         d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = x.copy(), x.copy()
-        xp.ravel()[free] += h * d
-        xm.ravel()[free] -= h * d
+        xp, xm = _plus_minus(x, free, h * d)
         work = (model.chamber_area(xp) - model.chamber_area(xm)) * p * depth / (2 * h)
         assert work == pytest.approx(f @ d, rel=1e-6)
         fd = -(model.pressure_force(xp, p) - model.pressure_force(xm, p)).ravel()[free] / (2 * h)
@@ -107,9 +99,7 @@ def test_contact_force_and_hessian_in_the_model_are_exact(p2_model):
     h = 1e-10
     for _ in range(3):
         d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = x.copy(), x.copy()
-        xp.ravel()[free] += h * d
-        xm.ravel()[free] -= h * d
+        xp, xm = _plus_minus(x, free, h * d)
         assert (model.contact_energy(xp) - model.contact_energy(xm)) / (2 * h) == pytest.approx(g.ravel()[free] @ d, rel=1e-5)
         gp, gm = np.zeros_like(x), np.zeros_like(x)
         model.add_contact(xp, gp, None)
