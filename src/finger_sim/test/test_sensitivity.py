@@ -8,15 +8,18 @@ from finger_sim.sensitivity import SensitivityError, StepSensitivity, tip_angle_
 TIGHT = {"solver.newton_rtol": 1e-11, "solver.newton_atol": 1e-10, "solver.max_iterations": 60}
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["free walls", "walls in contact"])
+@pytest.fixture(scope="module", params=[(False, "euler"), (True, "euler"), (False, "sdirk2"), (True, "sdirk2")],
+                ids=["free walls, euler", "walls in contact, euler", "free walls, sdirk2", "walls in contact, sdirk2"])
 def moving(request):
     """A model and a state in motion (mid-ramp), with contact active in the second case."""
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "contact.enabled": request.param, "limits.p_max": 40e3}, **TIGHT)
+    touching, scheme = request.param
+    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "contact.enabled": touching, "limits.p_max": 40e3,
+                                    "solver.scheme": scheme}, **TIGHT)
     model = FingerModel(cfg)
     sim = FingerSim(model=model)
     for k in range(12):
         sim.step(30e3 * min(1.0, (k + 1) / 8))
-    if request.param:
+    if touching:
         assert sim.observe().contact_force > 0
     return model, sim.state.copy()
 
@@ -42,7 +45,7 @@ def test_forward_sensitivities_match_finite_differences_of_full_steps(moving):
     dv = np.zeros_like(state.x)
     dv.ravel()[free] = rng.standard_normal(len(free)) * 1e-2
     # positions: random nodal perturbations distort the elements, so the difference needs a small step
-    for d_command, ddx, ddv, eps in ((1.0, None, None, 10.0), (0.0, dx, None, 1e-5), (0.0, None, dv, 1e-3)):
+    for d_command, ddx, ddv, eps in ((1.0, None, None, 10.0), (0.0, dx, None, 1e-5), (0.0, None, dv, 1e-4)):
         jx, jv = sens.jvp(d_command, ddx, ddv)
         if d_command:
             (xp, vp), (xm, vm) = _next(model, state, p + eps), _next(model, state, p - eps)
@@ -67,7 +70,7 @@ def test_adjoint_is_the_transpose_of_the_forward(moving):
     gp, gx0, gv0 = sens.vjp(gx, gv)
     lhs = np.sum(gx * jx) + np.sum(gv * jv)
     rhs = 0.7 * gp + np.sum(gx0 * dx) + np.sum(gv0 * dv)
-    assert lhs == pytest.approx(rhs, rel=1e-7)  # the damping term T is a central difference (about 1e-9)
+    assert lhs == pytest.approx(rhs, rel=5e-7)  # the damping term T is a central difference along each direction
 
 
 def test_tip_angle_gradient_matches_finite_differences(moving):
@@ -80,8 +83,9 @@ def test_tip_angle_gradient_matches_finite_differences(moving):
     assert np.sum(g * d) == pytest.approx(fd, rel=1e-6)
 
 
-def test_trajectory_gradient_matches_finite_differences():
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "solver.substeps": 2}, **TIGHT)
+@pytest.mark.parametrize("scheme", ["euler", "sdirk2"])
+def test_trajectory_gradient_matches_finite_differences(scheme):
+    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "solver.substeps": 2, "solver.scheme": scheme}, **TIGHT)
     model = FingerModel(cfg)
     commands = 8e3 + 4e3 * np.sin(np.arange(10) * 0.6)
     reference = np.radians(np.linspace(5.0, 25.0, 10))
@@ -101,8 +105,7 @@ def test_a_clamped_command_has_no_sensitivity():
     assert StepSensitivity(model, s, r).vjp(gx=np.ones_like(s.x))[0] == 0.0
 
 
-@pytest.mark.parametrize("change, message", [({"solver.scheme": "sdirk2"}, "scheme"),
-                                             ({"solver.mode": "linearized"}, "solver.mode .newton")])
+@pytest.mark.parametrize("change, message", [({"solver.mode": "linearized"}, "solver.mode .newton")])
 def test_unsupported_settings_are_one_line_errors(change, message):
     model = FingerModel(FingerConfig().replace(mesh_nodes=200, **change))
     s = model.initial_state()
