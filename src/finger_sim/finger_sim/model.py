@@ -107,6 +107,21 @@ class StepResult:
 MAX_REFINEMENT = 4  # a failing substep is halved at most four times (1/16 of it)
 STATIC_RTOL = 1e-10
 SDIRK_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)  # the L-stable choice of the two-stage SDIRK
+
+
+def sdirk2_second_stage(x1_minus_xn, v_n, h):
+    """(c_v, b_v, c_a, b_a) of SDIRK2's second stage from its first (x1 - x_n) and v_n, and v1.
+
+    Stage 2: x2 = x_n + h ((1-g) v1 + g v2), v2 = v_n + h ((1-g) a1 + g a2), with v1 and a1 of
+    stage 1; so v2 = (x2 - x_n)/(g h) - b_v and a2 = (x2 - x_n)/(g h)^2 - b_a. The same for full
+    positions or reduced coordinates.
+    """
+    gh = SDIRK_GAMMA * h
+    v1 = x1_minus_xn / gh
+    a1 = (v1 - v_n) / gh
+    b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
+    b_a = (b_v + v_n + (1.0 - SDIRK_GAMMA) * h * a1) / gh
+    return (1.0 / gh, b_v, 1.0 / gh ** 2, b_a), v1
   # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
@@ -319,7 +334,7 @@ class FingerModel:
         x2, v2, i2, r2 = self._substep(state0, x1, v1, p, h / 2, depth + 1)
         return x2, v2, i1 + i2, 1 + r1 + r2
 
-    def _sdirk2(self, state0, x_n, v_n, p, h):
+    def _sdirk2(self, state0, x_n, v_n, p, h, stages=None):
         """Alexander's two-stage SDIRK (gamma = 1 - 1/sqrt 2): second order, L-stable and stiffly
         accurate, and one-step. Both stages are implicit (backward-Euler-like) solves, so the
         stiff wall modes are damped in each; a multistep BDF2 would be only first order here,
@@ -330,22 +345,22 @@ class FingerModel:
             stage 2: x2 = x_n + h ((1-g) v1 + g v2),     v2 = v_n + h ((1-g) a1 + g a2)
 
         Each stage is one incremental potential with v = c_v (x - x_n) - b_v and a = c_a (x - x_n) - b_a.
+        ``stages``, a list, receives (x, damping point, velocity) of each stage (the sensitivities' replay).
         """
         gh = SDIRK_GAMMA * h
-        predictor = self._valid_or(x_n + gh * v_n, x_n)
+        pred1 = self._valid_or(x_n + gh * v_n, x_n)
         x1, i1 = self._implicit_step(state0, x_n, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v_n / gh),
-                                     start=predictor, damping_at=predictor)
-        v1 = (x1 - x_n) / gh
-        a1 = (v1 - v_n) / gh
-        b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
-        b_a = (b_v + v_n + (1.0 - SDIRK_GAMMA) * h * a1) / gh
-        coef = (1.0 / gh, b_v, 1.0 / gh ** 2, b_a)
-        predictor = self._valid_or(x_n + h * v1, x1)
+                                     start=pred1, damping_at=pred1)
+        coef, v1 = sdirk2_second_stage(x1 - x_n, v_n, h)
+        pred2 = self._valid_or(x_n + h * v1, x1)
         try:
-            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=predictor, damping_at=predictor)
+            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=pred2, damping_at=pred2)
         except NewtonDivergenceError:  # the predictor overshoots after a sudden jump: start from x1
-            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=x1, damping_at=predictor)
-        return x2, (x2 - x_n) / gh - b_v, i1 + i2
+            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=x1, damping_at=pred2)
+        v2 = (x2 - x_n) / gh - coef[1]
+        if stages is not None:
+            stages += [(x1, pred1, v1), (x2, pred2, v2)]
+        return x2, v2, i1 + i2
 
     def _valid_or(self, x, fallback):
         """x if no element is inverted there and it crosses no wall from fallback, else fallback."""

@@ -31,7 +31,7 @@ from scipy.optimize import nnls
 from . import contact
 from .errors import ElementInversionError, FingerSimError, NewtonDivergenceError
 from .materials import energy_density, stress_and_tangent
-from .model import MAX_REFINEMENT, SDIRK_GAMMA, FingerModel, FingerState, StepResult
+from .model import MAX_REFINEMENT, SDIRK_GAMMA, FingerModel, FingerState, StepResult, sdirk2_second_stage
 
 
 class RomError(FingerSimError, ValueError):
@@ -405,12 +405,9 @@ class ReducedFinger:
                 return q1, (q1 - q) / h, its, 0
             gh = SDIRK_GAMMA * h
             q1, i1 = self._stage(state0, q, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, qd / gh), q + gh * qd)
-            v1 = (q1 - q) / gh
-            a1 = (v1 - qd) / gh
-            b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
-            b_a = (b_v + qd + (1.0 - SDIRK_GAMMA) * h * a1) / gh
-            q2, i2 = self._stage(state0, q, p, h, (1.0 / gh, b_v, 1.0 / gh ** 2, b_a), q + h * v1, fallback=q1)
-            return q2, (q2 - q) / gh - b_v, i1 + i2, 0
+            coef, v1 = sdirk2_second_stage(q1 - q, qd, h)
+            q2, i2 = self._stage(state0, q, p, h, coef, q + h * v1, fallback=q1)
+            return q2, (q2 - q) / gh - coef[1], i1 + i2, 0
         except NewtonDivergenceError:
             if depth >= MAX_REFINEMENT:
                 raise

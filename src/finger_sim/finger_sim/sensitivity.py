@@ -21,7 +21,7 @@ import numpy as np
 import qdldl
 
 from . import assembly
-from .errors import FingerSimError, NewtonDivergenceError
+from .errors import FingerSimError
 from .model import SDIRK_GAMMA, FingerModel, FingerState, StepResult
 
 
@@ -84,22 +84,10 @@ class StepSensitivity:
             x1, _ = m._implicit_step(state0, x_n, p, h, (1.0 / h, None, 1.0 / h ** 2, v_n / h), start=x_n + h * v_n)
             v1 = (x1 - x_n) / h
             return [self._stage(1.0 / h, 1.0 / h ** 2, x1, x_n, v1, "x_n", p)], x1, v1
-        g = SDIRK_GAMMA
-        gh = g * h
-        pred1 = m._valid_or(x_n + gh * v_n, x_n)
-        x1, _ = m._implicit_step(state0, x_n, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v_n / gh),
-                                 start=pred1, damping_at=pred1)
-        v1 = (x1 - x_n) / gh
-        a1 = (v1 - v_n) / gh
-        b_v = (1.0 - g) / g * v1
-        b_a = (b_v + v_n + (1.0 - g) * h * a1) / gh
-        coef = (1.0 / gh, b_v, 1.0 / gh ** 2, b_a)
-        pred2 = m._valid_or(x_n + h * v1, x1)
-        try:
-            x2, _ = m._implicit_step(state0, x_n, p, h, coef, start=pred2, damping_at=pred2)
-        except NewtonDivergenceError:
-            x2, _ = m._implicit_step(state0, x_n, p, h, coef, start=x1, damping_at=pred2)
-        v2 = (x2 - x_n) / gh - b_v
+        gh = SDIRK_GAMMA * h
+        stages = []
+        x2, v2, _ = m._sdirk2(state0, x_n, v_n, p, h, stages)
+        (x1, pred1, v1), (_, pred2, _) = stages
         first = self._stage(1.0 / gh, 1.0 / gh ** 2, x1, pred1, v1, "predictor" if pred1 is not x_n else "x_n", p)
         second = self._stage(1.0 / gh, 1.0 / gh ** 2, x2, pred2, v2, "predictor" if pred2 is not x1 else "stage1", p)
         return [first, second], x2, v2
