@@ -130,8 +130,10 @@ def test_a_missing_simulator_is_one_clear_error_within_the_timeout(sims):
     start = time.monotonic()
     with pytest.raises(TimeoutError, match=r"no finger_sim answering in /tb_nobody within 2 s .*: is it running\?$"):
         TopicBackend("/tb_nobody", timeout=2.0)
+    # the good simulator must be found within the same timeout first: 2 s was too short for a
+    # fresh participant's discovery on a loaded 2-core machine (failed twice in 3 CI runs)
     with pytest.raises(TimeoutError, match="/tb_nobody"):
-        make_topic_vec_env(["/tb_a", "/tb_nobody"], timeout=2.0)
+        make_topic_vec_env(["/tb_a", "/tb_nobody"], timeout=6.0)
     assert time.monotonic() - start < 20.0  # no hang (a generous bound: this machine is shared)
     TopicBackend("/tb_a").close()  # the backend of the good one was closed: it can be driven again
 
