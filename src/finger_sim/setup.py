@@ -9,7 +9,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("lib/" + package_name, ["lib_shims/finger_sim", "lib_shims/reference_publisher"]),
+        ("lib/" + package_name, ["lib_shims/finger_sim", "lib_shims/reference_publisher",
+                                         "lib_shims/oracle_controller"]),
     ],
     install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "matplotlib", "PyYAML"],
     zip_safe=True,
@@ -25,6 +26,7 @@ setup(
             "finger_rom = finger_sim.rom:main",
             "finger_sim = finger_sim.sim_node:main",
             "reference_publisher = finger_sim.reference_node:main",
+            "oracle_controller = finger_sim.oracle_node:main",
         ],
     },
 )

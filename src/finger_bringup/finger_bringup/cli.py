@@ -37,10 +37,12 @@ CONTROLLERS = {
     "lstm_closed": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
                     {"mode": "closed_loop"}),
     "rl": ("rl_controller", "trainer", "rl_controller", "rl_controller.yaml", {}),
+    "oracle": ("oracle_controller", "finger_sim", "oracle_controller", "oracle_controller.yaml", {}),
 }
 CONTROLLER_FILE = {
     # choice: the parameter --controller-file sets (None: the file is a params YAML added to the node's)
     "pi": None, "fmc": "weights_file", "lstm_open": "model", "lstm_closed": "model", "rl": "policy",
+    "oracle": "plant",
 }
 CONTROLLER_NODES = {c[0] for c in CONTROLLERS.values()}
 
@@ -301,9 +303,10 @@ def main(argv=None) -> int:
     run.add_argument("--spec", type=Path, help="run description YAML (default: config/run_pi.yaml)")
     run.add_argument("--controller", choices=sorted(CONTROLLERS), default="pi")
     run.add_argument("--controller-file", type=Path,
-                     help="the controller's file: FMC weights, LSTM model folder, RL policy folder, or a PI params YAML")
+                     help="the controller's file: FMC weights, LSTM model folder, RL policy folder, a PI params YAML, "
+                          "or the oracle's plant (a simulator params YAML)")
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
-    run.add_argument("--trajectory", help="reference: 'test' or a YAML mapping, e.g. \"{kind: sine}\"")
+    run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")
     run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")

@@ -9,7 +9,7 @@ import pytest
 from finger_bringup.cli import config_dir
 from finger_bringup.launcher import find_executable
 
-EXECUTABLES = [("finger_sim", "finger_sim"), ("finger_sim", "reference_publisher"),
+EXECUTABLES = [("finger_sim", "finger_sim"), ("finger_sim", "reference_publisher"), ("finger_sim", "oracle_controller"),
                ("fmc_controller", "pi_controller"), ("finger_bringup", "finger")]
 LAUNCH = Path(__file__).resolve().parents[1] / "launch" / "finger.launch.py"
 

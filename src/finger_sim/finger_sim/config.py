@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
@@ -105,6 +106,37 @@ class FingerConfig:
     def from_dict(cls, data: dict[str, Any] | None) -> "FingerConfig":
         """Build from nested plain data (a YAML file); unknown or mistyped keys raise ConfigError naming them."""
         return _from_dict(cls, data or {}, "")
+
+    @classmethod
+    def from_params_file(cls, path) -> "FingerConfig":
+        """The plant of a simulator node's ROS params file (``node: ros__parameters: ...``): its
+        sections merged in order, the node-only settings (mode, max_steps, ...) left out."""
+        import yaml
+
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ConfigError(f"{path}: cannot read a params file: {' '.join(str(exc).split())}") from None
+        fields = {f.name for f in dataclasses.fields(cls)}
+        merged: dict[str, Any] = {}
+        sections = []
+
+        def walk(node) -> None:
+            for key, value in node.items():
+                if key == "ros__parameters" and isinstance(value, dict):
+                    sections.append(key)
+                    merged.update({k: v for k, v in value.items() if k in fields})
+                elif isinstance(value, dict):
+                    walk(value)
+
+        if isinstance(data, dict):
+            walk(data)
+        if not sections:
+            raise ConfigError(f"{path}: not a ROS params file (expected 'node_name: ros__parameters: ...')")
+        try:
+            return cls.from_dict(merged)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -334,9 +334,9 @@ def smoothed_random(seed: int = 0, correlation_time: float = 1.0, low: float = T
     return SmoothedRandom(seed, correlation_time, low, high, duration)
 
 
-# ----------------------------------------------------------------------------- the test trajectory
+# ----------------------------------------------------------------------------- the stress trajectory
 
-TEST_SEGMENTS: tuple[tuple[float, float, str, str, tuple[float, ...]], ...] = (
+STRESS_SEGMENTS: tuple[tuple[float, float, str, str, tuple[float, ...]], ...] = (
     # (t0, t1, label, shape, params); shapes: hold(value), ramp(start, end) along a half cosine,
     # cos(offset, amplitude, frequency) = offset + amplitude cos(2π f (t − t0))
     (0.0, 1.0, "start", "hold", (0.15,)),
@@ -354,8 +354,8 @@ TEST_SEGMENTS: tuple[tuple[float, float, str, str, tuple[float, ...]], ...] = (
 )
 
 
-class TestTrajectory(Trajectory):
-    """The fixed test reference, our counterpart of the paper's Fig. 5.2: 20 s (400 control
+class StressTrajectory(Trajectory):
+    """The test reference until the feasible one replaced it (``stress``): 20 s (400 control
     steps of 0.05 s), θʳ within [0.15, 1.10] rad, continuous and C1 everywhere (every
     junction has zero slope on both sides), with slow and rapid parts:
 
@@ -380,18 +380,19 @@ class TestTrajectory(Trajectory):
     ===========  ==========================================================  ==============
 
     The sines start and end at a crest (0.90 rad), so they join their neighbours with zero
-    slope. The frequencies 0.25 / 0.5 / 1 Hz and this composition are not in the training
-    family, which draws single sines, chirps, step sequences and random splines.
+    slope. Its two fast steps (15–15.3 s, 16–16.55 s) and its start at 0.15 rad from rest are
+    beyond what the finger can do at 0 or p_max: the feasibility oracle cannot follow those 17
+    samples either (``finger_sim.oracle``), and they set every controller's maximum error. It is
+    kept to measure how controllers behave past the finger's limits.
     """
 
-    __test__ = False  # not a pytest test class
-    kind = "test"
+    kind = "stress"
 
     def __init__(self):
-        self.name = "test"
+        self.name = "stress"
         self.duration = 20.0
-        self.segments = TEST_SEGMENTS
-        self._bounds = np.array([s[0] for s in TEST_SEGMENTS[1:]])
+        self.segments = STRESS_SEGMENTS
+        self._bounds = np.array([s[0] for s in STRESS_SEGMENTS[1:]])
 
     def _eval(self, t):
         out = np.empty(t.shape)
@@ -417,9 +418,98 @@ class TestTrajectory(Trajectory):
                              for t0, t1, label, shape, p in self.segments]}
 
 
+def _smoothed_ramp(s: np.ndarray, b: float) -> np.ndarray:
+    """max(s, 0) with its corner replaced by a parabola on [-b, b]: C1, curvature 1/(2b)."""
+    return np.where(s <= -b, 0.0, np.where(s >= b, s, (s + b) ** 2 / (4.0 * b)))
+
+
+TEST_RATE_CHANGES: tuple[tuple[float, float], ...] = (
+    # (time [s], change of the ramp rate there [rad/s]); each corner is a parabola of TEST_BLEND s
+    (0.5, +0.25), (2.9, -0.25),                  # rise from rest 0 -> 0.60 rad at 0.25 rad/s
+    (4.0, +0.25), (6.0, -0.55),                  # ramp up at 0.25 rad/s, straight into
+    (8.0, +0.50), (9.4, -0.20),                  # a ramp down at 0.30 rad/s, then up at 0.20 rad/s
+    (16.0, -0.25), (18.4, +0.25),                # final ramp down at 0.25 rad/s, hold
+)
+TEST_BLEND = 0.5
+"""Duration [s] of each parabolic corner of the ramps."""
+TEST_MULTISINE = dict(t0=10.0, t1=15.5, tones=((0.10, 0.35, 0.0), (0.05, 0.90, 1.0)))
+"""A two-tone multisine (amplitude [rad], frequency [Hz], phase [rad]) under a sin² window on [t0, t1]."""
+
+
+class TestTrajectory(Trajectory):
+    """The default test reference: 20 s (400 control steps of 0.05 s) that this finger can follow.
+
+    It was chosen by a rule stated before any controller was run on it:
+
+    1. **shapes the training family never draws**: constant-rate ramps meeting at parabolic
+       corners (a trapezoidal-velocity move, the robot-arm classic; the family has cosine steps
+       between holds, single sines, chirps and random splines) and a two-tone multisine
+       (0.35 Hz + 0.90 Hz, incommensurate) under a sin² window;
+    2. **rates at most about half of what the finger does open loop at that angle**: from rest
+       at p_max it rises at 2.1 rad/s at 0 rad, 0.9 at 0.8 rad and 0.5 at 1.2 rad; released
+       from p_max it falls at 1.5 rad/s at 1 rad and 0.6 at 0.15 rad (default plant, measured
+       with the model); the ramps here are 0.20-0.30 rad/s, the multisine's peak 0.43;
+    3. **it starts at 0 rad with zero slope**, where the finger rests, so no controller starts
+       with an error it cannot remove;
+    4. **the oracle follows it** (``finger_sim.oracle``) to at most 0.01° after the first
+       second on the default plant; a test checks it.
+
+    ============  ====================================================  ============
+    time [s]      shape                                                 rate [rad/s]
+    ============  ====================================================  ============
+    0 – 0.25      hold 0 rad (the finger at rest)
+    0.25 – 3.15   rise 0 → 0.60 rad                                     0.25
+    3.15 – 3.75   hold 0.60 rad
+    3.75 – 9.65   ramps 0.60 → 1.07 → 0.52 → 0.78 rad, parabolic        0.25 / 0.30 /
+                  corners (0.5 s) in place of the apexes                0.20
+    9.65 – 10     hold 0.78 rad
+    10 – 15.5     two-tone multisine 0.10 sin(2π 0.35 τ) + 0.05         0.43 peak
+                  sin(2π 0.90 τ + 1) under sin²(π τ / 5.5), τ = t − 10
+    15.5 – 15.75  hold 0.78 rad
+    15.75 – 18.65 ramp down 0.78 → 0.18 rad                             0.25
+    18.65 – 20    hold 0.18 rad
+    ============  ====================================================  ============
+
+    On the default plant the oracle follows it to 5.5e-6° at worst with 0–15.7 kPa, the tuned
+    PI to 0.153° on average (0.702° on ``stress``).
+    """
+
+    __test__ = False  # not a pytest test class
+    kind = "test"
+
+    def __init__(self):
+        self.name = "test"
+        self.duration = 20.0
+
+    def _eval(self, t):
+        out = np.zeros(t.shape)
+        for t_k, dv in TEST_RATE_CHANGES:
+            out += dv * _smoothed_ramp(t - t_k, 0.5 * TEST_BLEND)
+        m = TEST_MULTISINE
+        span = m["t1"] - m["t0"]
+        inside = (t > m["t0"]) & (t < m["t1"])
+        tau = t[inside] - m["t0"]
+        tones = sum(a * np.sin(2.0 * np.pi * f * tau + ph) for a, f, ph in m["tones"])
+        out[inside] += np.sin(np.pi * tau / span) ** 2 * tones
+        return out
+
+    def spec(self):
+        return {"kind": self.kind}
+
+    def _extra(self):
+        return {"rate_changes": [list(c) for c in TEST_RATE_CHANGES], "blend_s": TEST_BLEND,
+                "multisine": {"t0": TEST_MULTISINE["t0"], "t1": TEST_MULTISINE["t1"],
+                              "tones": [list(x) for x in TEST_MULTISINE["tones"]]}}
+
+
 def test_trajectory() -> TestTrajectory:
-    """The default test trajectory (see ``TestTrajectory`` for its segments)."""
+    """The default test trajectory, one the finger can follow (see ``TestTrajectory``)."""
     return TestTrajectory()
+
+
+def stress_trajectory() -> StressTrajectory:
+    """The earlier test trajectory, with steps beyond the finger's limits (see ``StressTrajectory``)."""
+    return StressTrajectory()
 
 
 test_trajectory.__test__ = False  # keep pytest from collecting it when imported into a test module
@@ -600,6 +690,7 @@ _BUILDERS: dict[str, Callable[..., Trajectory]] = {
     "smooth_steps": smooth_steps,
     "smoothed_random": smoothed_random,
     "random": random_training,
+    "stress": stress_trajectory,
     "csv": CsvTrajectory,
 }
 KINDS = tuple(_BUILDERS)

@@ -21,47 +21,89 @@ def test_traj():
     return ref.test_trajectory()
 
 
+@pytest.fixture(scope="module")
+def stress():
+    return ref.stress_trajectory()
+
+
 # ----------------------------------------------------------------------------- the test trajectory
 
-def test_test_trajectory_length_start_and_range(test_traj):
+def test_test_trajectory_starts_at_rest_and_stays_in_the_training_range(test_traj):
     assert test_traj.duration == 20.0 and round(test_traj.duration / ref.DT) == 400
-    assert test_traj.name == "test"
-    assert 0.0 <= test_traj(0.0) <= 0.2
-    v = test_traj(T)
-    assert v.min() >= 0.15 - 1e-12 and v.max() <= 1.3
+    assert test_traj.name == "test" and test_traj.kind == "test"
+    assert test_traj(0.0) == 0.0 and test_traj(0.2) == 0.0          # the finger's rest angle, held
+    v = test_traj(T[T >= 1.0])
     assert v.min() >= ref.TRAINING_LOW and v.max() <= ref.TRAINING_HIGH
     assert test_traj(25.0) == test_traj(20.0) and test_traj(-1.0) == test_traj(0.0)   # ends held
 
 
-def test_test_trajectory_is_continuous_and_c1(test_traj):
-    for t0, *_ in ref.TEST_SEGMENTS[1:]:
-        left, right = test_traj(t0 - 1e-9), test_traj(t0 + 1e-9)
-        assert abs(left - right) < 1e-7, t0
-        h = 1e-5   # one-sided slopes at each junction: all zero (C1 everywhere)
-        assert abs(test_traj(t0) - test_traj(t0 - h)) / h < 1e-3, t0
-        assert abs(test_traj(t0 + h) - test_traj(t0)) / h < 1e-3, t0
-    assert ref.TEST_SEGMENTS[0][0] == 0.0 and ref.TEST_SEGMENTS[-1][1] == 20.0
-    assert all(a[1] == b[0] for a, b in zip(ref.TEST_SEGMENTS, ref.TEST_SEGMENTS[1:]))
+def test_test_trajectory_is_c1_and_its_rates_are_the_stated_ones(test_traj):
+    fine = np.linspace(0.0, 20.0, 200_001)
+    v = test_traj(fine)
+    rate = np.diff(v) / np.diff(fine)
+    assert np.abs(np.diff(rate)).max() < 1e-3                        # no slope jump anywhere (C1)
+    assert np.abs(rate).max() == pytest.approx(0.432, abs=2e-3)      # the multisine's peak
+    assert np.abs(rate[fine[:-1] < 9.9]).max() == pytest.approx(0.30, abs=1e-6)   # the ramps
+    assert test_traj(3.5) == pytest.approx(0.60) and test_traj(9.8) == pytest.approx(0.78)
+    assert test_traj(19.5) == pytest.approx(0.18)
+    assert _rate(test_traj, 1.0, 2.5) == pytest.approx(0.25, abs=1e-6)   # a constant-rate ramp
 
 
-def test_test_trajectory_has_slow_and_rapid_parts(test_traj):
-    assert _rate(test_traj, 4.0, 6.0).max() < 1e-9                 # plateau
-    assert _rate(test_traj, 0.0, 10.0).max() < 0.45                # slow rise, plateau, slow sine
-    assert _rate(test_traj, 10.0, 12.0).max() == pytest.approx(0.15 * 2 * np.pi * 0.5, rel=1e-3)
-    assert _rate(test_traj, 12.0, 15.0).max() == pytest.approx(0.15 * 2 * np.pi * 1.0, rel=1e-3)
-    assert _rate(test_traj, 15.0, 17.0).max() > 2.0                # fast smooth steps
-    assert _rate(test_traj, 17.0, 20.0).max() < 0.65               # slow return
-    # the sines: 0.25 Hz between 0.5 and 0.9 rad, then 1 Hz three periods between 0.6 and 0.9
-    assert test_traj(8.0) == pytest.approx(0.50) and test_traj(12.5) == pytest.approx(0.60)
-    assert test_traj(13.0) == pytest.approx(0.90) and test_traj(14.5) == pytest.approx(0.60)
-
-
-def test_test_trajectory_describe_lists_its_segments(test_traj):
+def test_test_trajectory_describe_names_its_parts(test_traj):
     d = test_traj.describe()
     json.dumps(d)
     assert d["kind"] == "test" and d["spec"] == {"kind": "test"} and d["duration"] == 20.0
-    assert len(d["segments"]) == len(ref.TEST_SEGMENTS)
+    assert len(d["rate_changes"]) == len(ref.TEST_RATE_CHANGES) and len(d["multisine"]["tones"]) == 2
+    assert d["initial"] == 0.0 and d["range"][1] == pytest.approx(1.066, abs=1e-3)
+
+
+def test_the_oracle_follows_the_test_trajectory_to_a_hundredth_of_a_degree(test_traj):
+    from finger_sim import FingerConfig, FingerModel
+    from finger_sim.oracle import follow, followability
+
+    f = followability(follow(FingerModel(FingerConfig()), test_traj, 401))
+    assert f["followable"] and f["max_after_deg"] <= 0.01 and f["saturated_spans_s"] == []
+
+
+# ----------------------------------------------------------------------------- the stress trajectory
+
+def test_stress_trajectory_length_start_and_range(stress):
+    assert stress.duration == 20.0 and stress.name == "stress"
+    assert stress(0.0) == pytest.approx(0.15)
+    v = stress(T)
+    assert v.min() >= 0.15 - 1e-12 and v.max() <= 1.3
+    assert stress(25.0) == stress(20.0) and stress(-1.0) == stress(0.0)
+
+
+def test_stress_trajectory_is_continuous_and_c1(stress):
+    for t0, *_ in ref.STRESS_SEGMENTS[1:]:
+        left, right = stress(t0 - 1e-9), stress(t0 + 1e-9)
+        assert abs(left - right) < 1e-7, t0
+        h = 1e-5   # one-sided slopes at each junction: all zero (C1 everywhere)
+        assert abs(stress(t0) - stress(t0 - h)) / h < 1e-3, t0
+        assert abs(stress(t0 + h) - stress(t0)) / h < 1e-3, t0
+    assert ref.STRESS_SEGMENTS[0][0] == 0.0 and ref.STRESS_SEGMENTS[-1][1] == 20.0
+    assert all(a[1] == b[0] for a, b in zip(ref.STRESS_SEGMENTS, ref.STRESS_SEGMENTS[1:]))
+
+
+def test_stress_trajectory_has_slow_and_rapid_parts(stress):
+    assert _rate(stress, 4.0, 6.0).max() < 1e-9                 # plateau
+    assert _rate(stress, 0.0, 10.0).max() < 0.45                # slow rise, plateau, slow sine
+    assert _rate(stress, 10.0, 12.0).max() == pytest.approx(0.15 * 2 * np.pi * 0.5, rel=1e-3)
+    assert _rate(stress, 12.0, 15.0).max() == pytest.approx(0.15 * 2 * np.pi * 1.0, rel=1e-3)
+    assert _rate(stress, 15.0, 17.0).max() > 2.0                # fast smooth steps
+    assert _rate(stress, 17.0, 20.0).max() < 0.65               # slow return
+    assert stress(8.0) == pytest.approx(0.50) and stress(12.5) == pytest.approx(0.60)
+    assert stress(13.0) == pytest.approx(0.90) and stress(14.5) == pytest.approx(0.60)
+
+
+def test_stress_trajectory_describe_lists_its_segments(stress):
+    d = stress.describe()
+    json.dumps(d)
+    assert d["kind"] == "stress" and d["spec"] == {"kind": "stress"} and d["duration"] == 20.0
+    assert len(d["segments"]) == len(ref.STRESS_SEGMENTS)
     assert d["range"][0] == pytest.approx(0.15) and d["range"][1] == pytest.approx(1.10)
+    assert ref.trajectory_from_spec("stress").describe() == d
 
 
 # ----------------------------------------------------------------------------- the training family
@@ -99,7 +141,7 @@ def test_training_trajectories_are_not_the_test_trajectory(training, test_traj):
     grid = np.arange(400) * ref.DT
     target = test_traj(grid)
     for traj in training:
-        assert traj.kind != "test"
+        assert traj.kind not in ("test", "stress")
         assert np.abs(traj(grid) - target).max() > 0.1
     assert len({tuple(np.round(t(grid), 12)) for t in training}) == len(training)
 
@@ -248,8 +290,8 @@ def test_spec_errors_name_the_kind_and_parameter(spec, expect):
 
 # ----------------------------------------------------------------------------- preview
 
-def test_preview(test_traj):
-    p = ref.preview(test_traj, 12.0, ref.DT, 5)
+def test_preview(test_traj, stress):
+    p = ref.preview(stress, 12.0, ref.DT, 5)
     assert p.shape == (5,)
     assert np.allclose(p, 0.75 + 0.15 * np.cos(2 * np.pi * 1.0 * np.arange(5) * 0.05))
     assert np.array_equal(ref.preview(test_traj, 19.9, 0.05, 4), test_traj(19.9 + 0.05 * np.arange(4)))
