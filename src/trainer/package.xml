@@ -21,6 +21,7 @@
   <!-- pip keys (docker/Dockerfile skips them and pins them from PyPI, with torch, tqdm, rich, tensorboard) -->
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <exec_depend>python3-stable-baselines3-pip</exec_depend>
+  <exec_depend>python3-cma-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

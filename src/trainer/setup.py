@@ -23,7 +23,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("lib/" + package_name, ["lib_shims/trainer", "lib_shims/rl_controller"]),
     ] + shipped("policies"),
-    install_requires=["setuptools", "numpy", "gymnasium", "stable-baselines3"],
+    install_requires=["setuptools", "numpy", "gymnasium", "stable-baselines3", "cma"],
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",

@@ -30,17 +30,20 @@ from .metrics import tracking_metrics
 
 TITLE = "Reproduction of “Memory-based Controllers for Efficient Data-driven Control of Soft Robots”"
 
-# Table 5.1's rows in the paper's order, then the plain RL controllers (not in the table).
-ROW_ORDER = ["pi", "lstm_open", "lstm_closed", "fmc_sac", "fmc_dqn", "fmc_ddpg", "rl_ddpg", "rl_dqn", "rl_sac"]
+# The floor, Table 5.1's rows in the paper's order, the FMC ceiling found without RL, then the
+# plain RL controllers (the last two are not in the paper's table).
+ROW_ORDER = ["oracle", "pi", "lstm_open", "lstm_closed", "fmc_sac", "fmc_dqn", "fmc_ddpg", "fmc_direct",
+             "rl_ddpg", "rl_dqn", "rl_sac"]
 
 # One colour per controller across every figure, so a curve is recognisable from figure to figure.
 COLOURS = {"pi": "tab:gray", "lstm_open": "tab:brown", "lstm_closed": "tab:purple", "fmc_sac": "tab:green",
            "fmc_dqn": "tab:orange", "fmc_ddpg": "tab:blue", "rl_ddpg": "tab:cyan", "rl_dqn": "tab:olive",
-           "rl_sac": "tab:pink"}
+           "rl_sac": "tab:pink", "oracle": "black", "fmc_direct": "tab:red"}
 
 CSV_COLUMNS = ["key", "controller", "paper_avg_error_deg", "avg_error_deg", "max_error_deg", "rms_error_deg",
                "avg_error_after_1s_deg", "samples_n_plus_1", "duration_s", "trajectory", "training_samples",
-               "episodes", "training_wall_time_s", "algorithm", "bag", "mcap_sha256"]
+               "episodes", "training_wall_time_s", "algorithm", "bag", "mcap_sha256", "stress_avg_error_deg",
+               "stress_max_error_deg", "stress_avg_error_after_1s_deg", "stress_bag", "stress_mcap_sha256"]
 
 
 class ReportError(ValueError):
@@ -88,6 +91,8 @@ class Evaluated:
     run: RunData
     metrics: dict
     trajectory: str
+    stress: "Evaluated | None" = None
+    """The same controller on the stress reference, if its bag was given (``stress_bag``)."""
 
 
 def write_report(out_dir: Path, controllers: list[dict], curves: dict, meta: dict, discussion: str = "") -> Path:
@@ -131,10 +136,13 @@ def _evaluate(controller: dict) -> Evaluated:
         raise ReportError(_one_line(f"controller {key} ({label}): bag {bag}: cannot read it "
                                     f"({type(exc).__name__}: {exc})")) from None
     paper = controller.get("paper")
+    stress = None
+    if controller.get("stress_bag") is not None:
+        stress = _evaluate(dict(key=key, label=f"{label} (stress)", bag=controller["stress_bag"]))
     return Evaluated(key=key, label=label, bag=bag, mcap=mcap, sha256=sha256,
                      paper=None if paper is None else float(paper), training=dict(controller.get("training") or {}),
                      run=run, metrics=tracking_metrics(run.t, run.theta, run.theta_ref, run.pressure),
-                     trajectory=_trajectory_of(run.config))
+                     trajectory=_trajectory_of(run.config), stress=stress)
 
 
 def _one_line(text: str) -> str:
@@ -240,15 +248,26 @@ def _provenance(meta: dict) -> str:
 
 
 def _table_section(evaluated: list[Evaluated]) -> str:
-    lines = ["## Table 5.1", "", _test_set_sentence(evaluated), "",
-             "| Controller | paper avg error [deg] | ours avg error [deg] | ours max error [deg] | training samples "
-             "| episodes | training wall time [s] |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    stress = any(e.stress is not None for e in evaluated)
+    head = "| Controller | paper avg error [deg] | ours avg error [deg] | ours max error [deg] | "
+    rule = "|---|---:|---:|---:|"
+    if stress:
+        head += "ours avg after 1 s [deg] | stress: avg error [deg] | stress: after 1 s [deg] | stress: max [deg] | "
+        rule += "---:|---:|---:|---:|"
+    sentence = _test_set_sentence(evaluated)
+    if stress:
+        sentence += (" The stress columns are the same controllers on the `stress` reference, whose two fast "
+                     "steps and start no pressure can follow (the oracle's row shows what is left there).")
+    lines = ["## Table 5.1", "", sentence, "",
+             head + "training samples | episodes | training wall time [s] |", rule + "---:|---:|---:|"]
     for e in evaluated:
         t = e.training
-        lines.append(f"| {_cell(e.label)} | {_deg(e.paper)} | {_deg(e.metrics['mean_abs_deg'])} | "
-                     f"{_deg(e.metrics['max_abs_deg'])} | {_count(t.get('samples'))} | {_count(t.get('episodes'))} | "
-                     f"{_seconds(t.get('wall_time_s'))} |")
+        row = f"| {_cell(e.label)} | {_deg(e.paper)} | {_deg(e.metrics['mean_abs_deg'])} | {_deg(e.metrics['max_abs_deg'])} | "
+        if stress:
+            m = e.stress.metrics if e.stress is not None else {}
+            row += (f"{_deg(e.metrics['mean_abs_after_1s_deg'])} | {_deg(m.get('mean_abs_deg'))} | "
+                    f"{_deg(m.get('mean_abs_after_1s_deg'))} | {_deg(m.get('max_abs_deg'))} | ")
+        lines.append(row + f"{_count(t.get('samples'))} | {_count(t.get('episodes'))} | {_seconds(t.get('wall_time_s'))} |")
     if not evaluated:
         lines.append("| (no controllers) | | | | | | |")
     lines += ["", "“—”: the paper does not list the row (plain RL controllers) or nothing was trained. "
@@ -303,6 +322,9 @@ def _bags_section(evaluated: list[Evaluated]) -> str:
              "| Controller | bag | .mcap file | sha256 |", "|---|---|---|---|"]
     for e in evaluated:
         lines.append(f"| {_cell(e.label)} | `{e.bag}` | `{e.mcap.name}` | `{e.sha256}` |")
+        if e.stress is not None:
+            s = e.stress
+            lines.append(f"| {_cell(s.label)} | `{s.bag}` | `{s.mcap.name}` | `{s.sha256}` |")
     return "\n".join(lines) + "\n"
 
 
@@ -322,7 +344,15 @@ def _write_csv(path: Path, evaluated: list[Evaluated]) -> None:
                         repr(m["max_abs_deg"]), repr(m["rms_deg"]), repr(m["mean_abs_after_1s_deg"]),
                         int(m["samples"]), repr(m["duration_s"]), e.trajectory, _blank(t.get("samples")),
                         _blank(t.get("episodes")), _blank(t.get("wall_time_s")), _blank(t.get("algorithm")),
-                        str(e.bag), e.sha256])
+                        str(e.bag), e.sha256, *_stress_cells(e.stress)])
+
+
+def _stress_cells(stress: "Evaluated | None") -> list[str]:
+    if stress is None:
+        return ["", "", "", "", ""]
+    m = stress.metrics
+    return [repr(m["mean_abs_deg"]), repr(m["max_abs_deg"]), repr(m["mean_abs_after_1s_deg"]), str(stress.bag),
+            stress.sha256]
 
 
 def _blank(value) -> str:

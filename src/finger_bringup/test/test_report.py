@@ -203,3 +203,22 @@ def test_unreadable_bag_raises_naming_bag_and_controller(tmp_path):
     message = str(info.value)
     assert "\n" not in message and str(broken) in message and "fmc_sac" in message
     assert not (tmp_path / "out" / "report.md").exists()  # nothing half-written
+
+
+def test_stress_bags_add_their_columns_and_rows_of_bags(tmp_path, synthetic_bag):
+    """A controller given a stress bag too: its stress figures in the table and the CSV, from that bag."""
+    controllers = [dict(key="oracle", label="Feasibility oracle", bag=synthetic_bag, stress_bag=PI_BAG),
+                   dict(key="pi", label="PI", bag=PI_BAG, paper=0.05369)]
+    text = write_report(tmp_path, controllers, {}, META).read_text()
+    rows = _table_rows(text)
+    stress = _metrics(PI_BAG)
+    assert rows["Feasibility oracle"][2:8] == [
+        f"{_metrics(synthetic_bag)['max_abs_deg']:.5f}", f"{_metrics(synthetic_bag)['mean_abs_after_1s_deg']:.5f}",
+        f"{stress['mean_abs_deg']:.5f}", f"{stress['mean_abs_after_1s_deg']:.5f}", f"{stress['max_abs_deg']:.5f}", "—"]
+    assert rows["PI"][4:7] == ["—", "—", "—"]  # no stress bag given for it
+    assert list(rows) == ["Feasibility oracle", "PI"]  # the floor first
+    with (tmp_path / "table_5_1.csv").open() as f:
+        by_key = {r["key"]: r for r in csv.DictReader(f)}
+    assert float(by_key["oracle"]["stress_avg_error_deg"]) == stress["mean_abs_deg"]
+    assert by_key["oracle"]["stress_bag"] == str(PI_BAG) and by_key["pi"]["stress_bag"] == ""
+    assert "| Feasibility oracle (stress) |" in text.split("## Bags", 1)[1]

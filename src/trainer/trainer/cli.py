@@ -5,6 +5,7 @@
     trainer baseline --algorithm sac                      # the paper's plain RL controller
     trainer lstm --samples 20000                          # LSTM inverse model (samples also as a bag)
     trainer pi                                            # PI gains by grid search
+    trainer direct                                        # the best FMC of the class by CMA-ES, no RL
     trainer reproduce [--quick]                           # all of it, evaluated from bags, and the report
 
 Every training writes runs/<name>/: the controller file (written whenever a better one is
@@ -79,6 +80,34 @@ def cmd_pi(args) -> int:
     return 0
 
 
+def cmd_direct(args) -> int:
+    from .direct import optimise, write_direct
+
+    if args.evaluations < 2 or args.workers < 1:
+        print(f"trainer direct: --evaluations must be >= 2 and --workers >= 1, got {args.evaluations} and "
+              f"{args.workers}", file=sys.stderr)
+        return 2
+    kp, ki = args.kp, args.ki
+    if kp is None or ki is None:
+        import yaml
+
+        from finger_bringup.cli import config_dir
+
+        gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
+        kp, ki = gains["kp"] if kp is None else kp, gains["ki"] if ki is None else ki
+
+    def progress(row):
+        print(f"generation {row['generation']}: {row['evaluations']} evaluations, best {row['best_deg']:.4f} deg "
+              f"(this generation {row['generation_best_deg']:.4f}), {row['wall_time_s']:.0f} s", flush=True)
+
+    result = optimise(kp, ki, args.evaluations, args.workers, args.seed, progress=progress)
+    files = write_direct(result, args.out / (args.name or "fmc_direct"))
+    print(f"FMC, direct (CMA-ES): validation {result['validation_deg']:.4f} deg (the PI it started from "
+          f"{result['start_validation_deg']:.4f}), {result['evaluations']} evaluations, {result['wall_time_s']:.0f} s "
+          f"-> {files['weights']}")
+    return 0
+
+
 def cmd_lstm(args) -> int:
     from lstm_controller.train import main as lstm_main
 
@@ -130,6 +159,15 @@ def main(argv=None) -> int:
     p.add_argument("--name")
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_pi)
+    p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class for the validation objective, by CMA-ES")
+    p.add_argument("--evaluations", type=int, default=160, help="objective evaluations (each 6 x 400 steps)")
+    p.add_argument("--workers", type=int, default=2, help="processes evaluating candidates in parallel")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--kp", type=float, help="the start PI's kp [Pa/rad] (default: the shipped PI's)")
+    p.add_argument("--ki", type=float, help="the start PI's ki [Pa/(rad s)] (default: the shipped PI's)")
+    p.add_argument("--name")
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.set_defaults(func=cmd_direct)
     p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
     p.add_argument("--samples", type=int, default=20000)
     p.add_argument("--epochs", type=int, default=1000)

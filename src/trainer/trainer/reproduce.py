@@ -1,10 +1,12 @@
 """`trainer reproduce` (= `finger reproduce`): the paper's results from scratch, judged from bags.
 
 1. trains, with fixed seeds, in process: the PI (grid search), the LSTM inverse model (its
-   samples also recorded as a bag), the FMCs with DDPG, DQN and SAC, and the plain RL
-   controllers with DDPG, DQN and SAC -> runs/<name>/<key>/;
-2. runs every controller on the default test trajectory in the ROS graph (`finger run`: one
-   process per node over DDS, lockstep, recorded) -> bags/<name>/<key>/;
+   samples also recorded as a bag), the FMCs with DDPG, DQN and SAC, the FMC of the same class
+   found directly by CMA-ES, and the plain RL controllers with DDPG, DQN and SAC ->
+   runs/<name>/<key>/ (the feasibility oracle, the floor row, needs no training);
+2. runs every controller on the test trajectory and on the stress one in the ROS graph
+   (`finger run`: one process per node over DDS, lockstep, recorded) -> bags/<name>/<key>/ and
+   bags/<name>/stress/<key>/;
 3. writes the report from those bags and the training curves -> results/<name>/report.md
    (Table 5.1 beside the paper's column, Fig. 1.1, 5.3-5.10).
 
@@ -23,18 +25,22 @@ import sys
 import time
 from pathlib import Path
 
-PAPER = {  # Table 5.1, average tracking error [deg]
+PAPER = {  # Table 5.1, average tracking error [deg]; the oracle, the direct FMC and plain RL are not in it
+    "oracle": ("Feasibility oracle (floor)", None),
     "pi": ("PI controller", 0.05369), "lstm_open": ("Open-loop LSTM-based", 2.02744),
     "lstm_closed": ("Closed-loop LSTM-based", 0.02454), "fmc_sac": ("FMC, SAC algorithm", 0.75345),
     "fmc_dqn": ("FMC, DQN algorithm", 0.25283), "fmc_ddpg": ("FMC, DDPG algorithm", 0.00154),
+    "fmc_direct": ("FMC, direct optimisation (CMA-ES)", None),
     "rl_ddpg": ("DDPG (plain RL)", None), "rl_dqn": ("DQN (plain RL)", None), "rl_sac": ("SAC (plain RL)", None),
 }
 ORDER = list(PAPER)
 BUDGETS = {
     "full": dict(pi_grid=None, pi_seeds=(0, 1, 2, 3), lstm_samples=20000, lstm_epochs=1000,
-                 fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60)),
+                 fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
+                 direct_evaluations=160),
     "quick": dict(pi_grid=((5e3, 1e4, 2e4), (1.6e6, 3.2e6, 6.4e6)), pi_seeds=(0,), lstm_samples=1200,
-                  lstm_epochs=15, fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2)),
+                  lstm_epochs=15, fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
+                  direct_evaluations=4),
 }
 
 
@@ -55,6 +61,25 @@ def _train_pi(folder: Path, budget: dict) -> dict:
         wall_time_s=result["wall_time_s"], algorithm="grid search of (kp, ki) on the training family",
         note=f"kp {b['kp']:g} Pa/rad, ki {b['ki']:g} Pa/(rad s); {result['evaluations']} gain pairs x "
              f"{len(result['seeds'])} references of 400 steps"))
+
+
+def _train_direct(folder: Path, budget: dict, seed: int, pi: dict | None) -> dict:
+    """CMA-ES from this run's PI (or the shipped one) on the validation objective of the RL rows."""
+    from .direct import optimise, write_direct
+    from .pi_tuning import KI, KP
+
+    if pi is not None:
+        gains = json.loads((Path(pi["file"]).parent / "summary.json").read_text())["best"]
+        kp, ki = gains["kp"], gains["ki"]
+    else:
+        kp, ki = KP[2], KI[2]
+    result = optimise(kp, ki, budget["direct_evaluations"], workers=min(2, os.cpu_count() or 1), seed=seed)
+    files = write_direct(result, folder)
+    return dict(file=files["weights"], training=dict(
+        samples=result["samples"], episodes=result["evaluations"] * len(result["validation_seeds"]),
+        wall_time_s=result["wall_time_s"], algorithm="CMA-ES on the validation objective (no RL)",
+        note=f"{result['evaluations']} evaluations from the PI (kp {kp:g}, ki {ki:g}): validation "
+             f"{result['start_validation_deg']:.4f} -> {result['validation_deg']:.4f} deg"))
 
 
 def _train_lstm(folder: Path, budget: dict, seed: int) -> dict:
@@ -88,14 +113,17 @@ def _train_rl(runs: Path, key: str, kind: str, algorithm: str, episodes: int, se
     return dict(file=Path(summary["artifact"]), training=training, curve=runs / key / "curve.csv")
 
 
-def _evaluate(key: str, controller_file: Path, bags: Path, results: Path) -> Path:
-    """`finger run` of one controller on the test trajectory; returns its bag."""
-    choice = {"pi": "pi", "lstm_open": "lstm_open", "lstm_closed": "lstm_closed"}.get(
+def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test") -> Path:
+    """`finger run` of one controller on a reference ('test' or 'stress'); returns its bag."""
+    choice = {"pi": "pi", "lstm_open": "lstm_open", "lstm_closed": "lstm_closed", "oracle": "oracle"}.get(
         key, "fmc" if key.startswith("fmc_") else "rl")
+    if trajectory != "test":
+        bags, results = bags / trajectory, results / trajectory
     bag = bags / key
     shutil.rmtree(bag, ignore_errors=True)
-    cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--controller", choice, "--controller-file",
-           str(controller_file), "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key)]
+    given = [] if controller_file is None else ["--controller-file", str(controller_file)]
+    cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--controller", choice, *given, "--trajectory",
+           trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key)]
     _say("  " + " ".join(cmd[2:]))
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
@@ -128,7 +156,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     trained: dict[str, dict] = {}
     cache = runs / "trained.json"
     if reuse and cache.is_file():
-        trained = {k: dict(v, file=Path(v["file"]), **({"curve": Path(v["curve"])} if v.get("curve") else {}))
+        trained = {k: dict(v, file=v["file"] and Path(v["file"]), **({"curve": Path(v["curve"])} if v.get("curve") else {}))
                    for k, v in json.loads(cache.read_text()).items()}
     _say(f"{name}: budget {budget_name}, seed {seed}, controllers {', '.join(keys)}")
     try:
@@ -136,8 +164,12 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
             if key in trained:
                 continue
             _say(f"training {key}")
-            if key == "pi":
+            if key == "oracle":
+                trained[key] = dict(file=None, training={})
+            elif key == "pi":
                 trained[key] = _train_pi(runs / "pi", budget)
+            elif key == "fmc_direct":
+                trained[key] = _train_direct(runs / "fmc_direct", budget, seed, trained.get("pi"))
             elif key in ("lstm_open", "lstm_closed"):
                 if "lstm" not in trained:
                     trained["lstm"] = _train_lstm(runs / "lstm", budget, seed)
@@ -152,8 +184,10 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         for key in keys:
             _say(f"evaluating {key} in the ROS graph")
             bag = _evaluate(key, trained[key]["file"], bags, results)
+            stress_bag = _evaluate(key, trained[key]["file"], bags, results, "stress")
             label, paper = PAPER[key]
-            controllers.append(dict(key=key, label=label, bag=bag, paper=paper, training=trained[key]["training"]))
+            controllers.append(dict(key=key, label=label, bag=bag, stress_bag=stress_bag, paper=paper,
+                                    training=trained[key]["training"]))
             if trained[key].get("curve"):
                 kind, algorithm = key.split("_")
                 curves[f"FMC-{algorithm.upper()}" if kind == "fmc" else algorithm.upper()] = _curve(trained[key]["curve"])
@@ -195,7 +229,7 @@ def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
     written = []
     weights = source / "src" / "fmc_controller" / "weights"
     for key, target in (("fmc_ddpg", weights / "default.yaml"), ("fmc_dqn", weights / "fmc_dqn.yaml"),
-                        ("fmc_sac", weights / "fmc_sac.yaml")):
+                        ("fmc_sac", weights / "fmc_sac.yaml"), ("fmc_direct", weights / "fmc_direct.yaml")):
         if (runs / key / f"{key}.yaml").is_file():
             shutil.copyfile(runs / key / f"{key}.yaml", target)
             written.append(target)

@@ -1,0 +1,129 @@
+"""The FMC found without RL: CMA-ES on the same objective and data that select the RL rows.
+
+The class is FMC-DDPG's: k = 4 memory units, u_t = clip(u_{t-1} + b tanh(w . [e_t .. e_{t-k}] + c),
+0, p_max) with the DDPG's increment bound b. The objective is the one the RL trainings are kept by:
+the geometric mean of the average tracking error on the validation references (training family,
+seeds 1000-1005, 400 steps from rest, in process). CMA-ES (``cma``) starts from the tuned PI
+written in this class and keeps the best candidate it evaluated, so what it returns is the
+ceiling the RL should approach: the best FMC of the class on the training family that a plain
+search finds.
+
+    trainer direct [--evaluations 160] [--workers 2] [--seed 0]  -> runs/fmc_direct/fmc_direct.yaml
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from finger_sim import FingerSim
+from finger_sim.reference import random_training
+from fmc_controller import FiniteMemoryController, pi_controller, save_weights
+
+from .rl import Settings, errors_deg, geometric_mean
+
+SIGMA0 = 0.2
+"""CMA-ES's initial step for the weights, in units of the PI's largest weight (each weight is scaled by it)."""
+BIAS_STEP = 0.02
+"""... and for the bias, in units of the tanh's input: 0.02 is a steady drift of 0.4 kPa per step at the
+DDPG's bound, already a large error; the weights' step would be 30 times that."""
+STEPS = 400
+
+_worker: dict = {}
+
+
+def fmc_of(x: np.ndarray, scale: float, settings: Settings, p_max: float) -> FiniteMemoryController:
+    """The candidate: x[:-1] the weights times ``scale`` [Pa/rad of error per unit bound], x[-1] the bias."""
+    bound = settings.action_bound
+    weights = tuple(float(v) * scale / bound for v in x[:-1])
+    return FiniteMemoryController(weights, float(x[-1]), "tanh", bound, p_max)
+
+
+def _init(settings: Settings) -> None:
+    config = settings.config()
+    _worker.update(settings=settings, config=config, sim=FingerSim(config),
+                   references=[random_training(s, duration=STEPS * config.solver.dt) for s in settings.validation_seeds])
+
+
+def _score(x: np.ndarray, scale: float) -> float:
+    w = _worker
+    controller = fmc_of(x, scale, w["settings"], w["config"].limits.p_max)
+    return geometric_mean(errors_deg(controller, w["references"], w["config"], w["sim"], steps=STEPS))
+
+
+def start_point(kp: float, ki: float, settings: Settings, dt: float) -> tuple[np.ndarray, float]:
+    """The tuned PI as a point of the search (tanh FMC, k memory units, zero bias) and the weight scale."""
+    pi = pi_controller(kp, ki, dt)
+    taps = list(pi.weights) + [0.0] * (settings.memory_units + 1 - len(pi.weights))
+    scale = max(abs(v) for v in taps)
+    return np.array([v / scale for v in taps] + [0.0]), scale
+
+
+def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, seed: int = 0,
+             settings: Settings | None = None, progress=None) -> dict:
+    """CMA-ES from the PI; returns the best controller, its score, the PI's, and the history."""
+    import cma
+
+    if evaluations < 2:
+        raise ValueError(f"evaluations must be >= 2, got {evaluations}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    settings = settings or Settings(kind="fmc", algorithm="ddpg")
+    config = settings.config()
+    x0, scale = start_point(kp, ki, settings, config.solver.dt)
+    stds = [1.0] * (len(x0) - 1) + [BIAS_STEP / SIGMA0]
+    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations,
+                                               "CMA_stds": stds})
+    t0 = time.perf_counter()
+    history = []
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(settings,)) as pool:
+        start_score = pool.submit(_score, x0, scale).result()
+        best_x, best = x0, start_score
+        done = 1
+        while not es.stop() and done < evaluations:
+            xs = es.ask()
+            xs = xs[:max(1, evaluations - done)] if len(xs) > evaluations - done else xs
+            scores = list(pool.map(_score, xs, [scale] * len(xs)))
+            scores = [s if math.isfinite(s) else 1e3 for s in scores]
+            if len(xs) == es.popsize:
+                es.tell(xs, scores)
+            done += len(xs)
+            i = int(np.argmin(scores))
+            if scores[i] < best:
+                best_x, best = np.asarray(xs[i]), scores[i]
+            history.append(dict(generation=len(history) + 1, evaluations=done, best_deg=best,
+                                generation_best_deg=min(scores), generation_median_deg=float(np.median(scores)),
+                                wall_time_s=round(time.perf_counter() - t0, 2)))
+            if progress:
+                progress(history[-1])
+    controller = fmc_of(best_x, scale, settings, config.limits.p_max)
+    return dict(controller=controller, validation_deg=best, start_validation_deg=start_score, history=history,
+                evaluations=done, samples=done * len(settings.validation_seeds) * STEPS,
+                wall_time_s=round(time.perf_counter() - t0, 2), seed=seed, scale=scale, dt=config.solver.dt,
+                validation_seeds=list(settings.validation_seeds))
+
+
+def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[str, Path]:
+    """<name>.yaml (fmc_weights/1 with its provenance) and curve.csv (the search's progress)."""
+    import cma
+
+    folder.mkdir(parents=True, exist_ok=True)
+    provenance = dict(algorithm=f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI",
+                      validation_deg=result["validation_deg"], start_validation_deg=result["start_validation_deg"],
+                      validation_seeds=result["validation_seeds"], evaluations=result["evaluations"],
+                      training_samples=result["samples"], wall_time_s=result["wall_time_s"], seed=result["seed"],
+                      sigma0=SIGMA0, date=datetime.date.today().isoformat())
+    weights = save_weights(folder / f"{name}.yaml", result["controller"], result["dt"], provenance)
+    curve = folder / "curve.csv"
+    with curve.open("w", newline="") as f:
+        fields = ["generation", "evaluations", "best_deg", "generation_best_deg", "generation_median_deg",
+                  "wall_time_s"]
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(result["history"])
+    return dict(weights=weights, curve=curve)
