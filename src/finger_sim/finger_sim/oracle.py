@@ -40,7 +40,8 @@ class OracleMemory:
     mismatch: float = 0.0
     """Measured minus predicted θ [rad] at the last act (0 when the copy is the plant)."""
     saturated: str = ""
-    """'' if the last target was reachable, else 'min' or 'max': the end of the range used."""
+    """'' if the last target was reachable, else 'min' or 'max' (the end of the range used), or 'hold'
+    (the reference was not a finite number: the last pressure is held, as the simulator would)."""
 
 
 class Oracle:
@@ -57,10 +58,12 @@ class Oracle:
     def act(self, memory: OracleMemory, theta: float, reference_preview: Sequence[float]):
         """(pressure, next memory): the next preview point (the only one if there is one) is the target."""
         target = float(reference_preview[1] if len(reference_preview) > 1 else reference_preview[0])
-        if not math.isfinite(target):
-            raise ValueError(f"oracle: reference value {target!r} is not finite")
         predicted = self.model.observe(memory.state).tip_angle
-        pressure, result, saturated = self.solve(memory.state, target)
+        if math.isfinite(target):
+            pressure, result, saturated = self.solve(memory.state, target)
+        else:  # nothing to aim at: hold, and keep the copy of the plant in step with the finger
+            pressure = memory.state.pressure
+            result, saturated = self.model.step(memory.state, pressure), "hold"
         self.last = result
         return pressure, OracleMemory(result.state, float(theta) - predicted, saturated)
 

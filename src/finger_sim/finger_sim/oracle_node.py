@@ -32,6 +32,9 @@ class NodeOracle(Oracle):
 
     def act(self, memory, theta, reference_preview):
         pressure, memory = super().act(memory, theta, reference_preview)
+        if memory.saturated == "hold":
+            self.logger.warning(f"reference {list(reference_preview)} is not a finite number: holding "
+                                f"{pressure:g} Pa", throttle_duration_sec=5.0)
         if abs(memory.mismatch) > MISMATCH_WARNING:
             self.logger.warning(f"measured θ differs from the oracle's model by {memory.mismatch:.3g} rad: "
                                 "its 'plant' is not the simulator's, so it is not the floor",

@@ -55,8 +55,9 @@ def test_act_reports_how_far_the_measured_angle_is_from_its_prediction(model):
     predicted = model.observe(memory.state).tip_angle
     _, later = oracle.act(memory, predicted + 0.01, [0.1, 0.1])
     assert later.mismatch == pytest.approx(0.01)
-    with pytest.raises(ValueError, match="reference value nan is not finite"):
-        oracle.act(memory, predicted, [0.1, math.nan])
+    held, after_nan = oracle.act(later, model.observe(later.state).tip_angle, [0.1, math.nan])
+    assert held == later.state.pressure and after_nan.saturated == "hold"   # a NaN reference: hold
+    assert after_nan.state.time == later.state.time + model.config.solver.dt
 
 
 def test_the_stress_trajectory_has_17_samples_no_pressure_can_follow(model):
