@@ -42,6 +42,14 @@ def test_the_shipped_fmcs_load_and_carry_their_provenance(name):
     assert prov["complete"] and prov["training_samples"] > 0 and prov["episodes"] >= 1 and "seed" in prov
 
 
+def test_the_shipped_direct_fmc_is_of_the_ddpg_class_and_says_how_it_was_found():
+    c, data = load_weights(DEFAULT.parent / "fmc_direct.yaml")
+    prov = data["provenance"]
+    assert c.memory_units == 4 and c.activation == "tanh" and c.scale == 20000.0
+    assert prov["algorithm"].startswith("CMA-ES") and prov["validation_deg"] < prov["start_validation_deg"]
+    assert prov["evaluations"] == 160 and prov["training_samples"] == 160 * 6 * 400
+
+
 @pytest.mark.parametrize("data, message", [
     (None, "no such weights file"),
     ("schema: fmc_weights/1\nweights: [1.0, 2", "not valid YAML"),
