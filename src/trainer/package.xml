@@ -21,7 +21,7 @@
   <!-- pip keys (docker/Dockerfile skips them and pins them from PyPI, with torch, tqdm, rich, tensorboard) -->
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <exec_depend>python3-stable-baselines3-pip</exec_depend>
-  <exec_depend>python3-cma-pip</exec_depend>
+  <!-- cma (CMA-ES, `trainer direct`) has no rosdep key: it comes from PyPI (docker/requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
