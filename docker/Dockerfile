@@ -44,6 +44,7 @@ WORKDIR /ws
 
 # ROS dependencies (exec_depend) from apt through rosdep. Only the manifests are copied, so this
 # layer is rebuilt only when one of them changes.
+COPY src/finger_common/package.xml src/finger_common/
 COPY src/finger_sim/package.xml src/finger_sim/
 COPY src/fmc_controller/package.xml src/fmc_controller/
 COPY src/lstm_controller/package.xml src/lstm_controller/

@@ -14,7 +14,7 @@ reference publishers and controllers.
 
 After a fault-free warm-up (the rate's reference window), a fault every ``--fault-every`` seconds
 on a random finger: SIGKILL of the controller, restarted after a pause; SIGKILL of the recorder,
-restarted into a new bag folder (the killed bag is repaired with finger_bringup.bag.repair at the
+restarted into a new bag folder (the killed bag is repaired with finger_common.bag.repair at the
 end); a restart of the reference publisher (SIGKILL or SIGINT); a burst of bad commands (NaN, ±inf,
 negative, huge) on pressure_cmd from a stranger node. Simulators are not killed: the checks follow
 one simulator's continuity, and a restarted simulator would start a new finger at t = 0. The last
@@ -47,8 +47,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src" / "finger_bringup"))  # soak_checks may be newer than the installed copy
 
 from finger_bringup.cli import child_env, config_dir, run_config  # noqa: E402
-from finger_bringup.launcher import Launcher, LaunchError  # noqa: E402
-from finger_bringup.run_spec import NodeSpec, RunSpec  # noqa: E402
+from finger_common.launcher import Launcher, LaunchError  # noqa: E402
+from finger_common.run_spec import NodeSpec, RunSpec  # noqa: E402
 from finger_bringup.soak_checks import (  # noqa: E402
     StampTracker, coverage, cpu_seconds, has_recorded, md_table, memory_trend, merge_intervals, read_bag, rss_kb,
     value_at, window_rates)
@@ -199,7 +199,7 @@ class Observer:
         from rcl_interfaces.srv import SetParameters
         from sensor_msgs.msg import FluidPressure, JointState
 
-        from finger_bringup import ros_interface as ri
+        from finger_common import ros_interface as ri
 
         self.ri, self.rclpy, self.epoch = ri, rclpy, epoch
         self.context = rclpy.Context()

@@ -3,7 +3,7 @@
 <package format="3">
   <name>finger_bringup</name>
   <version>0.1.0</version>
-  <description>The soft finger's graph: topic names and QoS shared by all nodes, message conversion, the controller node wrapper, the `finger` launcher and evaluation, launch files and YAML configs.</description>
+  <description>The top of the soft-finger stack: the `finger` CLI (run, evaluate, play, repair, animate, reproduce), the recorder, player and monitor nodes, evaluation and the reproduction's report, launch files and YAML configs.</description>
   <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -23,9 +23,13 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- No exec_depend on finger_sim, fmc_controller or lstm_controller, although `finger run` and the
-       launch file start their nodes: they depend on this package (its topics, QoS and controller
-       node), and colcon refuses a dependency cycle. Build or install the whole workspace. -->
+  <!-- the ground, and every package whose nodes `finger run` and the launch file start or whose
+       trainings `finger reproduce` runs -->
+  <exec_depend>finger_common</exec_depend>
+  <exec_depend>finger_sim</exec_depend>
+  <exec_depend>fmc_controller</exec_depend>
+  <exec_depend>lstm_controller</exec_depend>
+  <exec_depend>trainer</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

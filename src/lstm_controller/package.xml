@@ -8,12 +8,12 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>finger_bringup</exec_depend>
+  <exec_depend>finger_common</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- torch (CPU build) comes from PyPI (pip install torch); there is no rosdep key for the pip wheel. -->
-  <!-- finger_sim is needed only to train (lstm_controller.train) and by the tests. -->
-  <test_depend>finger_sim</test_depend>
+  <!-- the simulator the training (lstm_controller.train) collects its samples from -->
+  <exec_depend>finger_sim</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

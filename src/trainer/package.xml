@@ -12,7 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>finger_bringup</exec_depend>
+  <exec_depend>finger_common</exec_depend>
   <exec_depend>finger_sim</exec_depend>
   <exec_depend>fmc_controller</exec_depend>
   <exec_depend>lstm_controller</exec_depend>

@@ -8,7 +8,7 @@
     finger play bags/pi_test --rate 2 --clock
     finger bag info bags/pi_test | finger bag repair bags/killed_run
     finger animate bags/pi_test --out results/pi_test/animation.gif
-    finger reproduce [--quick]          # the paper's results (the trainer's `trainer reproduce`)
+    finger reproduce [--quick]          # the paper's results: train, run every controller, report
 
 Every node is its own process (see launcher.py). `run` adds a recorder to the graph; when the
 simulator ends the run it prints the average tracking error as the paper defines it (Table
@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .launcher import Launcher, LaunchError
+from finger_common.launcher import Launcher, LaunchError
+from finger_common.paths import child_env, config_dir
+from finger_common.run_spec import RunSpecError, load_run_spec
+
 from .metrics import markdown_table, tracking_metrics
-from .run_spec import RunSpecError, load_run_spec
 
 CONTROLLERS = {
     # choice: (node name, package, executable, params file in config/, inline parameters)
@@ -50,7 +52,7 @@ CONTROLLER_NODES = {c[0] for c in CONTROLLERS.values()}
 def with_controller(spec, choice: str, controller_file: Path | None = None):
     """The run with its controller node replaced by the chosen one (the default spec has the PI),
     loading ``controller_file`` (weights, model, policy, or for the PI a params file) if given."""
-    from .run_spec import NodeSpec
+    from finger_common.run_spec import NodeSpec
 
     name, package, executable, params, inline = CONTROLLERS[choice]
     spec = spec.without_nodes(*[n for n in spec.node_names if n in CONTROLLER_NODES])
@@ -65,22 +67,6 @@ def with_controller(spec, choice: str, controller_file: Path | None = None):
             inline = dict(inline, **{key: str(Path(controller_file).resolve())})
     return spec.with_node(NodeSpec(name=name, package=package, executable=executable,
                                    parameters=files + ((inline,) if inline else ())))
-
-
-def config_dir() -> Path:
-    """The installed share/finger_bringup/config, or the source tree's when run from it."""
-    for base in [Path(sys.prefix) / "share" / "finger_bringup"] + [
-            Path(p) / "share" / "finger_bringup" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(":") if p]:
-        if (base / "config" / "run_pi.yaml").is_file():
-            return base / "config"
-    return Path(__file__).resolve().parents[1] / "config"
-
-
-def child_env() -> dict[str, str]:
-    """Children find this interpreter's environment first (the lib/ shims start with `env python3`)."""
-    bin_dir = str(Path(sys.executable).parent)
-    return {"PATH": bin_dir + os.pathsep + os.environ.get("PATH", ""),
-            "AMENT_PREFIX_PATH": os.pathsep.join(p for p in [sys.prefix, os.environ.get("AMENT_PREFIX_PATH")] if p)}
 
 
 def build_spec(args):
@@ -129,7 +115,7 @@ def run_config(spec) -> dict:
 
 
 def with_recorder(spec, bag: Path, compression: str):
-    from .run_spec import NodeSpec
+    from finger_common.run_spec import NodeSpec
 
     import json
     recorder = NodeSpec(name="recorder", package="finger_bringup", executable="recorder",
@@ -282,7 +268,7 @@ def cmd_play(args) -> int:
 
 
 def cmd_bag(args) -> int:
-    from .bag import BagError, repair
+    from finger_common.bag import BagError, repair
 
     try:
         if args.action == "repair":
@@ -330,16 +316,13 @@ def main(argv=None) -> int:
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)
-    sub.add_parser("reproduce", add_help=False, help="the paper's reproduction: `trainer reproduce` (see --help)")
+    sub.add_parser("reproduce", add_help=False, help="the paper's reproduction (see --help)")
     sub.add_parser("animate", add_help=False, help="a GIF of the deforming finger from a bag (see --help)")
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["reproduce"]:  # the trainer package owns it; `finger reproduce` is the same command
-        try:
-            from trainer.cli import main as trainer_main
-        except ImportError:
-            print("finger reproduce: needs the trainer package (src/trainer), which is not installed", file=sys.stderr)
-            return 2
-        return trainer_main(argv)
+    if argv[:1] == ["reproduce"]:
+        from .reproduce import main as reproduce_main
+
+        return reproduce_main(argv[1:])
     if argv[:1] == ["animate"]:
         from .animate import main as animate_main
 

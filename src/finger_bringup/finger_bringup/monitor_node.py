@@ -10,7 +10,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from . import ros_interface as ri
+from finger_common import ros_interface as ri
 
 
 class Monitor(Node):

@@ -16,7 +16,7 @@ from rclpy.node import Node
 
 from rosgraph_msgs.msg import Clock
 
-from . import ros_interface as ri
+from finger_common import ros_interface as ri
 from .evaluate import EvaluationError, _mcap_file
 from .recorder_node import message_class
 

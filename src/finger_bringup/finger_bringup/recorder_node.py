@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from . import ros_interface as ri
-from .bag import BagError, BagWriter, qos_dict
-from .memory import fix_mmap_threshold
+from finger_common import ros_interface as ri
+from finger_common.bag import BagError, BagWriter, qos_dict
+from finger_common.memory import fix_mmap_threshold
 
 #: the design's topics (relative to the namespace) and their types
 DESIGN_TOPICS = {

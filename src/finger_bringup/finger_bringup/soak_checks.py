@@ -144,7 +144,7 @@ class BagCheck:
     path: Path
     killed: bool
     repaired: dict | None = None
-    """finger_bringup.bag.repair's summary, for a bag whose recorder was killed."""
+    """finger_common.bag.repair's summary, for a bag whose recorder was killed."""
     messages: int = 0
     per_topic: dict = field(default_factory=dict)
     states: StampTracker | None = None
@@ -159,11 +159,11 @@ class BagCheck:
 def read_bag(path: Path, namespace: str, dt_ns: int, killed: bool = False) -> BagCheck:
     """Read `path` with rosbags' Reader (deserialising every message with the Jazzy typestore) and with
     `read_run`; follow the finger's state stamps by the continuity rule. A killed recorder's bag is
-    repaired first (finger_bringup.bag.repair), as a user would."""
+    repaired first (finger_common.bag.repair), as a user would."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from .bag import BagError, repair
+    from finger_common.bag import BagError, repair
     from .evaluate import EvaluationError, read_run
 
     path = Path(path)

@@ -1,4 +1,4 @@
-"""Tests of finger_bringup.bag: rosbag2-compatible bags read back by two independent readers.
+"""Tests of finger_common.bag: rosbag2-compatible bags read back by two independent readers.
 
 CDR bytes come from the ``rosbags`` typestore (rclpy's serialize_message may pad with garbage on
 Jazzy/Fast DDS); bags are read back with ``rosbags.rosbag2.Reader`` + ``deserialize_cdr`` (strict
@@ -20,8 +20,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from finger_bringup import bag
-from finger_bringup.bag import BagError, BagWriter
+from finger_common import bag
+from finger_common.bag import BagError, BagWriter
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -407,7 +407,7 @@ def test_round_trip_with_both_readers(tmp_path, compression):
     with open(path / 'run1_0.mcap', 'rb') as f:
         reader = make_reader(f)
         header = reader.get_header()
-        assert header.profile == 'ros2' and 'finger_bringup' in header.library
+        assert header.profile == 'ros2' and 'finger_common.bag' in header.library
         summary = reader.get_summary()
         assert summary.statistics.message_count == len(written)
         assert {s.name for s in summary.schemas.values()} == set(TYPES.values())

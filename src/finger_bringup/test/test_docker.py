@@ -112,22 +112,16 @@ def executables(package: str) -> set[str]:
     return scripts | shims
 
 
-def imported_modules(folder: Path, lazy_siblings: bool = False) -> set[str]:
-    """Top-level names of the modules imported under ``folder``. A sibling package imported inside a
-    function is an optional feature (lstm_controller's training needs finger_sim, `finger train` the
-    trainer, which itself depends on finger_bringup) and counts only with ``lazy_siblings``."""
+def imported_modules(folder: Path) -> set[str]:
+    """Top-level names of every module imported under ``folder``, at module level or inside a function."""
     mods = set()
     for path in folder.rglob("*.py"):
         tree = ast.parse(path.read_text(), str(path))
-        lazy = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-                for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
         for node in ast.walk(tree):
-            names = []
             if isinstance(node, ast.Import):
-                names = [a.name.split(".")[0] for a in node.names]
+                mods |= {a.name.split(".")[0] for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module.split(".")[0]]
-            mods |= {n for n in names if lazy_siblings or id(node) not in lazy or n not in PACKAGES}
+                mods.add(node.module.split(".")[0])
     return mods
 
 
@@ -245,6 +239,21 @@ def test_manifest_declares_what_the_package_imports(package):
         if key not in deps:
             missing.append(key)
     assert not missing, f"{package}/package.xml: add <exec_depend> for {sorted(set(missing))}"
+
+
+def test_the_packages_depend_on_each_other_without_a_cycle_and_stand_on_finger_common():
+    """colcon needs an order: each package's own dependencies among ours, built first, never itself."""
+    ours = {p: (set(manifest(p)["exec_depend"]) | set(manifest(p)["depend"])) & set(PACKAGES) for p in PACKAGES}
+    assert ours["finger_common"] == set(), "the ground package must not depend on another of ours"
+    assert all("finger_common" in deps for p, deps in ours.items() if p != "finger_common")
+    order, left = [], dict(ours)
+    while left:
+        ready = sorted(p for p, deps in left.items() if deps <= set(order))
+        assert ready, f"a dependency cycle among {sorted(left)}"
+        order += ready
+        for p in ready:
+            del left[p]
+    assert order[0] == "finger_common" and order[-1] == "finger_bringup"
 
 
 # --- compose.yaml --------------------------------------------------------------------------------

@@ -12,12 +12,12 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 
-from finger_bringup import ros_interface as ri  # noqa: E402
+from finger_common import ros_interface as ri  # noqa: E402
 from finger_bringup.cli import child_env, config_dir  # noqa: E402
-from finger_bringup.launcher import Launcher, LaunchError  # noqa: E402
+from finger_common.launcher import Launcher, LaunchError  # noqa: E402
 from finger_bringup.metrics import tracking_metrics  # noqa: E402
 from finger_bringup.monitor_node import Monitor  # noqa: E402
-from finger_bringup.run_spec import parse_run_spec  # noqa: E402
+from finger_common.run_spec import parse_run_spec  # noqa: E402
 
 SLOW_SINE = "{kind: sine, amplitude: 0.2, offset: 0.6, frequency: 0.1, duration: 60}"
 
@@ -260,7 +260,7 @@ def test_live_evaluation_listens_to_a_running_graph():
     import os
     import subprocess
 
-    from finger_bringup.launcher import find_executable
+    from finger_common.launcher import find_executable
 
     s = spec("/live", sim={"max_steps": 0, "mode": "realtime"})
     with Launcher(s, env=child_env()).start():
@@ -277,7 +277,7 @@ def test_an_fmc_file_encoding_the_pi_runs_the_pi_s_loop_to_the_bit(tmp_path):
     """The tuned PI written as a linear FMC with four memory units: same loop, same bits."""
     import yaml
 
-    from finger_bringup.run_spec import NodeSpec
+    from finger_common.run_spec import NodeSpec
     from fmc_controller import FiniteMemoryController, pi_controller, save_weights
 
     gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
@@ -293,7 +293,7 @@ def test_an_fmc_file_encoding_the_pi_runs_the_pi_s_loop_to_the_bit(tmp_path):
 
 
 def test_a_bad_weights_file_stops_the_controller_with_one_line(tmp_path):
-    from finger_bringup.run_spec import NodeSpec
+    from finger_common.run_spec import NodeSpec
 
     bad = tmp_path / "w.yaml"
     bad.write_text("schema: fmc_weights/1\nmemory_units: 4\nweights: [1.0, .nan, 0, 0, 0]\n")
@@ -311,7 +311,7 @@ def test_restarting_the_controller_mid_run_recovers_the_loop():
     import subprocess
     import tempfile
 
-    from finger_bringup.launcher import node_command, params_files_for
+    from finger_common.launcher import node_command, params_files_for
 
     # a new DDS participant can take seconds to be discovered after another one was killed
     s = spec("/restart", sim={"lockstep_timeout": 20.0, "timeout_policy": "stop", "diagnostics_every": 20})
@@ -351,7 +351,7 @@ def test_restarting_the_controller_mid_run_recovers_the_loop():
 @pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
 def test_the_lstm_controller_closes_the_loop(mode):
     pytest.importorskip("torch")
-    from finger_bringup.run_spec import NodeSpec
+    from finger_common.run_spec import NodeSpec
 
     s = spec(f"/lstm_{mode}", sim={"max_steps": 100}, controllers=())
     s = s.with_node(NodeSpec(name="lstm_controller", package="lstm_controller", executable="lstm_controller",

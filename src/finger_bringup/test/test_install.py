@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from finger_bringup.cli import config_dir
-from finger_bringup.launcher import find_executable
+from finger_common.launcher import find_executable
 
 EXECUTABLES = [("finger_sim", "finger_sim"), ("finger_sim", "reference_publisher"), ("finger_sim", "oracle_controller"),
                ("fmc_controller", "pi_controller"), ("finger_bringup", "finger")]

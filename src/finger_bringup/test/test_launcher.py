@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from finger_bringup.launcher import (LaunchError, Launcher, Terminated, find_executable, node_command,
+from finger_common.launcher import (LaunchError, Launcher, Terminated, find_executable, node_command,
                                      params_files_for)
-from finger_bringup.run_spec import NodeSpec, RunSpecError, load_run_spec, parse_run_spec
+from finger_common.run_spec import NodeSpec, RunSpecError, load_run_spec, parse_run_spec
 
 HEADER = """\
 import os, signal, subprocess, sys, time
@@ -358,7 +358,7 @@ def test_children_die_with_a_sigkilled_launcher(tmp_path, prefix):
         run: {{name: orphan}}
         nodes: [{{name: sim, package: demo, executable: sleeper, arguments: ['{tmp_path / "sim.pid"}']}}]
         """)
-    code = (f"import time; from finger_bringup.launcher import Launcher; "
+    code = (f"import time; from finger_common.launcher import Launcher; "
             f"Launcher({str(spec_file)!r}).start(); time.sleep(60)")
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     parent = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.DEVNULL)

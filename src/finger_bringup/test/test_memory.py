@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from finger_bringup.memory import fix_mmap_threshold
+from finger_common.memory import fix_mmap_threshold
 
 GLIBC = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
 
@@ -18,7 +18,7 @@ def test_a_large_freed_block_no_longer_raises_the_threshold():
     (glibc's dynamic threshold would have moved up to 8 MiB and served it from the heap)."""
     code = (
         "import ctypes, numpy as np\n"
-        "from finger_bringup.memory import fix_mmap_threshold\n"
+        "from finger_common.memory import fix_mmap_threshold\n"
         "class M(ctypes.Structure): _fields_ = [(n, ctypes.c_size_t) for n in "
         "('arena','ordblks','smblks','hblks','hblkhd','usmblks','fsmblks','uordblks','fordblks','keepcost')]\n"
         "libc = ctypes.CDLL(None); libc.mallinfo2.restype = M\n"

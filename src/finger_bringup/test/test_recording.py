@@ -23,11 +23,11 @@ from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from finger_bringup import ros_interface as ri  # noqa: E402
-from finger_bringup.bag import repair  # noqa: E402
+from finger_common import ros_interface as ri  # noqa: E402
+from finger_common.bag import repair  # noqa: E402
 from finger_bringup.cli import child_env  # noqa: E402
 from finger_bringup.evaluate import EvaluationError, evaluate, read_run  # noqa: E402
-from finger_bringup.launcher import find_executable  # noqa: E402
+from finger_common.launcher import find_executable  # noqa: E402
 
 N = 30
 REFERENCE_BAG = Path(__file__).resolve().parents[3] / "bags" / "pi_reference"
@@ -197,7 +197,7 @@ def test_evaluator_refuses_truncated_and_foreign_bags_clearly(tmp_path):
     with pytest.raises(EvaluationError, match="no .mcap file"):
         read_run(tmp_path / "empty")
     # a foreign bag: valid, but no finger topics
-    from finger_bringup.bag import BagWriter
+    from finger_common.bag import BagWriter
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
     with BagWriter(tmp_path / "foreign") as w:
         w.add_topic("/chatter", "std_msgs/msg/String")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from finger_bringup import bag as bagmod
+from finger_common import bag as bagmod
 from finger_bringup.evaluate import read_run
 from finger_bringup.metrics import tracking_metrics
 from finger_bringup.report import ReportError, write_report

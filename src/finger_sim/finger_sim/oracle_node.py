@@ -12,7 +12,7 @@ import sys
 
 from rcl_interfaces.msg import ParameterDescriptor
 
-from finger_bringup.controller_node import run
+from finger_common.controller_node import run
 
 from .config import FingerConfig
 from .errors import FingerSimError

@@ -13,7 +13,7 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from finger_bringup import ros_interface as ri
+from finger_common import ros_interface as ri
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 

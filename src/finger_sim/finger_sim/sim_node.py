@@ -19,8 +19,8 @@ from rclpy.node import Node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 
-from finger_bringup import ros_interface as ri
-from finger_bringup.memory import fix_mmap_threshold
+from finger_common import ros_interface as ri
+from finger_common.memory import fix_mmap_threshold
 from geometry_msgs.msg import Point, PointStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
 
-from finger_bringup.controller_node import run
+from finger_common.controller_node import run
 
 from .weights import load_weights
 

@@ -5,7 +5,7 @@ import sys
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
-from finger_bringup.controller_node import run
+from finger_common.controller_node import run
 
 from .fmc import pi_controller, pid_controller
 

@@ -8,7 +8,7 @@ with an LSTM carrying the history a single pair cannot show (velocity, the slow 
     h_t, c_t = LSTM(x_t, (h_{t−1}, c_{t−1}))          L stacked layers of H units
     u_t = output_mean + output_std · (w · h_t^L + b)
 
-``LstmController`` turns it into the controller contract of ``finger_bringup.controller_node``:
+``LstmController`` turns it into the controller contract of ``finger_common.controller_node``:
 
 - ``open_loop`` (Fig. 3.4) feeds (θʳ_t, θʳ_{t+1}): the pressure schedule of the reference alone;
 - ``closed_loop`` (Fig. 3.5) feeds (θ_t measured, θʳ_{t+1}): the pressure that should bring the

@@ -1,4 +1,4 @@
-"""lstm_controller: the LSTM inverse-model controller as a node (finger_bringup.controller_node).
+"""lstm_controller: the LSTM inverse-model controller as a node (finger_common.controller_node).
 
 Parameters: ``model`` (a model folder or its model.json; default the installed default model),
 ``mode`` (``open_loop`` | ``closed_loop``), ``p_max`` [Pa]. Needs a reference preview of at least
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
-from finger_bringup.controller_node import run
+from finger_common.controller_node import run
 
 from .model import MODES
 

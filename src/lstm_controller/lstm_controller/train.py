@@ -170,8 +170,8 @@ def collect(n_samples: int = 20000, seed: int = 0, episode_steps: int = 400, sim
 
 
 def record_dataset(data: Dataset, folder, topic: str = "/lstm_data/state") -> Path:
-    """The samples as a bag a user can replay, plot or re-read (finger_bringup.sample_bag)."""
-    from finger_bringup.sample_bag import write_episodes
+    """The samples as a bag a user can replay, plot or re-read (finger_common.sample_bag)."""
+    from finger_common.sample_bag import write_episodes
 
     return write_episodes(folder, data.theta, data.u, data.dt, topic)
 

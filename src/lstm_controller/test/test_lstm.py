@@ -280,7 +280,7 @@ class FakeNode:
 
 def test_node_build_loads_the_default_and_refuses_bad_settings(tmp_path):
     pytest.importorskip("rcl_interfaces")
-    pytest.importorskip("finger_bringup.controller_node")
+    pytest.importorskip("finger_common.controller_node")
     from lstm_controller.node import build, default_model_path
     assert (default_model_path() / "model.json").is_file()
     c = build(FakeNode())

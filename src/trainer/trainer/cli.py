@@ -1,4 +1,4 @@
-"""`trainer`: train the finger's controllers and reproduce the paper.
+"""`trainer`: train the finger's controllers (FMCs, plain RL, the LSTM, the PI, the direct FMC).
 
     trainer fmc --algorithm ddpg --name fmc_ddpg          # FMC-DDPG, in process, runs/fmc_ddpg/
     trainer fmc --algorithm ddpg --backend topics --namespaces /finger_0 /finger_1   # over DDS
@@ -6,7 +6,8 @@
     trainer lstm --samples 20000                          # LSTM inverse model (samples also as a bag)
     trainer pi                                            # PI gains by grid search
     trainer direct                                        # the best FMC of the class by CMA-ES, no RL
-    trainer reproduce [--quick]                           # all of it, evaluated from bags, and the report
+
+The whole reproduction (training, evaluation in the ROS graph, the report) is `finger reproduce`.
 
 Every training writes runs/<name>/: the controller file (written whenever a better one is
 found, so Ctrl-C keeps the best so far), curve.csv, summary.json and TensorBoard logs (tb/:
@@ -91,7 +92,7 @@ def cmd_direct(args) -> int:
     if kp is None or ki is None:
         import yaml
 
-        from finger_bringup.cli import config_dir
+        from finger_common.paths import config_dir
 
         gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
         kp, ki = gains["kp"] if kp is None else kp, gains["ki"] if ki is None else ki
@@ -118,22 +119,6 @@ def cmd_lstm(args) -> int:
         return 2
     return lstm_main(["--samples", str(args.samples), "--epochs", str(args.epochs), "--seed", str(args.seed),
                       "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
-
-
-def cmd_reproduce(args) -> int:
-    from .reproduce import install_defaults, reproduce
-
-    if args.install_defaults:
-        name = args.name or ("reproduce_quick" if args.quick else "reproduce")
-        try:
-            written = install_defaults(args.out / name)
-        except ValueError as exc:
-            print(f"trainer reproduce: {exc}", file=sys.stderr)
-            return 2
-        print("\n".join(f"installed {p}" for p in written) or f"nothing trained in {args.out / name}")
-        return 0
-    return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
-                     seed=args.seed, only=args.only, reuse=args.reuse)
 
 
 def main(argv=None) -> int:
@@ -175,18 +160,6 @@ def main(argv=None) -> int:
     p.add_argument("--name")
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_lstm)
-    p = sub.add_parser("reproduce", help="train everything, evaluate in the ROS graph with bags, write the report")
-    p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of a few minutes")
-    p.add_argument("--name", help="run name (default reproduce or reproduce_quick)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs"))
-    p.add_argument("--bags", type=Path, default=Path("bags"))
-    p.add_argument("--results", type=Path, default=Path("results"))
-    p.add_argument("--only", nargs="*", help="only these controllers (keys as in the report: pi, fmc_ddpg, ...)")
-    p.add_argument("--reuse", action="store_true", help="reuse trainings already in runs/<name>/ (re-evaluate)")
-    p.add_argument("--install-defaults", action="store_true",
-                   help="no run: copy runs/<name>/'s trained files over the source tree's shipped defaults")
-    p.set_defaults(func=cmd_reproduce)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
 
-from finger_bringup.controller_node import run
+from finger_common.controller_node import run
 
 
 def default_policy(algorithm: str = "ddpg") -> Path:

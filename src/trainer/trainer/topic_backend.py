@@ -29,7 +29,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import parameter_value_to_python
 from rclpy.signals import SignalHandlerOptions
 
-from finger_bringup import ros_interface as ri
+from finger_common import ros_interface as ri
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import FluidPressure, JointState
@@ -413,9 +413,9 @@ class Simulators:
     """
 
     def __init__(self, namespaces: Sequence[str], parameters: dict | None = None, output=None):
-        from finger_bringup.cli import child_env
-        from finger_bringup.launcher import Launcher
-        from finger_bringup.run_spec import parse_run_spec
+        from finger_common.paths import child_env
+        from finger_common.launcher import Launcher
+        from finger_common.run_spec import parse_run_spec
 
         self.namespaces = list(namespaces)
         params = {**SIMULATOR_PARAMETERS, **(parameters or {})}

@@ -76,7 +76,7 @@ try:
     _MCAP_VERSION = _pkg_version('mcap')
 except PackageNotFoundError:  # pragma: no cover
     _MCAP_VERSION = '?'
-LIBRARY = f'finger_bringup.bag (mcap-python {_MCAP_VERSION})'
+LIBRARY = f'finger_common.bag (mcap-python {_MCAP_VERSION})'
 
 #: rmw's RMW_DURATION_INFINITE ({9223372036, 854775807}); what Fast DDS and Cyclone DDS report
 #: for an unset deadline, lifespan or lease duration of a discovered publisher.
@@ -615,7 +615,7 @@ class BagWriter:
         self._failed = (
             f'cannot write bag {self.path} ({doing}): {reason}; the bag is incomplete '
             f'({count} messages accepted, no metadata.yaml): free space or fix the folder, then '
-            f'run finger_bringup.bag.repair({str(self.path)!r})')
+            f'run finger_common.bag.repair({str(self.path)!r})')
         if self._fd is not None:
             try:
                 os.close(self._fd)
@@ -779,7 +779,7 @@ class BagWriter:
         fd = getattr(self, '_fd', None)
         if fd is not None:
             warnings.warn(f'BagWriter({str(self.path)!r}) was never closed: the bag is '
-                          'unfinished (finger_bringup.bag.repair can recover it)',
+                          'unfinished (finger_common.bag.repair can recover it)',
                           ResourceWarning, stacklevel=1)
             try:
                 os.close(fd)

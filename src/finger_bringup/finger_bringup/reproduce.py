@@ -1,4 +1,4 @@
-"""`trainer reproduce` (= `finger reproduce`): the paper's results from scratch, judged from bags.
+"""`finger reproduce`: the paper's results from scratch, judged from bags.
 
 1. trains, with fixed seeds, in process: the PI (grid search), the LSTM inverse model (its
    samples also recorded as a bag), the FMCs with DDPG, DQN and SAC, the FMC of the same class
@@ -49,7 +49,7 @@ def _say(message: str) -> None:
 
 
 def _train_pi(folder: Path, budget: dict) -> dict:
-    from .pi_tuning import KI, KP, tune_pi, write_pi
+    from trainer.pi_tuning import KI, KP, tune_pi, write_pi
 
     kp, ki = budget["pi_grid"] or (KP, KI)
     result = tune_pi(kp, ki, budget["pi_seeds"])
@@ -65,8 +65,8 @@ def _train_pi(folder: Path, budget: dict) -> dict:
 
 def _train_direct(folder: Path, budget: dict, seed: int, pi: dict | None) -> dict:
     """CMA-ES from this run's PI (or the shipped one) on the validation objective of the RL rows."""
-    from .direct import optimise, write_direct
-    from .pi_tuning import KI, KP
+    from trainer.direct import optimise, write_direct
+    from trainer.pi_tuning import KI, KP
 
     if pi is not None:
         gains = json.loads((Path(pi["file"]).parent / "summary.json").read_text())["best"]
@@ -99,7 +99,7 @@ def _train_lstm(folder: Path, budget: dict, seed: int) -> dict:
 
 
 def _train_rl(runs: Path, key: str, kind: str, algorithm: str, episodes: int, seed: int) -> dict:
-    from .rl import Settings, train
+    from trainer.rl import Settings, train
 
     summary = train(Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed), runs, key,
                     progress=sys.stderr.isatty())
@@ -138,7 +138,7 @@ def _curve(path: Path) -> list[float]:
 
 def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("runs"), bags: Path = Path("bags"),
               results: Path = Path("results"), seed: int = 0, only=None, reuse: bool = False) -> int:
-    from finger_bringup.report import write_report
+    from .report import write_report
 
     budget_name = "quick" if quick else "full"
     budget = BUDGETS[budget_name]
@@ -146,7 +146,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     keys = [k for k in ORDER if not only or k in only]
     unknown = sorted(set(only or []) - set(ORDER))
     if unknown:
-        print(f"trainer reproduce: unknown controllers {', '.join(unknown)}; choose from {', '.join(ORDER)}",
+        print(f"finger reproduce: unknown controllers {', '.join(unknown)}; choose from {', '.join(ORDER)}",
               file=sys.stderr)
         return 2
     runs, bags, results = Path(runs) / name, Path(bags) / name, Path(results) / name
@@ -194,7 +194,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     except KeyboardInterrupt:
         _say("interrupted: trainings so far are kept in " + str(runs))
         return 130
-    meta = dict(run=name, budget=budget_name, seed=seed, command="trainer reproduce" + (" --quick" if quick else ""),
+    meta = dict(run=name, budget=budget_name, seed=seed, command="finger reproduce" + (" --quick" if quick else ""),
                 date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
@@ -207,7 +207,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
 
 def _append_animation(report: Path, bags: Path, keys: list[str]) -> None:
     """The deforming finger of the best-ranked FMC run (else the first run), rendered from its bag."""
-    from finger_bringup.animate import animate
+    from .animate import animate
 
     key = next((k for k in ("fmc_ddpg", "lstm_closed", "pi") if k in keys), keys[0] if keys else None)
     if key is None:
@@ -253,8 +253,8 @@ def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
 
 def _ranking(controllers: list[dict]) -> str:
     """Our ranking beside the paper's, from the bags (what the table says, in one line each)."""
-    from finger_bringup.evaluate import read_run
-    from finger_bringup.metrics import tracking_metrics
+    from .evaluate import read_run
+    from .metrics import tracking_metrics
 
     ours = []
     for c in controllers:
@@ -307,3 +307,36 @@ DISCUSSION = """\
 - **FMC with DQN** exports a discrete FMC (argmax over per-increment linear scores); **FMC with SAC**
   has the paper's linear mean, squashed by SB3's tanh into the action bound.
 """
+
+
+def main(argv=None) -> int:
+    """`finger reproduce [--quick] ...`; ``--install-defaults`` copies a finished run over the shipped files."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="finger reproduce", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of a few minutes")
+    ap.add_argument("--name", help="run name (default reproduce or reproduce_quick)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("runs"))
+    ap.add_argument("--bags", type=Path, default=Path("bags"))
+    ap.add_argument("--results", type=Path, default=Path("results"))
+    ap.add_argument("--only", nargs="*", help="only these controllers (keys as in the report: pi, fmc_ddpg, ...)")
+    ap.add_argument("--reuse", action="store_true", help="reuse trainings already in runs/<name>/ (re-evaluate)")
+    ap.add_argument("--install-defaults", action="store_true",
+                    help="no run: copy runs/<name>/'s trained files over the source tree's shipped defaults")
+    args = ap.parse_args(argv)
+    if args.install_defaults:
+        name = args.name or ("reproduce_quick" if args.quick else "reproduce")
+        try:
+            written = install_defaults(args.out / name)
+        except ValueError as exc:
+            print(f"finger reproduce: {exc}", file=sys.stderr)
+            return 2
+        print("\n".join(f"installed {p}" for p in written) or f"nothing trained in {args.out / name}")
+        return 0
+    try:
+        return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
+                         seed=args.seed, only=args.only, reuse=args.reuse)
+    except KeyboardInterrupt:
+        print("finger reproduce: interrupted", file=sys.stderr)
+        return 130
