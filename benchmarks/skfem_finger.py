@@ -94,7 +94,35 @@ LAWS = {
 }
 
 
-class SkfemFinger:
+class EnergyLineSearch:
+    """The Newton line search both scikit-fem baselines share; needs ``free``, ``neo``, ``min_J`` and
+    ``energy_resolution`` on the solver."""
+
+    def _line_search(self, x, du, r, potential, far):
+        """x + t du, t = 1, 1/2, ... (30 tries): Armijo decrease of E when far from the solution
+        and the expected decrease is above E's round-off; otherwise (or if Armijo never passes)
+        the full step, halved only to keep Neo-Hookean elements uninverted."""
+        slope = float(np.dot(r, du))
+        if far and -slope > self.energy_resolution:
+            E0 = potential(x)
+            t = 1.0
+            for _ in range(30):
+                trial = x.copy()
+                trial[self.free] += t * du
+                if potential(trial) <= E0 + 1e-4 * t * slope:
+                    return trial
+                t *= 0.5
+        t = 1.0
+        for _ in range(30):
+            trial = x.copy()
+            trial[self.free] += t * du
+            if not self.neo or self.min_J(trial) > 0.0:
+                return trial
+            t *= 0.5
+        return None
+
+
+class SkfemFinger(EnergyLineSearch):
     """The finger of a ``finger_sim.model.FingerModel``, simulated with scikit-fem and spsolve."""
 
     def __init__(self, model):
@@ -299,26 +327,3 @@ class SkfemFinger:
                 return x, 1
         raise RuntimeError(f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
                            f"(residual {rnorm:.3g} N)")
-
-    def _line_search(self, x, du, r, potential, far):
-        """x + t du, t = 1, 1/2, ... (30 tries): Armijo decrease of E when far from the solution
-        and the expected decrease is above E's round-off; otherwise (or if Armijo never passes)
-        the full step, halved only to keep Neo-Hookean elements uninverted."""
-        slope = float(np.dot(r, du))
-        if far and -slope > self.energy_resolution:
-            E0 = potential(x)
-            t = 1.0
-            for _ in range(30):
-                trial = x.copy()
-                trial[self.free] += t * du
-                if potential(trial) <= E0 + 1e-4 * t * slope:
-                    return trial
-                t *= 0.5
-        t = 1.0
-        for _ in range(30):
-            trial = x.copy()
-            trial[self.free] += t * du
-            if not self.neo or self.min_J(trial) > 0.0:
-                return trial
-            t *= 0.5
-        return None

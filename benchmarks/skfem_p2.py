@@ -65,7 +65,7 @@ from skfem import Basis, BilinearForm, ElementTriP1, ElementTriP2, ElementVector
 from skfem.helpers import ddot, det, grad, identity
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from skfem_finger import LAWS  # noqa: E402
+from skfem_finger import LAWS, EnergyLineSearch  # noqa: E402
 
 
 def _load_geometry():
@@ -104,7 +104,7 @@ def default_lame(young=0.55e6, poisson=0.45, limiting_ratio=30.0, limiting_poiss
     return np.array([m0, m1]), np.array([l0, l1])
 
 
-class SkfemP2Finger:
+class SkfemP2Finger(EnergyLineSearch):
     """The clamped plane-strain finger on P2 triangles, with scikit-fem and SuperLU.
 
     nodes (n, 2): rest positions of all nodes, mid-side nodes included (straight edges: each
@@ -495,28 +495,6 @@ class SkfemP2Finger:
                 raise RuntimeError(f"no Newton step reduces the energy at p = {p:.6g} Pa")
         raise RuntimeError(f"Newton did not converge in {max_iterations} iterations at p = {p:.6g} Pa")
 
-    def _line_search(self, x, du, r, potential, far):
-        """Armijo backtracking on the potential when far from the solution and the expected
-        decrease is above round-off; otherwise the full step, halved only to keep J > 0."""
-        slope = float(np.dot(r, du))
-        if far and -slope > self.energy_resolution:
-            E0 = potential(x)
-            t = 1.0
-            for _ in range(30):
-                trial = x.copy()
-                trial[self.free] += t * du
-                if potential(trial) <= E0 + 1e-4 * t * slope:
-                    return trial
-                t *= 0.5
-        t = 1.0
-        for _ in range(30):
-            trial = x.copy()
-            trial[self.free] += t * du
-            if not self.neo or self.min_J(trial) > 0.0:
-                return trial
-            t *= 0.5
-        return None
-
 
 # ============================================================================ the P2 mesher
 
@@ -689,7 +667,7 @@ def p2_finger_mesh(target_nodes, min_angle=30.0, graded=False, geometry: FingerG
     smark = np.asarray(out2["segment_markers"]).ravel()
     loops = []
     for i in range(g.n_chambers):
-        vloop = _vertex_loop(seg[smark == _CHAMBER0 + i], nodes)
+        vloop = _geometry._loop(seg[smark == _CHAMBER0 + i], nodes)
         full = []
         for a_, b_ in zip(vloop, np.roll(vloop, -1)):
             full += [a_, mid[(min(a_, b_), max(a_, b_))]]
@@ -720,27 +698,3 @@ def p1_finger_mesh(target_nodes, min_angle=30.0, geometry: FingerGeometry | None
 def _n_edges(t):
     e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
     return len(np.unique(e[:, 0].astype(np.int64) * (t.max() + 1) + e[:, 1]))
-
-
-def _vertex_loop(edges, nodes):
-    """Order a closed chain of 2-node edges, counter-clockwise (positive enclosed area)."""
-    nbr = {}
-    for a, b in edges:
-        nbr.setdefault(int(a), []).append(int(b))
-        nbr.setdefault(int(b), []).append(int(a))
-    start = min(nbr)
-    loop, prev, cur = [start], None, start
-    while True:
-        nxt = [k for k in nbr[cur] if k != prev]
-        step = min(nxt) if prev is None else nxt[0]
-        if step == start:
-            break
-        loop.append(step)
-        prev, cur = cur, step
-        if len(loop) > len(edges):
-            raise RuntimeError("chamber boundary is not a simple closed loop")
-    loop = np.array(loop, np.int64)
-    p = nodes[loop]
-    if np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]) < 0:
-        loop = loop[::-1]
-    return loop

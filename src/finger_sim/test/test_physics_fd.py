@@ -95,13 +95,18 @@ def test_pressure_load_and_its_stiffness(coarse_model):
     model = coarse_model
     rng = np.random.default_rng(4)
     x = _perturbed(model, rng)
-    free = model.pattern.dof_of_free
     p = 2e4
     depth = model.config.geometry.depth
 
     def work(y):  # of the pressure: p * depth * enclosed area
         return p * depth * sum(cavity_area(y, loop) for loop in model.mesh.chambers)
 
+    assert_pressure_derivatives(model, x, p, work, rng)
+
+
+def assert_pressure_derivatives(model, x, p, work, rng):
+    """The load is the gradient of the pressure's ``work``, its stiffness the load's derivative (3 directions)."""
+    free = model.pattern.dof_of_free
     f = model.pressure_force(x, p).ravel()[free]
     data = np.zeros(model.pattern.nnz)
     model.add_pressure_stiffness(data, p)

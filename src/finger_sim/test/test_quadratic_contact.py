@@ -6,7 +6,7 @@ import pytest
 
 from finger_sim import ConfigError, FingerConfig, FingerModel, FingerSim
 from finger_sim.pressure import loop_area
-from test_physics_fd import _full, _plus_minus
+from test_physics_fd import _full, _plus_minus, assert_pressure_derivatives
 
 
 @pytest.fixture(scope="module")
@@ -64,19 +64,8 @@ def test_quadratic_pressure_load_and_its_stiffness(p2_model):
     model = p2_model
     rng = np.random.default_rng(4)
     x = model.mesh.nodes + 2e-5 * rng.standard_normal(model.mesh.nodes.shape)
-    free, p, depth = model.pattern.dof_of_free, 2e4, model.config.geometry.depth
-    f = model.pressure_force(x, p).ravel()[free]
-    data = np.zeros(model.pattern.nnz)
-    model.add_pressure_stiffness(data, p)
-    Kp = _full(model, data)
-    h = 1e-8
-    for _ in range(3):
-        d = rng.standard_normal(model.pattern.n_free)
-        xp, xm = _plus_minus(x, free, h * d)
-        work = (model.chamber_area(xp) - model.chamber_area(xm)) * p * depth / (2 * h)
-        assert work == pytest.approx(f @ d, rel=1e-6)
-        fd = -(model.pressure_force(xp, p) - model.pressure_force(xm, p)).ravel()[free] / (2 * h)
-        np.testing.assert_allclose(Kp @ d, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    p, depth = 2e4, model.config.geometry.depth
+    assert_pressure_derivatives(model, x, p, lambda y: p * depth * model.chamber_area(y), rng)
 
 
 def _closed_slits(model, p=8e3):
