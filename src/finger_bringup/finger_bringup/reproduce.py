@@ -65,14 +65,13 @@ def _train_pi(folder: Path, budget: dict) -> dict:
 
 def _train_direct(folder: Path, budget: dict, seed: int, pi: dict | None) -> dict:
     """CMA-ES from this run's PI (or the shipped one) on the validation objective of the RL rows."""
-    from trainer.direct import optimise, write_direct
-    from trainer.pi_tuning import KI, KP
+    from trainer.direct import optimise, shipped_pi_gains, write_direct
 
     if pi is not None:
         gains = json.loads((Path(pi["file"]).parent / "summary.json").read_text())["best"]
         kp, ki = gains["kp"], gains["ki"]
     else:
-        kp, ki = KP[2], KI[2]
+        kp, ki = shipped_pi_gains()
     result = optimise(kp, ki, budget["direct_evaluations"], workers=min(2, os.cpu_count() or 1), seed=seed)
     files = write_direct(result, folder)
     return dict(file=files["weights"], training=dict(

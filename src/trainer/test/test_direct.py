@@ -36,3 +36,9 @@ def test_bad_budgets_are_refused():
         optimise(1e4, 3.2e6, evaluations=1)
     with pytest.raises(ValueError, match="workers must be >= 1"):
         optimise(1e4, 3.2e6, workers=0)
+
+
+def test_the_shipped_pi_is_the_default_start():
+    from trainer.direct import shipped_pi_gains
+
+    assert shipped_pi_gains() == (1e4, 3.2e6)

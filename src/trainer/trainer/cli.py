@@ -82,7 +82,7 @@ def cmd_pi(args) -> int:
 
 
 def cmd_direct(args) -> int:
-    from .direct import optimise, write_direct
+    from .direct import optimise, shipped_pi_gains, write_direct
 
     if args.evaluations < 2 or args.workers < 1:
         print(f"trainer direct: --evaluations must be >= 2 and --workers >= 1, got {args.evaluations} and "
@@ -90,12 +90,8 @@ def cmd_direct(args) -> int:
         return 2
     kp, ki = args.kp, args.ki
     if kp is None or ki is None:
-        import yaml
-
-        from finger_common.paths import config_dir
-
-        gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
-        kp, ki = gains["kp"] if kp is None else kp, gains["ki"] if ki is None else ki
+        shipped_kp, shipped_ki = shipped_pi_gains()
+        kp, ki = shipped_kp if kp is None else kp, shipped_ki if ki is None else ki
 
     def progress(row):
         print(f"generation {row['generation']}: {row['evaluations']} evaluations, best {row['best_deg']:.4f} deg "

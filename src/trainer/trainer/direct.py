@@ -56,6 +56,16 @@ def _score(x: np.ndarray, scale: float) -> float:
     return geometric_mean(errors_deg(controller, w["references"], w["config"], w["sim"], steps=STEPS))
 
 
+def shipped_pi_gains() -> tuple[float, float]:
+    """(kp, ki) of the shipped PI (finger_bringup's config/pi_controller.yaml)."""
+    import yaml
+
+    from finger_common.paths import config_dir
+
+    gains = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
+    return float(gains["kp"]), float(gains["ki"])
+
+
 def start_point(kp: float, ki: float, settings: Settings, dt: float) -> tuple[np.ndarray, float]:
     """The tuned PI as a point of the search (tanh FMC, k memory units, zero bias) and the weight scale."""
     pi = pi_controller(kp, ki, dt)
@@ -86,8 +96,7 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
         best_x, best = x0, start_score
         done = 1
         while not es.stop() and done < evaluations:
-            xs = es.ask()
-            xs = xs[:max(1, evaluations - done)] if len(xs) > evaluations - done else xs
+            xs = es.ask()[:evaluations - done]  # the last generation may be cut to the budget
             scores = list(pool.map(_score, xs, [scale] * len(xs)))
             scores = [s if math.isfinite(s) else 1e3 for s in scores]
             if len(xs) == es.popsize:
