@@ -35,84 +35,128 @@ PAPER = {  # Table 5.1, average tracking error [deg]; the oracle, the direct FMC
 }
 ORDER = list(PAPER)
 BUDGETS = {
-    "full": dict(pi_grid=None, pi_seeds=(0, 1, 2, 3), lstm_samples=20000, lstm_epochs=1000,
+    "full": dict(pi_grid=None, lstm_samples=20000, lstm_epochs=1000, lstm_efficiency=(2000, 5000),
                  fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
-                 direct_evaluations=160),
-    "quick": dict(pi_grid=((5e3, 1e4, 2e4), (1.6e6, 3.2e6, 6.4e6)), pi_seeds=(0,), lstm_samples=1200,
-                  lstm_epochs=15, fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
-                  direct_evaluations=4),
+                 direct_evaluations=160, validation_seeds=None),
+    "quick": dict(pi_grid=((5e3, 1e4, 2e4), (1.6e6, 3.2e6, 6.4e6)), lstm_samples=1200, lstm_epochs=15,
+                  lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
+                  direct_evaluations=4, validation_seeds=(1000, 1003)),
 }
+"""validation_seeds None: trainer.objective.VALIDATION_SEEDS."""
+DETERMINISTIC = ("oracle", "pi")
+"""Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
+EVALUATION_DOMAINS = (71, 72)
+"""ROS domain ids of the evaluation runs that go side by side (each `finger run` in its own)."""
 
 
 def _say(message: str) -> None:
     print(f"[reproduce {time.strftime('%H:%M:%S')}] {message}", flush=True)
 
 
-def _train_pi(folder: Path, budget: dict) -> dict:
+def _relative(path: Path, folder: Path) -> str:
+    """A file of a job's folder as parallel.run_jobs carries it back ('./...')."""
+    return "./" + str(Path(path).resolve().relative_to(Path(folder).resolve()))
+
+
+# ----------------------------------------------------------------------------- the jobs (one Ray task each)
+
+def job_pi(folder: Path, grid, seeds, floors) -> dict:
     from trainer.pi_tuning import KI, KP, tune_pi, write_pi
 
-    kp, ki = budget["pi_grid"] or (KP, KI)
-    result = tune_pi(kp, ki, budget["pi_seeds"])
+    kp, ki = grid or (KP, KI)
+    result = tune_pi(kp, ki, seeds, floors=floors)
     files = write_pi(result, folder)
     b = result["best"]
     (folder / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
-    return dict(file=files["params"], training=dict(
+    return dict(file=_relative(files["params"], folder), gains=[b["kp"], b["ki"]], training=dict(
         samples=result["samples"], episodes=result["evaluations"] * len(result["seeds"]),
-        wall_time_s=result["wall_time_s"], algorithm="grid search of (kp, ki) on the training family",
+        wall_time_s=result["wall_time_s"], algorithm="grid search of (kp, ki) on the validation objective",
         note=f"kp {b['kp']:g} Pa/rad, ki {b['ki']:g} Pa/(rad s); {result['evaluations']} gain pairs x "
              f"{len(result['seeds'])} references of 400 steps"))
 
 
-def _train_direct(folder: Path, budget: dict, seed: int, pi: dict | None) -> dict:
-    """CMA-ES from this run's PI (or the shipped one) on the validation objective of the RL rows."""
-    from trainer.direct import optimise, shipped_pi_gains, write_direct
+def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors) -> dict:
+    """CMA-ES from this run's PI on the validation objective of the RL rows."""
+    from trainer.direct import optimise, write_direct
+    from trainer.rl import Settings
 
-    if pi is not None:
-        gains = json.loads((Path(pi["file"]).parent / "summary.json").read_text())["best"]
-        kp, ki = gains["kp"], gains["ki"]
-    else:
-        kp, ki = shipped_pi_gains()
-    result = optimise(kp, ki, budget["direct_evaluations"], workers=min(2, os.cpu_count() or 1), seed=seed)
+    kp, ki = gains
+    settings = Settings(kind="fmc", algorithm="ddpg", validation_seeds=tuple(seeds))
+    result = optimise(kp, ki, evaluations, workers=1, seed=seed, settings=settings, floors=floors)
     files = write_direct(result, folder)
-    return dict(file=files["weights"], training=dict(
+    return dict(file=_relative(files["weights"], folder), training=dict(
         samples=result["samples"], episodes=result["evaluations"] * len(result["validation_seeds"]),
         wall_time_s=result["wall_time_s"], algorithm="CMA-ES on the validation objective (no RL)",
-        note=f"{result['evaluations']} evaluations from the PI (kp {kp:g}, ki {ki:g}): validation "
-             f"{result['start_validation_deg']:.4f} -> {result['validation_deg']:.4f} deg"))
+        note=f"{result['evaluations']} evaluations from the PI (kp {kp:g}, ki {ki:g}): validation excess "
+             f"{result['start_validation_excess_deg']:.4f} -> {result['validation_excess_deg']:.4f} deg"))
 
 
-def _train_lstm(folder: Path, budget: dict, seed: int) -> dict:
+def job_lstm(folder: Path, samples: int, epochs: int, seed: int) -> dict:
     from lstm_controller.train import main as lstm_main
 
-    shutil.rmtree(folder / "samples_bag", ignore_errors=True)
-    code = lstm_main(["--samples", str(budget["lstm_samples"]), "--epochs", str(budget["lstm_epochs"]),
-                      "--seed", str(seed), "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"),
-                      "--no-eval"])
+    code = lstm_main(["--samples", str(samples), "--epochs", str(epochs), "--seed", str(seed),
+                      "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
     if code != 0:
         raise RuntimeError(f"LSTM training failed (exit {code})")
     prov = json.loads((folder / "model" / "model.json").read_text())["provenance"]
     training = dict(samples=prov["samples"], episodes=prov["episodes"], wall_time_s=prov["wall_time_s"]["total"],
                     algorithm="LSTM inverse model, Adam, early stopping",
-                    note=f"{prov['epochs']} epochs, best {prov['best_epoch']}; samples in {folder / 'samples_bag'}")
-    return dict(file=folder / "model", training=training)
+                    note=f"{prov['epochs']} epochs, best {prov['best_epoch']}; its samples recorded as a bag")
+    return dict(file="./model", training=training)
 
 
-def _train_rl(runs: Path, key: str, kind: str, algorithm: str, episodes: int, seed: int) -> dict:
+def job_rl(folder: Path, kind: str, algorithm: str, episodes: int, seed: int, seeds, floors) -> dict:
     from trainer.rl import Settings, train
 
-    summary = train(Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed), runs, key,
-                    progress=sys.stderr.isatty())
-    if summary["interrupted"]:  # its best so far stays in its folder, but the reproduction stops here
-        raise KeyboardInterrupt
+    settings = Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed, validation_seeds=tuple(seeds))
+    summary = train(settings, folder.parent, folder.name, progress=False, floors=floors)
+    if summary["interrupted"]:
+        raise RuntimeError("the training was interrupted")
     best = summary["best"]
     training = dict(samples=best["env_steps"], episodes=best["episode"], wall_time_s=best["wall_time_s"],
-                    algorithm=summary["provenance"]["algorithm"],
+                    algorithm=summary["provenance"]["algorithm"], total_wall_time_s=summary["wall_time_s"],
+                    timing=summary["timing"],
                     note=f"best of {summary['episodes_run']} episodes ({summary['env_steps']} samples, "
-                         f"{summary['wall_time_s']:.0f} s in all), kept by validation error")
-    return dict(file=Path(summary["artifact"]), training=training, curve=runs / key / "curve.csv")
+                         f"{summary['wall_time_s']:.0f} s in all), kept by the validation objective")
+    checkpoints = {str(n): _relative(c["path"], folder) for n, c in summary["checkpoints"].items()}
+    return dict(file=_relative(summary["artifact"], folder), training=training, curve="./curve.csv",
+                checkpoints=checkpoints)
 
 
-def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test") -> Path:
+def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_seeds) -> list:
+    """Every training of the study, the longest first (so that two workers end close together)."""
+    from .parallel import Job
+
+    jobs = []
+    if "pi" in keys or "fmc_direct" in keys:
+        jobs.append(Job("pi", 0, job_pi, dict(grid=budget["pi_grid"], seeds=validation_seeds, floors=floors)))
+    for seed in seeds:
+        if "fmc_direct" in keys:
+            jobs.append(Job("fmc_direct", seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=seed: dict(
+                evaluations=budget["direct_evaluations"], seed=seed, gains=done["pi/s0"]["gains"],
+                seeds=validation_seeds, floors=floors)))
+        for key in ("fmc_sac", "rl_sac", "fmc_ddpg", "rl_ddpg", "fmc_dqn", "rl_dqn"):
+            if key in keys:
+                kind, algorithm = key.split("_")
+                episodes = budget["fmc_episodes" if kind == "fmc" else "rl_episodes"][algorithm]
+                jobs.append(Job(key, seed, job_rl, dict(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed,
+                                                         seeds=validation_seeds, floors=floors)))
+        if "lstm_open" in keys or "lstm_closed" in keys:
+            jobs.append(Job("lstm", seed, job_lstm, dict(samples=budget["lstm_samples"], epochs=budget["lstm_epochs"],
+                                                          seed=seed)))
+            for n in budget["lstm_efficiency"]:
+                jobs.append(Job(f"lstm_{n}", seed, job_lstm, dict(samples=n, epochs=budget["lstm_epochs"], seed=seed)))
+    return jobs
+
+
+def _row_job(key: str) -> str:
+    return "lstm" if key in ("lstm_open", "lstm_closed") else key
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test",
+              domain: int | None = None) -> Path:
     """`finger run` of one controller on a reference ('test' or 'stress'); returns its bag."""
     choice = {"pi": "pi", "lstm_open": "lstm_open", "lstm_closed": "lstm_closed", "oracle": "oracle"}.get(
         key, "fmc" if key.startswith("fmc_") else "rl")
@@ -123,22 +167,110 @@ def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path,
     given = [] if controller_file is None else ["--controller-file", str(controller_file)]
     cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--controller", choice, *given, "--trajectory",
            trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key)]
+    env = dict(os.environ, **({"ROS_DOMAIN_ID": str(domain)} if domain is not None else {}))
     _say("  " + " ".join(cmd[2:]))
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise RuntimeError(f"evaluation run of {key} failed (exit {done.returncode}):\n{done.stderr.strip()[-2000:]}")
     return bag
 
 
+def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results: Path) -> dict:
+    """Every (key, seed, file) on both references, two runs side by side in their own ROS domains."""
+    from concurrent.futures import ThreadPoolExecutor
+    from queue import Queue
+
+    domains: Queue = Queue()
+    for d in EVALUATION_DOMAINS:
+        domains.put(d)
+
+    def one(item):
+        key, seed, file, trajectory = item
+        domain = domains.get()
+        try:
+            return _evaluate(key, file, bags / f"s{seed}", results / f"s{seed}", trajectory, domain)
+        finally:
+            domains.put(domain)
+
+    items = [(k, s, f, t) for k, s, f in runs for t in ("test", "stress")]
+    with ThreadPoolExecutor(max_workers=len(EVALUATION_DOMAINS)) as pool:
+        bags_of = list(pool.map(one, items))
+    return {(k, s, t): b for (k, s, _, t), b in zip(items, bags_of)}
+
+
+def _load_core(key: str, file: Path):
+    """The controller core of a trained file, for the in-process sample-efficiency runs."""
+    if key.startswith("lstm"):
+        from lstm_controller.io import load_controller
+
+        return load_controller(file, "open_loop" if key == "lstm_open" else "closed_loop")
+    if key.startswith("fmc_"):
+        from fmc_controller import load_weights
+
+        return load_weights(file)[0]
+    from trainer.policy import load_policy
+
+    return load_policy(file)
+
+
+def _test_error(item) -> float:
+    """The paper's average error [deg] of one trained file on the test trajectory, in process."""
+    from finger_sim import FingerConfig
+    from finger_sim.reference import test_trajectory
+    from trainer.objective import errors_deg
+
+    key, file = item
+    config = FingerConfig()
+    steps = int(round(test_trajectory().duration / config.solver.dt)) + 1
+    return errors_deg(_load_core(key, Path(file)), [test_trajectory()], config, steps=steps)[0]
+
+
+def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) -> dict:
+    """{row: {samples: [test error per seed]}}: the checkpoints of the learned rows and the LSTMs trained
+    on fewer samples, each run in process on the test trajectory (two at a time)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    items = []
+    for key in keys:
+        for seed in seeds:
+            result = trained.get(f"{_row_job(key)}/s{seed}")
+            if not result:
+                continue
+            if key.startswith(("fmc_", "rl_")) and key != "fmc_direct":
+                items += [(key, int(n), seed, path) for n, path in result.get("checkpoints", {}).items()]
+            elif key == "lstm_closed":
+                items.append((key, budget["lstm_samples"], seed, result["file"]))
+                for n in budget["lstm_efficiency"]:
+                    if trained.get(f"lstm_{n}/s{seed}"):
+                        items.append((key, n, seed, trained[f"lstm_{n}/s{seed}"]["file"]))
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        errors = list(pool.map(_test_error, [(k, f) for k, _, _, f in items]))
+    table: dict = {}
+    for (key, n, seed, _), e in zip(items, errors):
+        table.setdefault(key, {}).setdefault(n, {})[seed] = e
+    return {k: {n: [by_seed[s] for s in sorted(by_seed)] for n, by_seed in sorted(v.items())} for k, v in table.items()}
+
+
 def _curve(path: Path) -> list[float]:
-    with path.open() as f:
+    with Path(path).open() as f:
         return [float(row["mean_episode_reward"]) for row in csv.DictReader(f)]
 
 
-def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("runs"), bags: Path = Path("bags"),
-              results: Path = Path("results"), seed: int = 0, only=None, reuse: bool = False) -> int:
-    from .report import write_report
+# ----------------------------------------------------------------------------- the study
 
+def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("runs"), bags: Path = Path("bags"),
+              results: Path = Path("results"), seeds: int = 5, only=None, reuse: bool = False,
+              address: str | None = None, workers: int | None = None, first_seed: int = 0) -> int:
+    from finger_sim import FingerConfig
+    from trainer.objective import VALIDATION_SEEDS, oracle_floors
+
+    from .parallel import ClusterError, run_jobs, stop_ray
+    from .report import write_report
+    from .study import write_study
+
+    if seeds < 1:
+        print(f"finger reproduce: --seeds must be >= 1, got {seeds}", file=sys.stderr)
+        return 2
     budget_name = "quick" if quick else "full"
     budget = BUDGETS[budget_name]
     name = name or ("reproduce_quick" if quick else "reproduce")
@@ -148,60 +280,91 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         print(f"finger reproduce: unknown controllers {', '.join(unknown)}; choose from {', '.join(ORDER)}",
               file=sys.stderr)
         return 2
+    seed_list = list(range(first_seed, first_seed + seeds))
     runs, bags, results = Path(runs) / name, Path(bags) / name, Path(results) / name
     for d in (runs, bags, results):
         d.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    trained: dict[str, dict] = {}
+    timing: dict = {}
     cache = runs / "trained.json"
-    if reuse and cache.is_file():
-        trained = {k: dict(v, file=v["file"] and Path(v["file"]), **({"curve": Path(v["curve"])} if v.get("curve") else {}))
-                   for k, v in json.loads(cache.read_text()).items()}
-    _say(f"{name}: budget {budget_name}, seed {seed}, controllers {', '.join(keys)}")
+    trained = json.loads(cache.read_text()) if reuse and cache.is_file() else {}
+    validation_seeds = tuple(budget["validation_seeds"] or VALIDATION_SEEDS)
+    _say(f"{name}: budget {budget_name}, seeds {', '.join(map(str, seed_list))}, controllers {', '.join(keys)}")
     try:
+        floors = oracle_floors(FingerConfig(), validation_seeds, cache=runs)
+        timing["oracle_floors_s"] = round(time.perf_counter() - t0, 1)
+        jobs = [j for j in _jobs(keys, budget, seed_list, floors, validation_seeds) if j.name not in trained]
+        t_train = time.perf_counter()
+        done, missing = run_jobs(jobs, lambda job: runs / (job.key if job.key == "pi" else f"s{job.seed}/{job.key}"),
+                                 address=address, workers=workers, on_event=_say) if jobs else ({}, {})
+        trained.update(done)
+        cache.write_text(json.dumps(trained, indent=2, default=str) + "\n")
+        timing["training_s"] = round(time.perf_counter() - t_train, 1)
+        stop_ray()
+        to_run = []
         for key in keys:
-            if key in trained:
-                continue
-            _say(f"training {key}")
-            if key == "oracle":
-                trained[key] = dict(file=None, training={})
-            elif key == "pi":
-                trained[key] = _train_pi(runs / "pi", budget)
-            elif key == "fmc_direct":
-                trained[key] = _train_direct(runs / "fmc_direct", budget, seed, trained.get("pi"))
-            elif key in ("lstm_open", "lstm_closed"):
-                if "lstm" not in trained:
-                    trained["lstm"] = _train_lstm(runs / "lstm", budget, seed)
-                trained[key] = trained["lstm"]
-            else:
-                kind, algorithm = key.split("_")
-                episodes = budget["fmc_episodes" if kind == "fmc" else "rl_episodes"][algorithm]
-                trained[key] = _train_rl(runs, key, kind, algorithm, episodes, seed)
-            _say(f"  {key}: {trained[key]['training']}")
-            cache.write_text(json.dumps(trained, indent=2, default=str) + "\n")
-        controllers, curves = [], {}
-        for key in keys:
-            _say(f"evaluating {key} in the ROS graph")
-            bag = _evaluate(key, trained[key]["file"], bags, results)
-            stress_bag = _evaluate(key, trained[key]["file"], bags, results, "stress")
-            label, paper = PAPER[key]
-            controllers.append(dict(key=key, label=label, bag=bag, stress_bag=stress_bag, paper=paper,
-                                    training=trained[key]["training"]))
-            if trained[key].get("curve"):
-                kind, algorithm = key.split("_")
-                curves[f"FMC-{algorithm.upper()}" if kind == "fmc" else algorithm.upper()] = _curve(trained[key]["curve"])
+            for seed in ([seed_list[0]] if key in DETERMINISTIC else seed_list):
+                if key == "oracle":
+                    to_run.append((key, seed, None))
+                elif f"{'pi' if key == 'pi' else _row_job(key)}/s{0 if key == 'pi' else seed}" in trained:
+                    job = "pi/s0" if key == "pi" else f"{_row_job(key)}/s{seed}"
+                    to_run.append((key, seed, Path(trained[job]["file"])))
+        t_eval = time.perf_counter()
+        _say(f"evaluating {len(to_run)} controllers on both references in the ROS graph")
+        evaluated = _evaluate_all(to_run, bags, results)
+        timing["evaluation_s"] = round(time.perf_counter() - t_eval, 1)
+        t_eff = time.perf_counter()
+        efficiency = _efficiency(trained, keys, seed_list, budget)
+        timing["sample_efficiency_s"] = round(time.perf_counter() - t_eff, 1)
+    except ClusterError as exc:
+        print(f"finger reproduce: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         _say("interrupted: trainings so far are kept in " + str(runs))
         return 130
-    meta = dict(run=name, budget=budget_name, seed=seed, command="finger reproduce" + (" --quick" if quick else ""),
+    finally:
+        stop_ray()
+    first = seed_list[0]
+    controllers, curves = [], {}
+    for key in keys:
+        if (key, first, "test") not in evaluated:
+            continue
+        label, paper = PAPER[key]
+        job = trained.get("pi/s0" if key == "pi" else f"{_row_job(key)}/s{first}", {})
+        controllers.append(dict(key=key, label=label, bag=evaluated[(key, first, "test")],
+                                stress_bag=evaluated[(key, first, "stress")], paper=paper,
+                                training=job.get("training", {})))
+        if job.get("curve"):
+            curves[_curve_label(key)] = _curve(job["curve"])
+    meta = dict(run=name, budget=budget_name, seed=first, seeds=seed_list,
+                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}",
                 date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
-                wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags))
+                wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags),
+                validation_seeds=list(validation_seeds), oracle_floors_deg=floors)
     report = write_report(results, controllers, curves, meta, discussion=_ranking(controllers) + _discussion(budget_name))
-    _append_animation(report, bags, [c["key"] for c in controllers])
+    study = dict(keys=keys, seeds=seed_list, labels={k: PAPER[k][0] for k in keys}, paper={k: PAPER[k][1] for k in keys},
+                 bags={f"{k}/s{s}/{t}": str(b) for (k, s, t), b in evaluated.items()},
+                 curves={f"{k}/s{s}": trained[f"{k}/s{s}"]["curve"] for k in keys for s in seed_list
+                         if trained.get(f"{k}/s{s}", {}).get("curve")},
+                 training={f"{k}/s{s}": trained[f"{_row_job(k)}/s{s}"]["training"] for k in keys for s in seed_list
+                           if f"{_row_job(k)}/s{s}" in trained},
+                 efficiency=efficiency, missing=missing, deterministic=list(DETERMINISTIC),
+                 lstm_samples=budget["lstm_samples"])
+    timing["total_s"] = round(time.perf_counter() - t0, 1)
+    write_study(report, study, timing)
+    _append_animation(report, bags / f"s{first}", [c["key"] for c in controllers])
     _say(f"wrote {report} ({time.perf_counter() - t0:.0f} s in all)")
+    if missing:
+        _say(f"{len(missing)} trainings missing (the report lists them): " + "; ".join(f"{k}: {v}" for k, v in missing.items()))
+        return 1
     return 0
+
+
+def _curve_label(key: str) -> str:
+    kind, algorithm = key.split("_")
+    return f"FMC-{algorithm.upper()}" if kind == "fmc" else algorithm.upper()
 
 
 def _append_animation(report: Path, bags: Path, keys: list[str]) -> None:
@@ -219,10 +382,11 @@ def _append_animation(report: Path, bags: Path, keys: list[str]) -> None:
                 f"time).\n")
 
 
-def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
-    """Copy a finished run's trained files over the shipped defaults of the source tree (then
-    re-run scripts/bootstrap.sh to install them). Their provenance travels inside each file."""
+def install_defaults(runs: Path, source: Path = Path("."), seed: int = 0) -> list[Path]:
+    """Copy a finished run's trained files (of one seed) over the shipped defaults of the source tree
+    (then re-run scripts/bootstrap.sh to install them). Their provenance travels inside each file."""
     runs, source = Path(runs), Path(source)
+    pi_runs, runs = runs, runs / f"s{seed}"
     if not (source / "src" / "fmc_controller").is_dir():
         raise ValueError(f"{source.resolve()} is not the repository root (no src/fmc_controller)")
     written = []
@@ -243,9 +407,9 @@ def install_defaults(runs: Path, source: Path = Path(".")) -> list[Path]:
             shutil.rmtree(target, ignore_errors=True)
             shutil.copytree(runs / f"rl_{algorithm}" / f"rl_{algorithm}", target)
             written.append(target)
-    if (runs / "pi" / "pi_controller.yaml").is_file():
+    if (pi_runs / "pi" / "pi_controller.yaml").is_file():
         target = source / "src" / "finger_bringup" / "config" / "pi_controller.yaml"
-        shutil.copyfile(runs / "pi" / "pi_controller.yaml", target)
+        shutil.copyfile(pi_runs / "pi" / "pi_controller.yaml", target)
         written.append(target)
     return written
 
@@ -315,7 +479,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="finger reproduce", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of a few minutes")
     ap.add_argument("--name", help="run name (default reproduce or reproduce_quick)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, default=5, help="trainings per learned row (default 5), seeds --seed ...")
+    ap.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
+    ap.add_argument("--address", help="an existing Ray cluster (host:port, ray://host:port or auto); "
+                                      "default: Ray on this machine")
+    ap.add_argument("--workers", type=int, help="trainings at a time on this machine (default: its cores)")
     ap.add_argument("--out", type=Path, default=Path("runs"))
     ap.add_argument("--bags", type=Path, default=Path("bags"))
     ap.add_argument("--results", type=Path, default=Path("results"))
@@ -324,10 +492,13 @@ def main(argv=None) -> int:
     ap.add_argument("--install-defaults", action="store_true",
                     help="no run: copy runs/<name>/'s trained files over the source tree's shipped defaults")
     args = ap.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        print(f"finger reproduce: --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
     if args.install_defaults:
         name = args.name or ("reproduce_quick" if args.quick else "reproduce")
         try:
-            written = install_defaults(args.out / name)
+            written = install_defaults(args.out / name, seed=args.seed)
         except ValueError as exc:
             print(f"finger reproduce: {exc}", file=sys.stderr)
             return 2
@@ -335,7 +506,8 @@ def main(argv=None) -> int:
         return 0
     try:
         return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
-                         seed=args.seed, only=args.only, reuse=args.reuse)
+                         seeds=args.seeds, first_seed=args.seed, only=args.only, reuse=args.reuse,
+                         address=args.address, workers=args.workers)
     except KeyboardInterrupt:
         print("finger reproduce: interrupted", file=sys.stderr)
         return 130

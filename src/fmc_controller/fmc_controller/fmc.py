@@ -83,22 +83,28 @@ class FiniteMemoryController:
 
 @dataclass(frozen=True)
 class DiscreteFiniteMemoryController:
-    """The FMC a DQN makes: one score per increment, linear in the error memory; the best applies.
+    """The FMC a DQN makes: one score per increment from the error memory; the best one applies.
 
-        q_j = W_j . [e_t ... e_{t-k}] + b_j,   a_t = F[argmax_j q_j],   u_t = clip(u_{t-1} + a_t, 0, p_max)
+        h   = sigmoid(V . [e_t ... e_{t-k}] + c)     (the paper's sigmoid: a hidden layer, optional)
+        q_j = W_j . h + b_j                            (without the hidden layer: W_j . [e_t ... e_{t-k}] + b_j)
+        a_t = F[argmax_j q_j],   u_t = clip(u_{t-1} + a_t, 0, p_max)
 
-    (the paper's Algorithm 2 with its action set F = [f_0 ... f_m]; q is the DQN's single-layer
-    Q-network, and any monotone output activation, such as the paper's sigmoid, picks the same j).
+    (the paper's Algorithm 2 with its action set F = [f_0 ... f_m]; q is the DQN's Q-network over
+    the error memory, so the increment is still a function of the current and k past errors only).
     """
 
     weights: tuple[tuple[float, ...], ...]
-    """One row per increment: W_j [1/rad], w_j0 on the current error."""
+    """One row per increment: W_j, over the hidden units (or over the errors [1/rad], w_j0 on the
+    current error, without a hidden layer)."""
     bias: tuple[float, ...]
     increments: tuple[float, ...]
     """F: the pressure increments [Pa] the controller chooses from."""
     p_max: float = 25e3
     provenance: dict = field(default_factory=dict, compare=False)
     activation: str = "argmax"
+    hidden_weights: tuple[tuple[float, ...], ...] = ()
+    """V: one row of k + 1 numbers [1/rad] per sigmoid hidden unit; () for none."""
+    hidden_bias: tuple[float, ...] = ()
 
     def __post_init__(self):
         m = len(self.increments)
@@ -108,7 +114,15 @@ class DiscreteFiniteMemoryController:
         taps = {len(row) for row in self.weights}
         if len(taps) != 1 or taps == {0}:
             raise ValueError(f"every weight row must have the same number (>= 1) of taps, got {sorted(taps)}")
-        values = [v for row in self.weights for v in row] + list(self.bias) + list(self.increments) + [self.p_max]
+        if self.hidden_weights or self.hidden_bias:
+            units = len(self.hidden_weights)
+            if len(self.hidden_bias) != units or taps != {units}:
+                raise ValueError(f"a hidden layer of {units} units needs {units} hidden biases and weight rows of "
+                                 f"{units}; got {len(self.hidden_bias)} biases and rows of {sorted(taps)}")
+            if len({len(row) for row in self.hidden_weights}) != 1 or not self.hidden_weights[0]:
+                raise ValueError("every hidden weight row must have the same number (>= 1) of taps")
+        values = [v for row in self.weights + self.hidden_weights for v in row] + list(self.bias) \
+            + list(self.hidden_bias) + list(self.increments) + [self.p_max]
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
             raise ValueError("discrete FMC weights, biases, increments and p_max must be finite numbers")
         if self.p_max <= 0:
@@ -116,16 +130,23 @@ class DiscreteFiniteMemoryController:
 
     @property
     def memory_units(self) -> int:
-        return len(self.weights[0]) - 1
+        return len((self.hidden_weights or self.weights)[0]) - 1
 
     def initial_state(self, pressure: float = 0.0) -> FmcState:
         return FmcState(tuple([0.0] * (self.memory_units + 1)), float(pressure))
 
+    def scores(self, errors) -> np.ndarray:
+        """q_j for an error memory [rad], newest first."""
+        x = np.asarray(errors, float)
+        if self.hidden_weights:
+            z = np.asarray(self.hidden_weights) @ x + np.asarray(self.hidden_bias)
+            x = 0.5 * (1.0 + np.tanh(0.5 * z))  # the sigmoid, without overflow for large |z|
+        return np.asarray(self.weights) @ x + np.asarray(self.bias)
+
     def step(self, state: FmcState, measurement: float, reference: float) -> tuple[float, FmcState]:
         e = float(measurement) - float(reference)
         errors = (e,) + state.errors[:-1]
-        scores = np.asarray(self.weights) @ np.asarray(errors) + np.asarray(self.bias)
-        a = self.increments[int(np.argmax(scores))]
+        a = self.increments[int(np.argmax(self.scores(errors)))]
         u = min(max(state.pressure + a, 0.0), self.p_max)
         return u, FmcState(errors, u)
 

@@ -12,8 +12,10 @@
     provenance: {algorithm: ..., seed: ..., training_samples: ..., episodes: ..., date: ..., config: ...}
 
 A DQN's FMC (``DiscreteFiniteMemoryController``) has ``activation: argmax``, ``weights`` as one
-row of memory_units + 1 numbers per increment, ``bias`` one number per increment, and
-``increments: [f_0, ..., f_m]`` [Pa] (no scale, no offset).
+row per increment, ``bias`` one number per increment, and ``increments: [f_0, ..., f_m]`` [Pa] (no
+scale, no offset). With a sigmoid hidden layer, ``hidden_weights`` (one row of memory_units + 1
+numbers [1/rad] per unit) and ``hidden_bias`` (one per unit), and each ``weights`` row has one
+number per hidden unit; without one, each row has memory_units + 1 numbers.
 
 Every problem with a file is one line naming the file and the field: WeightsFileError.
 """
@@ -30,7 +32,7 @@ from .fmc import ACTIVATIONS, DiscreteFiniteMemoryController, FiniteMemoryContro
 SCHEMA = "fmc_weights/1"
 REQUIRED = ("schema", "memory_units", "weights", "activation", "dt", "p_max", "provenance")
 OPTIONAL = {"bias": 0.0, "scale": 1.0, "offset": 0.0}
-DISCRETE_ONLY = ("increments",)
+DISCRETE_ONLY = ("increments", "hidden_weights", "hidden_bias")
 
 
 class WeightsFileError(ValueError):
@@ -68,8 +70,9 @@ def load_weights(path) -> tuple[FiniteMemoryController, dict]:
         raise WeightsFileError(f"{where}: memory_units must be an integer >= 0, got {k!r}")
     if data["activation"] == "argmax":
         return _load_discrete(where, data, k), data
-    if "increments" in data:
-        raise WeightsFileError(f"{where}: increments belong to activation argmax (a DQN's FMC), "
+    extra = [key for key in DISCRETE_ONLY if key in data]
+    if extra:
+        raise WeightsFileError(f"{where}: {', '.join(extra)} belong to activation argmax (a DQN's FMC), "
                                f"not {data['activation']!r}")
     w = data["weights"]
     if not isinstance(w, list) or len(w) != k + 1:
@@ -110,13 +113,16 @@ def _load_discrete(where: str, data: dict, k: int) -> DiscreteFiniteMemoryContro
         raise WeightsFileError(f"{where}: activation argmax needs increments: a list of at least 2 "
                                f"pressure increments [Pa]")
     increments = tuple(_finite(where, f"increments[{j}]", v) for j, v in enumerate(f))
+    hidden, hidden_bias = _hidden_layer(where, data, k)
+    width = len(hidden) if hidden else k + 1
+    what = f"{width} numbers (one per hidden unit)" if hidden else f"memory_units + 1 = {k + 1} numbers"
     rows, bias = data["weights"], data.get("bias")
     if not isinstance(rows, list) or len(rows) != len(f):
         raise WeightsFileError(f"{where}: weights must hold one row per increment ({len(f)} rows)")
     weights = []
     for j, row in enumerate(rows):
-        if not isinstance(row, list) or len(row) != k + 1:
-            raise WeightsFileError(f"{where}: weights[{j}] must be a list of memory_units + 1 = {k + 1} numbers")
+        if not isinstance(row, list) or len(row) != width:
+            raise WeightsFileError(f"{where}: weights[{j}] must be a list of {what}")
         weights.append(tuple(_finite(where, f"weights[{j}][{i}]", v) for i, v in enumerate(row)))
     if not isinstance(bias, list) or len(bias) != len(f):
         raise WeightsFileError(f"{where}: bias must be a list of one number per increment ({len(f)})")
@@ -127,7 +133,25 @@ def _load_discrete(where: str, data: dict, k: int) -> DiscreteFiniteMemoryContro
         raise WeightsFileError(f"{where}: dt and p_max must be > 0")
     if not isinstance(data["provenance"], dict):
         raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
-    return DiscreteFiniteMemoryController(tuple(weights), bias, increments, p_max, provenance=data["provenance"])
+    return DiscreteFiniteMemoryController(tuple(weights), bias, increments, p_max, provenance=data["provenance"],
+                                          hidden_weights=hidden, hidden_bias=hidden_bias)
+
+
+def _hidden_layer(where: str, data: dict, k: int) -> tuple[tuple, tuple]:
+    """(V, c) of the sigmoid hidden layer, or ((), ()) if the file has none."""
+    if "hidden_weights" not in data and "hidden_bias" not in data:
+        return (), ()
+    rows, bias = data.get("hidden_weights"), data.get("hidden_bias")
+    if not isinstance(rows, list) or not rows:
+        raise WeightsFileError(f"{where}: hidden_weights must be a list of rows, one per hidden unit")
+    hidden = []
+    for j, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != k + 1:
+            raise WeightsFileError(f"{where}: hidden_weights[{j}] must be a list of memory_units + 1 = {k + 1} numbers")
+        hidden.append(tuple(_finite(where, f"hidden_weights[{j}][{i}]", v) for i, v in enumerate(row)))
+    if not isinstance(bias, list) or len(bias) != len(rows):
+        raise WeightsFileError(f"{where}: hidden_bias must be a list of one number per hidden unit ({len(rows)})")
+    return tuple(hidden), tuple(_finite(where, f"hidden_bias[{j}]", v) for j, v in enumerate(bias))
 
 
 def save_weights(path, controller, dt: float, provenance: dict) -> Path:
@@ -138,6 +162,9 @@ def save_weights(path, controller, dt: float, provenance: dict) -> Path:
                     bias=[float(x) for x in controller.bias], activation="argmax",
                     increments=[float(x) for x in controller.increments], dt=float(dt),
                     p_max=float(controller.p_max), provenance=provenance)
+        if controller.hidden_weights:
+            data.update(hidden_weights=[[float(x) for x in row] for row in controller.hidden_weights],
+                        hidden_bias=[float(x) for x in controller.hidden_bias])
         return _write(path, data)
     data = dict(schema=SCHEMA, memory_units=controller.memory_units, weights=[float(x) for x in controller.weights],
                 bias=float(controller.bias), activation=controller.activation, scale=float(controller.scale),

@@ -46,7 +46,7 @@ def test_the_shipped_direct_fmc_is_of_the_ddpg_class_and_says_how_it_was_found()
     c, data = load_weights(DEFAULT.parent / "fmc_direct.yaml")
     prov = data["provenance"]
     assert c.memory_units == 4 and c.activation == "tanh" and c.scale == 20000.0
-    assert prov["algorithm"].startswith("CMA-ES") and prov["validation_deg"] < prov["start_validation_deg"]
+    assert prov["algorithm"].startswith("CMA-ES") and prov["validation_excess_deg"] < prov["start_validation_excess_deg"]
     assert prov["evaluations"] == 160 and prov["training_samples"] == 160 * 6 * 400
 
 
@@ -108,6 +108,48 @@ def test_a_dqn_fmc_round_trips_and_picks_the_best_scored_increment(tmp_path):
     assert again == c
 
 
+def _hidden(**over):
+    """Two sigmoid units over [e_t, e_t-1]: unit 0 fires for e_t > 0, unit 1 for e_t < 0."""
+    layer = dict(hidden_weights=[[50.0, 0.0], [-50.0, 0.0]], hidden_bias=[0.0, 0.0],
+                 weights=[[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]], bias=[0.0, 0.0, 0.01])
+    data = _discrete(**dict(layer, **over))
+    return {k: v for k, v in data.items() if v is not None}
+
+
+def test_a_dqn_fmc_with_a_sigmoid_hidden_layer_round_trips_and_scores_through_it(tmp_path):
+    import math
+
+    path = tmp_path / "dqn.yaml"
+    path.write_text(yaml.safe_dump(_hidden()))
+    c, _ = load_weights(path)
+    assert c.memory_units == 1 and len(c.hidden_weights) == 2
+    h = [1 / (1 + math.exp(-50 * 0.5)), 1 / (1 + math.exp(50 * 0.5))]
+    assert c.scores((0.5, 0.0)) == pytest.approx([h[0], h[1], 0.5 * (h[0] + h[1]) + 0.01])
+    u, _ = c.step(c.initial_state(1000.0), 0.5, 0.0)  # e > 0: unit 0 -> +100 Pa
+    assert u == 1100.0
+    u, _ = c.step(c.initial_state(1000.0), 0.0, 0.5)  # e < 0: unit 1 -> -100 Pa
+    assert u == 900.0
+    u, _ = c.step(c.initial_state(1000.0), 0.0, 1e6)  # a huge error: the sigmoid saturates, no overflow
+    assert u == 900.0
+    again, _ = load_weights(save_weights(tmp_path / "again.yaml", c, 0.05, {"algorithm": "test"}))
+    assert again == c
+
+
+@pytest.mark.parametrize("over, needle", [
+    (dict(hidden_bias=[0.0]), "hidden_bias must be a list of one number per hidden unit (2)"),
+    (dict(hidden_weights=[[1.0], [1.0]]), "hidden_weights[0] must be a list of memory_units + 1 = 2"),
+    (dict(hidden_weights=[]), "hidden_weights must be a list of rows"),
+    (dict(weights=[[1.0, 0.0, 0.0]] * 3), "weights[0] must be a list of 2 numbers (one per hidden unit)"),
+    (dict(hidden_bias=[0.0, float("inf")]), "hidden_bias[1] must be a finite number"),
+])
+def test_bad_hidden_layers_name_the_field(tmp_path, over, needle):
+    path = tmp_path / "dqn.yaml"
+    path.write_text(yaml.safe_dump(_hidden(**over)))
+    with pytest.raises(WeightsFileError) as err:
+        load_weights(path)
+    assert str(path) in str(err.value) and needle in str(err.value)
+
+
 @pytest.mark.parametrize("over, needle", [
     (dict(increments=[1.0]), "at least 2"),
     (dict(weights=[[1.0, 0.0], [1.0, 0.0]]), "one row per increment"),
@@ -128,4 +170,7 @@ def test_increments_only_with_argmax(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(_discrete(activation="tanh", weights=[1.0, 0.0], bias=0.0)))
     with pytest.raises(WeightsFileError, match="increments belong to activation argmax"):
+        load_weights(path)
+    path.write_text(yaml.safe_dump(_hidden(activation="tanh", weights=[1.0, 0.0], bias=0.0, increments=None)))
+    with pytest.raises(WeightsFileError, match="hidden_weights, hidden_bias belong to activation argmax"):
         load_weights(path)

@@ -18,13 +18,13 @@ def test_the_pi_is_the_start_point_of_the_search():
 
 def test_cma_es_keeps_the_best_candidate_and_writes_an_fmc_of_the_ddpg_class(tmp_path):
     result = optimise(1e4, 3.2e6, evaluations=9, workers=1, seed=3, settings=SMALL)
-    assert result["validation_deg"] <= result["start_validation_deg"]
+    assert result["validation_excess_deg"] <= result["start_validation_excess_deg"]
     assert result["evaluations"] == 9 and result["samples"] == 9 * 400
     files = write_direct(result, tmp_path)
     controller, meta = load_weights(files["weights"])
     assert controller.activation == "tanh" and controller.scale == SMALL.action_bound
     assert controller.memory_units == SMALL.memory_units
-    assert meta["provenance"]["validation_deg"] == result["validation_deg"]
+    assert meta["provenance"]["validation_excess_deg"] == result["validation_excess_deg"]
     with files["curve"].open() as f:
         rows = list(csv.DictReader(f))
     assert rows and int(rows[-1]["evaluations"]) == 9

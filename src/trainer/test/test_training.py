@@ -1,6 +1,7 @@
 """Every algorithm end to end on tiny budgets; exports equal the SB3 policies; interruption keeps the best."""
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import os
@@ -36,8 +37,13 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
     curve = (folder / "curve.csv").read_text().splitlines()
     assert len(curve) == 3 and curve[0].startswith("episode,env_steps")
     assert summary["episodes_run"] == 2 and summary["env_steps"] == 800 and not summary["interrupted"]
-    history = [float(line.split(",")[4]) for line in curve[1:]]
-    assert summary["best"]["validation_error_deg"] == pytest.approx(min(history))
+    rows = list(csv.DictReader(curve))
+    history = [float(r["validation_excess_deg"]) for r in rows]  # validated after the first and the last
+    assert summary["best"]["validation_excess_deg"] == pytest.approx(min(history))
+    assert float(rows[0]["validation_error_deg"]) >= float(rows[0]["validation_excess_deg"])
+    for n in (400, 800):  # the sample-efficiency checkpoints: the best so far, in the deployable format
+        assert (folder / "checkpoints" / f"{n}{'.yaml' if kind == 'fmc' else ''}").exists()
+        assert summary["checkpoints"][n]["best"]["env_steps"] <= n
     assert list((folder / "tb").glob("*/events.out.tfevents.*")), "TensorBoard logs"
     if kind == "fmc":
         controller, data = load_weights(folder / f"fmc_{algorithm}.yaml")
@@ -126,9 +132,11 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
 def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
     from trainer.pi_tuning import tune_pi, write_pi
 
-    result = tune_pi((5e3, 1e4), (1.6e6, 3.2e6), seeds=(0,), config=FingerConfig().replace(mesh_nodes=COARSE))
+    result = tune_pi((5e3, 1e4), (1.6e6, 3.2e6), seeds=(1003,), config=FingerConfig().replace(mesh_nodes=COARSE),
+                     cache=tmp_path)
     assert len(result["table"]) == 4
-    assert result["best"]["mean_abs_error_deg"] == min(r["mean_abs_error_deg"] for r in result["table"])
+    assert result["best"]["validation_excess_deg"] == min(r["validation_excess_deg"] for r in result["table"])
+    assert all(r["validation_error_deg"] > r["validation_excess_deg"] for r in result["table"])
     files = write_pi(result, tmp_path)
     controller, data = load_weights(files["weights"])
     assert data["provenance"]["kp"] == result["best"]["kp"]

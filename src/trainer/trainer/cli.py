@@ -56,8 +56,8 @@ def cmd_rl(args, kind: str) -> int:
     summary = train(settings, args.out, name, env=env, progress=not args.no_progress)
     best = summary["best"]
     print(f"{settings.label}: {summary['episodes_run']} episodes, {summary['wall_time_s']:.0f} s; best at episode "
-          f"{best.get('episode')} ({best.get('wall_time_s')} s): validation mean |e| "
-          f"{best.get('validation_error_deg', float('nan')):.3f} deg -> {summary['artifact']}"
+          f"{best.get('episode')} ({best.get('wall_time_s')} s): validation error in excess of the oracle's "
+          f"{best.get('validation_excess_deg', float('nan')):.3f} deg -> {summary['artifact']}"
           + (" (interrupted: the best so far is kept)" if summary["interrupted"] else ""))
     return 130 if summary["interrupted"] else 0
 
@@ -72,12 +72,12 @@ def _env_kwargs(settings) -> dict:
 def cmd_pi(args) -> int:
     from .pi_tuning import tune_pi, write_pi
 
-    result = tune_pi(progress=lambda i, n: print(f"\rPI grid {i}/{n}", end="", flush=True))
+    result = tune_pi(progress=lambda i, n: print(f"\rPI grid {i}/{n}", end="", flush=True), cache=args.out)
     print()
     files = write_pi(result, args.out / (args.name or "pi"))
     b = result["best"]
-    print(f"PI: kp = {b['kp']:g} Pa/rad, ki = {b['ki']:g} Pa/(rad s): {b['mean_abs_error_deg']:.4f} deg on the "
-          f"training family ({result['wall_time_s']:.0f} s) -> {files['weights']}, {files['params']}")
+    print(f"PI: kp = {b['kp']:g} Pa/rad, ki = {b['ki']:g} Pa/(rad s): {b['validation_excess_deg']:.4f} deg in excess of the "
+          f"oracle's on the validation references ({result['wall_time_s']:.0f} s) -> {files['weights']}, {files['params']}")
     return 0
 
 
@@ -97,10 +97,10 @@ def cmd_direct(args) -> int:
         print(f"generation {row['generation']}: {row['evaluations']} evaluations, best {row['best_deg']:.4f} deg "
               f"(this generation {row['generation_best_deg']:.4f}), {row['wall_time_s']:.0f} s", flush=True)
 
-    result = optimise(kp, ki, args.evaluations, args.workers, args.seed, progress=progress)
+    result = optimise(kp, ki, args.evaluations, args.workers, args.seed, progress=progress, cache=args.out)
     files = write_direct(result, args.out / (args.name or "fmc_direct"))
-    print(f"FMC, direct (CMA-ES): validation {result['validation_deg']:.4f} deg (the PI it started from "
-          f"{result['start_validation_deg']:.4f}), {result['evaluations']} evaluations, {result['wall_time_s']:.0f} s "
+    print(f"FMC, direct (CMA-ES): validation excess {result['validation_excess_deg']:.4f} deg (the PI it started from "
+          f"{result['start_validation_excess_deg']:.4f}), {result['evaluations']} evaluations, {result['wall_time_s']:.0f} s "
           f"-> {files['weights']}")
     return 0
 

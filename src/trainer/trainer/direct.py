@@ -1,9 +1,10 @@
 """The FMC found without RL: CMA-ES on the same objective and data that select the RL rows.
 
 The class is FMC-DDPG's: k = 4 memory units, u_t = clip(u_{t-1} + b tanh(w . [e_t .. e_{t-k}] + c),
-0, p_max) with the DDPG's increment bound b. The objective is the one the RL trainings are kept by:
-the geometric mean of the average tracking error on the validation references (training family,
-seeds 1000-1005, 400 steps from rest, in process). CMA-ES (``cma``) starts from the tuned PI
+0, p_max) with the DDPG's increment bound b. The objective is the one the RL trainings are kept by
+(``objective.py``): the geometric mean of the average tracking error in excess of the feasibility
+oracle's on the validation references (training family, seeds 1000-1005, 400 steps from rest, in
+process). CMA-ES (``cma``) starts from the tuned PI
 written in this class and keeps the best candidate it evaluated, so what it returns is the
 ceiling the RL should approach: the best FMC of the class on the training family that a plain
 search finds.
@@ -21,11 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from finger_sim import FingerSim
-from finger_sim.reference import random_training
 from fmc_controller import FiniteMemoryController, pi_controller, save_weights
 
-from .rl import Settings, errors_deg, geometric_mean
+from .objective import ValidationObjective, oracle_floors
+from .rl import Settings
 
 SIGMA0 = 0.2
 """CMA-ES's initial step for the weights, in units of the PI's largest weight (each weight is scaled by it)."""
@@ -44,16 +44,15 @@ def fmc_of(x: np.ndarray, scale: float, settings: Settings, p_max: float) -> Fin
     return FiniteMemoryController(weights, float(x[-1]), "tanh", bound, p_max)
 
 
-def _init(settings: Settings) -> None:
+def _init(settings: Settings, floors: list[float]) -> None:
     config = settings.config()
-    _worker.update(settings=settings, config=config, sim=FingerSim(config),
-                   references=[random_training(s, duration=STEPS * config.solver.dt) for s in settings.validation_seeds])
+    _worker.update(settings=settings, config=config,
+                   objective=ValidationObjective(config, settings.validation_seeds, STEPS, floors=floors))
 
 
 def _score(x: np.ndarray, scale: float) -> float:
     w = _worker
-    controller = fmc_of(x, scale, w["settings"], w["config"].limits.p_max)
-    return geometric_mean(errors_deg(controller, w["references"], w["config"], w["sim"], steps=STEPS))
+    return w["objective"].score(fmc_of(x, scale, w["settings"], w["config"].limits.p_max))
 
 
 def shipped_pi_gains() -> tuple[float, float]:
@@ -75,7 +74,7 @@ def start_point(kp: float, ki: float, settings: Settings, dt: float) -> tuple[np
 
 
 def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, seed: int = 0,
-             settings: Settings | None = None, progress=None) -> dict:
+             settings: Settings | None = None, progress=None, floors=None, cache: Path | None = None) -> dict:
     """CMA-ES from the PI; returns the best controller, its score, the PI's, and the history."""
     import cma
 
@@ -86,12 +85,14 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
     settings = settings or Settings(kind="fmc", algorithm="ddpg")
     config = settings.config()
     x0, scale = start_point(kp, ki, settings, config.solver.dt)
+    if floors is None:
+        floors = oracle_floors(config, settings.validation_seeds, STEPS, cache)
     stds = [1.0] * (len(x0) - 1) + [BIAS_STEP / SIGMA0]
     es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations,
                                                "CMA_stds": stds})
     t0 = time.perf_counter()
     history = []
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(settings,)) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(settings, list(floors))) as pool:
         start_score = pool.submit(_score, x0, scale).result()
         best_x, best = x0, start_score
         done = 1
@@ -111,7 +112,7 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
             if progress:
                 progress(history[-1])
     controller = fmc_of(best_x, scale, settings, config.limits.p_max)
-    return dict(controller=controller, validation_deg=best, start_validation_deg=start_score, history=history,
+    return dict(controller=controller, validation_excess_deg=best, start_validation_excess_deg=start_score, history=history,
                 evaluations=done, samples=done * len(settings.validation_seeds) * STEPS,
                 wall_time_s=round(time.perf_counter() - t0, 2), seed=seed, scale=scale, dt=config.solver.dt,
                 validation_seeds=list(settings.validation_seeds))
@@ -123,7 +124,7 @@ def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[s
 
     folder.mkdir(parents=True, exist_ok=True)
     provenance = dict(algorithm=f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI",
-                      validation_deg=result["validation_deg"], start_validation_deg=result["start_validation_deg"],
+                      validation_excess_deg=result["validation_excess_deg"], start_validation_excess_deg=result["start_validation_excess_deg"],
                       validation_seeds=result["validation_seeds"], evaluations=result["evaluations"],
                       training_samples=result["samples"], wall_time_s=result["wall_time_s"], seed=result["seed"],
                       sigma0=SIGMA0, date=datetime.date.today().isoformat())

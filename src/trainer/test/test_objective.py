@@ -1,0 +1,50 @@
+"""The selection objective: the error in excess of the feasibility oracle's, with the oracle's floors cached."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from finger_sim import FingerConfig
+from fmc_controller import pi_controller
+from trainer import objective
+from trainer.objective import EXCESS_FLOOR_DEG, ValidationObjective, geometric_mean, oracle_floors
+
+CONFIG = FingerConfig().replace(mesh_nodes=150)
+
+
+def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path):
+    obj = ValidationObjective(CONFIG, (1000, 1003), cache=tmp_path)
+    pi = pi_controller(1e4, 3.2e6, CONFIG.solver.dt)
+    errors = obj.errors(pi)
+    assert all(e > f > 0 for e, f in zip(errors, obj.floors))  # a PI is never better than the floor here
+    assert obj.score(pi) == pytest.approx(geometric_mean([e - f for e, f in zip(errors, obj.floors)]))
+    assert obj.excess([0.0, 1.0]) == [EXCESS_FLOOR_DEG, pytest.approx(max(1.0 - obj.floors[1], EXCESS_FLOOR_DEG))]
+    assert obj.describe()["oracle_floors_deg"] == obj.floors
+
+
+def test_the_floors_are_computed_once_per_plant_and_a_damaged_cache_is_recomputed(tmp_path, monkeypatch):
+    first = oracle_floors(CONFIG, (1003,), cache=tmp_path)
+    cached = json.loads((tmp_path / "oracle_floors.json").read_text())
+    assert list(cached.values())[0] == {"1003": first[0]}
+
+    def no_oracle(*args, **kwargs):
+        raise AssertionError("the cache was not used")
+
+    import finger_sim.oracle
+
+    monkeypatch.setattr(finger_sim.oracle, "follow", no_oracle)
+    assert oracle_floors(CONFIG, (1003,), cache=tmp_path) == first
+    with pytest.raises(AssertionError, match="cache was not used"):  # another plant is another key
+        oracle_floors(CONFIG.replace(mesh_nodes=160), (1003,), cache=tmp_path)
+    monkeypatch.undo()
+    (tmp_path / "oracle_floors.json").write_text("{not json")
+    assert oracle_floors(CONFIG, (1003,), cache=tmp_path) == first
+    assert objective.fingerprint(CONFIG) in (tmp_path / "oracle_floors.json").read_text()
+
+
+def test_given_floors_must_match_the_references():
+    with pytest.raises(ValueError, match="1 oracle floors for 2 references"):
+        ValidationObjective(CONFIG, (1000, 1003), floors=[0.1])
+    with pytest.raises(ValueError, match="at least one reference"):
+        ValidationObjective(CONFIG, (), floors=[])
