@@ -49,11 +49,14 @@ class Job:
 
 
 def _run_in_folder(fn: Callable, kwargs: dict) -> tuple[dict, bytes]:
-    """The Ray task: run ``fn`` in a fresh folder and send that folder back as a tar.gz."""
+    """The Ray task: run ``fn`` in a fresh folder and send that folder back as a tar.gz; the result
+    gets ``job_seconds``, the job's own wall time (not the time it waited for a worker)."""
+    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="finger_job_") as tmp:
         folder = Path(tmp) / "job"
         folder.mkdir()
-        result = fn(folder=folder, **kwargs)
+        result = dict(fn(folder=folder, **kwargs), job_seconds=0.0)
+        result["job_seconds"] = round(time.perf_counter() - t0, 2)
         buffer = io.BytesIO()
         with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
             tar.add(folder, arcname=".")
@@ -112,8 +115,11 @@ def start_ray(address: str | None = None, workers: int | None = None) -> None:
 
 
 def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str | None = None,
-             workers: int | None = None, on_event: Callable[[str], None] | None = None) -> tuple[dict, dict]:
-    """({job name: result}, {job name: why it is missing}); every job ends in exactly one of them."""
+             workers: int | None = None, on_event: Callable[[str], None] | None = None,
+             on_result: Callable[[str, dict], None] | None = None) -> tuple[dict, dict]:
+    """({job name: result}, {job name: why it is missing}); every job ends in exactly one of them.
+    ``on_result(name, result)`` is called as each job's folder is in place (to keep a record that
+    survives an interrupted study)."""
     import ray
 
     names = [j.name for j in jobs]
@@ -142,7 +148,7 @@ def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str |
                 kwargs = job.kwargs(results) if callable(job.kwargs) else job.kwargs
                 running[task.remote(job.fn, kwargs)] = job
                 started[job.name] = time.perf_counter()
-                say(f"{job.name}: started")
+                say(f"{job.name}: queued")
         if not running:
             continue
         done, _ = ray.wait(list(running), num_returns=1)
@@ -158,7 +164,9 @@ def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str |
             folder = Path(destination(job))
             _unpack(data, folder)
             results[job.name] = _absolute(result, folder)
-            say(f"{job.name}: done in {seconds:.0f} s")
+            if on_result:
+                on_result(job.name, results[job.name])
+            say(f"{job.name}: done in {result['job_seconds']:.0f} s ({seconds:.0f} s after it was queued)")
     return results, missing
 
 

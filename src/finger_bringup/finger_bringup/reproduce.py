@@ -264,7 +264,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     from finger_sim import FingerConfig
     from trainer.objective import VALIDATION_SEEDS, oracle_floors
 
-    from .parallel import ClusterError, run_jobs, stop_ray
+    from .parallel import ClusterError, check_address, run_jobs, stop_ray
     from .report import write_report
     from .study import write_study
 
@@ -280,6 +280,12 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         print(f"finger reproduce: unknown controllers {', '.join(unknown)}; choose from {', '.join(ORDER)}",
               file=sys.stderr)
         return 2
+    if address:
+        try:
+            check_address(address)  # before anything is computed: an unreachable cluster is one line, at once
+        except ClusterError as exc:
+            print(f"finger reproduce: {exc}", file=sys.stderr)
+            return 2
     seed_list = list(range(first_seed, first_seed + seeds))
     runs, bags, results = Path(runs) / name, Path(bags) / name, Path(results) / name
     for d in (runs, bags, results):
@@ -295,10 +301,15 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         timing["oracle_floors_s"] = round(time.perf_counter() - t0, 1)
         jobs = [j for j in _jobs(keys, budget, seed_list, floors, validation_seeds) if j.name not in trained]
         t_train = time.perf_counter()
+        def keep(job_name: str, result: dict) -> None:  # each finished training, at once: --reuse finds it
+            trained[job_name] = result
+            tmp = cache.with_name(".trained.json.tmp")
+            tmp.write_text(json.dumps(trained, indent=2, default=str) + "\n")
+            tmp.replace(cache)
+
         done, missing = run_jobs(jobs, lambda job: runs / (job.key if job.key == "pi" else f"s{job.seed}/{job.key}"),
-                                 address=address, workers=workers, on_event=_say) if jobs else ({}, {})
+                                 address=address, workers=workers, on_event=_say, on_result=keep) if jobs else ({}, {})
         trained.update(done)
-        cache.write_text(json.dumps(trained, indent=2, default=str) + "\n")
         timing["training_s"] = round(time.perf_counter() - t_train, 1)
         stop_ray()
         to_run = []
@@ -351,6 +362,8 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                  training={f"{k}/s{s}": trained[f"{_row_job(k)}/s{s}"]["training"] for k in keys for s in seed_list
                            if f"{_row_job(k)}/s{s}" in trained},
                  efficiency=efficiency, missing=missing, deterministic=list(DETERMINISTIC),
+                 job_seconds={name: r.get("job_seconds") or r.get("training", {}).get("total_wall_time_s")
+                              or r.get("training", {}).get("wall_time_s") for name, r in trained.items()},
                  lstm_samples=budget["lstm_samples"])
     timing["total_s"] = round(time.perf_counter() - t0, 1)
     write_study(report, study, timing)

@@ -67,7 +67,7 @@ def write_study(report: Path, study: dict, timing: dict) -> dict:
     diffs = [(a, b, name, difference(a, figures[a][name], b, figures[b][name]))
              for a, b in PAIRS if a in figures and b in figures for name, _ in FIGURES if name != "mean_abs_after_1s_deg"]
     sections = [_table(study, figures, estimates), _differences(study, diffs), _curves(out, study),
-                _efficiency(out, study), _claims(study, figures, estimates), _timing(timing)]
+                _efficiency(out, study), _claims(study, figures, estimates), _timing(timing, study)]
     with report.open("a") as f:
         f.write("\n" + "\n".join(s for s in sections if s))
     data = dict(seeds=study["seeds"], figures=figures, missing=study["missing"], efficiency=study["efficiency"],
@@ -327,7 +327,7 @@ def _efficiency_claims(study: dict):
                f"[{d.estimate.low:+.4f}, {d.estimate.high:+.4f}] ({'still rising' if d.significant and d.estimate.mean > 0 else 'no significant change'})")
 
 
-def _timing(timing: dict) -> str:
+def _timing(timing: dict, study: dict) -> str:
     if not timing:
         return ""
     names = dict(oracle_floors_s="the oracle's floors on the validation references",
@@ -335,4 +335,15 @@ def _timing(timing: dict) -> str:
                  sample_efficiency_s="sample-efficiency runs (in process)", total_s="in all")
     lines = ["## Where the time went", "", "| part | wall time [s] |", "|---|---:|"]
     lines += [f"| {names.get(k, k)} | {v:.0f} |" for k, v in timing.items()]
+    by_row: dict = {}
+    for name, seconds in (study.get("job_seconds") or {}).items():
+        if seconds:
+            by_row.setdefault(name.split("/")[0], []).append(float(seconds))
+    if by_row:
+        total = sum(sum(v) for v in by_row.values())
+        lines += ["", "The trainings' own time (each on one core; two or more at a time):", "",
+                  "| training | jobs | mean per job [s] | sum [s] | share |", "|---|---:|---:|---:|---:|"]
+        for key, v in sorted(by_row.items(), key=lambda kv: -sum(kv[1])):
+            lines.append(f"| {key} | {len(v)} | {np.mean(v):.0f} | {sum(v):.0f} | {100 * sum(v) / total:.0f} % |")
+        lines.append(f"| all | {sum(len(v) for v in by_row.values())} | | {total:.0f} | 100 % |")
     return "\n".join(lines) + "\n"

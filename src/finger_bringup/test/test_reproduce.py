@@ -1,27 +1,67 @@
-"""`finger reproduce --quick`: trains, evaluates every row on both references from bags, reports."""
+"""`finger reproduce --quick --seeds 2`: trains every row per seed side by side (Ray), runs each on both
+references in the ROS graph, and reports Table 5.1, the statistics over seeds, sample efficiency and
+the claims, every tracking figure recomputed from a bag."""
+import json
 import subprocess
 import sys
+
+import pytest
 
 from finger_bringup.evaluate import read_run
 from finger_bringup.metrics import tracking_metrics
 
+ROWS = ("oracle", "pi", "fmc_ddpg", "fmc_dqn", "fmc_direct")
 
-def test_reproduce_quick_trains_evaluates_from_bags_and_reports(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", "--quick", "--only", "oracle", "pi",
-                           "fmc_dqn", "fmc_direct", "--name", "r", "--out", str(tmp_path / "runs"), "--bags",
-                           str(tmp_path / "bags"), "--results", str(tmp_path / "results")],
-                          capture_output=True, text=True, timeout=900)
+
+def _reproduce(tmp_path, *args, timeout=900):
+    return subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", *args, "--name", "r",
+                           "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags"),
+                           "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=timeout)
+
+
+def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(tmp_path):
+    done = _reproduce(tmp_path, "--quick", "--seeds", "2", "--only", *ROWS)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    report = (tmp_path / "results" / "r" / "report.md").read_text()
-    for key in ("oracle", "pi", "fmc_dqn", "fmc_direct"):
-        for bag in (tmp_path / "bags" / "r" / key, tmp_path / "bags" / "r" / "stress" / key):
-            run = read_run(bag)
-            assert len(run.t) == 401  # the whole reference, every sample recorded
-            m = tracking_metrics(run.t, run.theta, run.theta_ref)
-            assert f"{m['mean_abs_deg']:.5f}" in report
-            if key == "oracle" and bag.parent.name == "r":
-                assert m["max_abs_deg"] < 1e-4  # the floor: the test reference is followable
+    results = tmp_path / "results" / "r"
+    report = (results / "report.md").read_text()
+    study = json.loads((results / "study.json").read_text())
+    assert study["seeds"] == [0, 1] and not study["missing"]
+    for key in ROWS:
+        seeds = [0] if key in ("oracle", "pi") else [0, 1]  # deterministic rows run once
+        assert study["figures"][key]["seeds"] == seeds
+        for i, seed in enumerate(seeds):
+            for bag, figure in ((tmp_path / "bags" / "r" / f"s{seed}" / key, "mean_abs_deg"),
+                                (tmp_path / "bags" / "r" / f"s{seed}" / "stress" / key, "stress_mean_abs_deg")):
+                run = read_run(bag)
+                assert len(run.t) == 401  # the whole reference, every sample recorded
+                m = tracking_metrics(run.t, run.theta, run.theta_ref)
+                assert study["figures"][key][figure][i] == pytest.approx(m["mean_abs_deg"], abs=1e-12)
+                if seed == 0:
+                    assert f"{m['mean_abs_deg']:.5f}" in report  # Table 5.1 of the first seed
+                if key == "oracle" and figure == "mean_abs_deg":
+                    assert m["max_abs_deg"] < 1e-4  # the floor: the test reference is followable
     table = report.split("## Table 5.1", 1)[1].split("\n## ", 1)[0]
     assert table.index("Feasibility oracle") < table.index("PI controller") < table.index("FMC, direct")
-    assert "--quick run" in report and (tmp_path / "results" / "r" / "animation_pi.gif").is_file()
-    assert (tmp_path / "runs" / "r" / "fmc_dqn" / "fmc_dqn.yaml").is_file()
+    for section in ("## Over 2 seeds", "### Which differences are significant", "## Sample efficiency",
+                    "## The paper's claims", "## Where the time went"):
+        assert section in report
+    assert "--quick run" in report and (results / "animation_pi.gif").is_file()
+    assert (results / "fig_seeds_curves.png").is_file() and (results / "fig_sample_efficiency.png").is_file()
+    for key in ("fmc_ddpg", "fmc_dqn"):  # checkpoints after 400 and 800 samples, per seed, as the table says
+        assert sorted(study["efficiency"][key]) == ["400", "800"]
+        assert len(study["efficiency"][key]["800"]) == 2
+        assert (tmp_path / "runs" / "r" / "s1" / key / "checkpoints" / "800.yaml").is_file()
+    assert (tmp_path / "runs" / "r" / "s1" / "fmc_dqn" / "fmc_dqn.yaml").is_file()
+    assert "cannot tell (too few seeds)" in report  # two seeds decide no claim
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--seeds", "0"], "--seeds must be >= 1, got 0"),
+    (["--workers", "0"], "--workers must be >= 1, got 0"),
+    (["--address", "127.0.0.1:9"], "the Ray cluster at 127.0.0.1:9 does not answer"),
+    (["--only", "pid"], "unknown controllers pid"),
+])
+def test_bad_arguments_get_one_line(tmp_path, args, needle):
+    done = _reproduce(tmp_path, "--quick", *args, timeout=120)
+    assert done.returncode == 2 and needle in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr

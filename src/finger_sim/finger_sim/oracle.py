@@ -149,10 +149,19 @@ class OracleRun:
         return np.degrees(np.abs(self.theta - self.theta_ref))
 
 
-def follow(model, reference: Callable[[float], float], steps: int) -> OracleRun:
-    """The oracle from rest on ``reference`` for ``steps`` samples, as ``errors_deg`` samples a controller."""
+def follow(model, reference, steps: int) -> OracleRun:
+    """The oracle from rest on ``reference`` for ``steps`` samples, as ``errors_deg`` samples a controller.
+    ``reference``: a function of t [s] -> θʳ [rad], or a spec ``trajectory_from_spec`` reads ("test",
+    "file.csv", {"kind": "sine", ...}); a spec it cannot read is one ValueError naming the problem."""
     if steps < 1:
         raise ValueError(f"oracle: steps must be >= 1, got {steps}")
+    if not callable(reference):
+        from .reference import trajectory_from_spec
+
+        try:
+            reference = trajectory_from_spec(reference)
+        except (ValueError, TypeError, OSError) as exc:
+            raise ValueError(f"oracle: cannot read the reference {reference!r}: {exc}") from None
     oracle = Oracle(model)
     memory = oracle.initial_state()
     dt = oracle.dt

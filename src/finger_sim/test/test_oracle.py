@@ -101,3 +101,14 @@ def test_the_oracle_reads_its_plant_from_the_simulators_params_file(tmp_path):
         FingerConfig.from_params_file(bad)
     with pytest.raises(ConfigError, match="missing.yaml: cannot read"):
         FingerConfig.from_params_file(tmp_path / "missing.yaml")
+
+
+def test_a_reference_given_as_a_spec_is_read_and_a_bad_one_is_one_line():
+    model = FingerModel(FingerConfig().replace(mesh_nodes=150))
+    run = follow(model, {"kind": "constant", "value": 0.3}, 3)
+    assert run.theta_ref[0] == pytest.approx(0.3)
+    for bad, needle in [("nonsense.csv", "file not found"), ({"kind": "sine", "frequency": -1}, "frequency"),
+                        (42, "cannot read the reference 42")]:
+        with pytest.raises(ValueError, match=needle) as err:
+            follow(model, bad, 3)
+        assert "\n" not in str(err.value) and "oracle: cannot read the reference" in str(err.value)
