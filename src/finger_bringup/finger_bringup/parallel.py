@@ -7,7 +7,8 @@ in a Ray task with one CPU, in a fresh folder on whichever node runs it. The fol
 to the driver as a compressed tar and is unpacked at ``destination(job)``, so a cluster needs no
 shared file system; the function's result names files relative to its folder and gets them back
 as absolute paths. A job can wait for others (``needs``) and build its arguments from their
-results (``kwargs`` a callable).
+results (``kwargs`` a callable). No more jobs are in flight than the cluster has CPUs, so a free CPU
+always takes the first ready job in the list's order (put the long ones first).
 
 A worker that dies is retried once by Ray (``max_retries``); a job that still fails is returned in
 ``missing`` with one line saying why, never dropped without a word.
@@ -136,8 +137,11 @@ def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str |
     waiting = list(jobs)
     running: dict = {}
     started: dict = {}
+    capacity = max(1, int(ray.cluster_resources().get("CPU", 1)))
     while waiting or running:
         for job in list(waiting):
+            if len(running) >= capacity:  # no more in flight than can run: the next free CPU takes the
+                break                     # first ready job of the list, not the last one submitted
             blocked = [n for n in job.needs if n in missing]
             if blocked:
                 waiting.remove(job)
