@@ -33,6 +33,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- the bootstrap intervals of `finger reproduce` (scipy.stats.bootstrap) -->
+  <exec_depend>python3-scipy</exec_depend>
+  <!-- ray (the seeds of `finger reproduce` side by side) has no rosdep key: it comes from PyPI
+       (docker/requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>

@@ -1,16 +1,21 @@
-"""`finger reproduce`: the paper's results from scratch, judged from bags.
+"""`finger reproduce`: the paper's results from scratch, over several seeds, judged from bags.
 
-1. trains, with fixed seeds, in process: the PI (grid search), the LSTM inverse model (its
-   samples also recorded as a bag), the FMCs with DDPG, DQN and SAC, the FMC of the same class
-   found directly by CMA-ES, and the plain RL controllers with DDPG, DQN and SAC ->
-   runs/<name>/<key>/ (the feasibility oracle, the floor row, needs no training);
+1. trains, for each seed (default 5, ``--seeds``), every learned row: the LSTM inverse model (its
+   samples also recorded as a bag; also on 2 000 and 5 000 samples, for sample efficiency), the
+   FMCs with DDPG, DQN and SAC, the FMC of the same class found directly by CMA-ES, and the plain
+   RL controllers with DDPG, DQN and SAC; the PI's grid search and the feasibility oracle do not
+   depend on a seed and run once. The trainings go side by side through Ray (this machine, or a
+   cluster: ``--address``) -> runs/<name>/s<seed>/<key>/, runs/<name>/pi/;
 2. runs every controller on the test trajectory and on the stress one in the ROS graph
-   (`finger run`: one process per node over DDS, lockstep, recorded) -> bags/<name>/<key>/ and
-   bags/<name>/stress/<key>/;
-3. writes the report from those bags and the training curves -> results/<name>/report.md
-   (Table 5.1 beside the paper's column, Fig. 1.1, 5.3-5.10).
+   (`finger run`: one process per node over DDS, lockstep, recorded, two runs at a time in their
+   own ROS domains) -> bags/<name>/s<seed>/<key>/ and bags/<name>/s<seed>/stress/<key>/;
+3. writes the report from those bags, the training curves and the checkpoints ->
+   results/<name>/report.md: Table 5.1 of the first seed beside the paper's column, Fig. 1.1,
+   5.3-5.10, every figure over seeds with 95 % bootstrap intervals, which differences are
+   significant, sample efficiency, the paper's claims decided, and where the time went.
 
-``--quick`` uses tiny budgets (a smoke test of a few minutes: the numbers mean nothing).
+``--quick`` uses tiny budgets (a smoke test of a few minutes: the numbers mean nothing);
+``--report-only`` writes the report again from a finished study, without training or running.
 """
 from __future__ import annotations
 
@@ -265,8 +270,6 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     from trainer.objective import VALIDATION_SEEDS, oracle_floors
 
     from .parallel import ClusterError, check_address, run_jobs, stop_ray
-    from .report import write_report
-    from .study import write_study
 
     if seeds < 1:
         print(f"finger reproduce: --seeds must be >= 1, got {seeds}", file=sys.stderr)
@@ -335,6 +338,41 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         return 130
     finally:
         stop_ray()
+    meta = dict(run=name, budget=budget_name, seed=seed_list[0], seeds=seed_list,
+                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}",
+                date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
+                machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+                        f"python {platform.python_version()}",
+                wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags),
+                validation_seeds=list(validation_seeds), oracle_floors_deg=floors)
+    timing["total_s"] = round(time.perf_counter() - t0, 1)
+    inputs = dict(meta=meta, keys=keys, seeds=seed_list, budget=budget_name, efficiency=efficiency,
+                  missing=missing, timing=timing,
+                  evaluated={f"{k}/s{s}/{t}": str(Path(b).relative_to(bags)) for (k, s, t), b in evaluated.items()})
+    (runs / "study_inputs.json").write_text(json.dumps(inputs, indent=1, default=str) + "\n")
+    report = write_reproduction(runs, bags, results)
+    _say(f"wrote {report} ({time.perf_counter() - t0:.0f} s in all)")
+    if missing:
+        _say(f"{len(missing)} trainings missing (the report lists them): " + "; ".join(f"{k}: {v}" for k, v in missing.items()))
+        return 1
+    return 0
+
+
+def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
+    """The report of a finished study, from its trainings (runs/<name>/trained.json, study_inputs.json)
+    and the evaluation bags under ``bags`` (``finger reproduce --report-only``: no training, no run)."""
+    from .report import write_report
+    from .study import write_study
+
+    runs, bags, results = Path(runs), Path(bags), Path(results)
+    try:
+        trained = json.loads((runs / "trained.json").read_text())
+        inputs = json.loads((runs / "study_inputs.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{runs}: no finished study to report on ({exc})") from None
+    keys, seed_list, budget = inputs["keys"], inputs["seeds"], BUDGETS[inputs["budget"]]
+    evaluated = {tuple(name.rsplit("/", 2)): bags / path for name, path in inputs["evaluated"].items()}
+    evaluated = {(k, int(s[1:]), t): b for (k, s, t), b in evaluated.items()}
     first = seed_list[0]
     controllers, curves = [], {}
     for key in keys:
@@ -347,32 +385,23 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                                 training=job.get("training", {})))
         if job.get("curve"):
             curves[_curve_label(key)] = _curve(job["curve"])
-    meta = dict(run=name, budget=budget_name, seed=first, seeds=seed_list,
-                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}",
-                date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
-                machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-                        f"python {platform.python_version()}",
-                wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags),
-                validation_seeds=list(validation_seeds), oracle_floors_deg=floors)
-    report = write_report(results, controllers, curves, meta, discussion=_ranking(controllers) + _discussion(budget_name))
+    meta = dict(inputs["meta"], bags=str(bags))
+    results.mkdir(parents=True, exist_ok=True)
+    report = write_report(results, controllers, curves, meta,
+                          discussion=_ranking(controllers) + _discussion(inputs["budget"]))
     study = dict(keys=keys, seeds=seed_list, labels={k: PAPER[k][0] for k in keys}, paper={k: PAPER[k][1] for k in keys},
                  bags={f"{k}/s{s}/{t}": str(b) for (k, s, t), b in evaluated.items()},
                  curves={f"{k}/s{s}": trained[f"{k}/s{s}"]["curve"] for k in keys for s in seed_list
                          if trained.get(f"{k}/s{s}", {}).get("curve")},
                  training={f"{k}/s{s}": trained[f"{_row_job(k)}/s{s}"]["training"] for k in keys for s in seed_list
                            if f"{_row_job(k)}/s{s}" in trained},
-                 efficiency=efficiency, missing=missing, deterministic=list(DETERMINISTIC),
+                 efficiency=inputs["efficiency"], missing=inputs["missing"], deterministic=list(DETERMINISTIC),
                  job_seconds={name: r.get("job_seconds") or r.get("training", {}).get("total_wall_time_s")
                               or r.get("training", {}).get("wall_time_s") for name, r in trained.items()},
                  lstm_samples=budget["lstm_samples"])
-    timing["total_s"] = round(time.perf_counter() - t0, 1)
-    write_study(report, study, timing)
+    write_study(report, study, inputs["timing"])
     _append_animation(report, bags / f"s{first}", [c["key"] for c in controllers])
-    _say(f"wrote {report} ({time.perf_counter() - t0:.0f} s in all)")
-    if missing:
-        _say(f"{len(missing)} trainings missing (the report lists them): " + "; ".join(f"{k}: {v}" for k, v in missing.items()))
-        return 1
-    return 0
+    return report
 
 
 def _curve_label(key: str) -> str:
@@ -462,26 +491,28 @@ def _discussion(budget: str) -> str:
 
 DISCUSSION = """\
 - **The plant is not SOFA's finger.** Ours is a 2-D plane-strain FEM section (docs/simulator.md)
-  with its own stiffness, damping and pressure range (0-25 kPa, 0-97 deg), stepped at 0.05 s; the
-  paper's is SOFA's 3-D PneuNet. Absolute errors cannot match; the ranking is what can be compared.
-- **The test trajectory is ours** (finger_sim.reference.test_trajectory: slow rise, plateau, slow
-  and fast sines, fast steps), not the paper's Fig. 5.2, which is not given numerically. Its fast
-  steps are faster than the finger can follow, so every controller has an irreducible error there
-  and the maximum errors are set by those steps and by the start from rest.
-- **Selection.** The FMCs and the plain RL controllers are kept by their validation error on fixed
-  training-family references (not the paper's best mean episode reward, which on randomly drawn
-  references mostly picks the easiest reference); the paper's rule is `--selection episode`.
+  with its own stiffness, damping and pressure range (0-25 kPa), stepped at 0.05 s; the paper's is
+  SOFA's 3-D PneuNet. Absolute errors cannot match; the ranking is what can be compared.
+- **Two references of ours** (the paper's Fig. 5.2 is not given numerically). `test` (the default,
+  finger_sim.reference.TestTrajectory) was chosen by a stated rule before any controller ran on
+  it: the feasibility oracle follows it to under 0.01 deg, from rest. `stress` (the earlier test
+  trajectory) has steps faster than the finger and a start from rest at 8.6 deg: the oracle's
+  0.302 deg there is error no controller can remove, and it sets every maximum.
+- **Selection.** Every learned row (FMCs, plain RL, the PI's grid, the direct FMC) is kept by one
+  objective on fixed training-family references (seeds 1000-1005, never a test reference): the
+  average error in excess of the oracle's, geometric mean over the references
+  (trainer/objective.py). The paper keeps the best mean episode reward (`--selection episode`),
+  which on randomly drawn references mostly picks the easiest reference.
 - **Budgets.** 60 episodes per RL training (the paper's Fig. 1.1 shows 250 for the plain RL
-  controllers): what fits this 2-core machine in minutes per controller.
-- **Reward.** The agents learn from the paper's squared error clipped at -1 per step (|e| > 1.8 deg):
-  unclipped, the critic's regression is dominated by the large errors of transients no controller
-  avoids (measured on FMC-DDPG: 1.3-1.4 deg unclipped, 0.82-0.84 deg clipped at -1, PI 0.70 deg, on
-  the test trajectory in process). The curves show the paper's unclipped reward. A squared error
-  still weighs the hard, fast segments most, while Table 5.1 averages |e|: the learned FMCs beat the
-  PI on the hardest training references and lose on the easy ones (measured per reference), and
-  they carry less integral action than the PI (their weights sum to about half the PI's -ki dt).
-- **FMC with DQN** exports a discrete FMC (argmax over per-increment linear scores); **FMC with SAC**
-  has the paper's linear mean, squashed by SB3's tanh into the action bound.
+  controllers), validation every 4 episodes; what fits this 2-core machine.
+- **Reward.** The agents learn from the paper's squared error clipped at -1 per step (|e| > 1.8 deg);
+  the curves show the paper's unclipped reward.
+- **FMC with DQN** scores each increment of F (11 increments, 0 to +-8 kPa) from the error memory
+  through one hidden layer of 64 sigmoid units (the paper's sigmoid) and applies the best; **FMC
+  with SAC** has the paper's linear mean, squashed by SB3's tanh into the action bound.
+- **The training family asks for more integral action than `test`**: the PI's grid picks ki 3.2e6
+  on it, while ki 1.6e6 is better on `test` (docs/training.md); a controller tuned on the family is
+  not tuned for `test`, which is the point of a test reference unlike the training data.
 """
 
 
@@ -498,16 +529,28 @@ def main(argv=None) -> int:
                                       "default: Ray on this machine")
     ap.add_argument("--workers", type=int, help="trainings at a time on this machine (default: its cores)")
     ap.add_argument("--out", type=Path, default=Path("runs"))
-    ap.add_argument("--bags", type=Path, default=Path("bags"))
+    ap.add_argument("--bags", type=Path, help="folder of the bags (default bags/; with --report-only, the folder "
+                                              "that holds s<seed>/, default bags/<name>)")
     ap.add_argument("--results", type=Path, default=Path("results"))
     ap.add_argument("--only", nargs="*", help="only these controllers (keys as in the report: pi, fmc_ddpg, ...)")
     ap.add_argument("--reuse", action="store_true", help="reuse trainings already in runs/<name>/ (re-evaluate)")
+    ap.add_argument("--report-only", action="store_true",
+                    help="no training, no run: write the report again from runs/<name>/ and the bags under --bags")
     ap.add_argument("--install-defaults", action="store_true",
                     help="no run: copy runs/<name>/'s trained files over the source tree's shipped defaults")
     args = ap.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         print(f"finger reproduce: --workers must be >= 1, got {args.workers}", file=sys.stderr)
         return 2
+    if args.report_only:
+        name = args.name or ("reproduce_quick" if args.quick else "reproduce")
+        try:
+            report = write_reproduction(args.out / name, args.bags or Path("bags") / name, args.results / name)
+        except ValueError as exc:  # ReportError (a bag that cannot be read) is one too
+            print(f"finger reproduce: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {report}")
+        return 0
     if args.install_defaults:
         name = args.name or ("reproduce_quick" if args.quick else "reproduce")
         try:
@@ -518,7 +561,8 @@ def main(argv=None) -> int:
         print("\n".join(f"installed {p}" for p in written) or f"nothing trained in {args.out / name}")
         return 0
     try:
-        return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags, results=args.results,
+        return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags or Path("bags"),
+                         results=args.results,
                          seeds=args.seeds, first_seed=args.seed, only=args.only, reuse=args.reuse,
                          address=args.address, workers=args.workers)
     except KeyboardInterrupt:

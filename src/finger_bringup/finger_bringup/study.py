@@ -62,6 +62,8 @@ def write_study(report: Path, study: dict, timing: dict) -> dict:
     fig_sample_efficiency.png, sample_efficiency.csv beside it); returns what was computed."""
     report = Path(report)
     out = report.parent
+    study = dict(study, efficiency={k: {int(n): v for n, v in by_n.items()}  # JSON made the counts strings
+                                    for k, by_n in (study.get("efficiency") or {}).items()})
     figures = per_seed_figures(study)
     estimates = {k: {name: mean_ci(v[name]) for name, _ in FIGURES} for k, v in figures.items()}
     diffs = [(a, b, name, difference(a, figures[a][name], b, figures[b][name]))
@@ -286,7 +288,7 @@ def _efficiency_claims(study: dict):
     eff, training = study["efficiency"], study["training"]
 
     def at(key, n):
-        return eff.get(key, {}).get(n) or eff.get(key, {}).get(str(n))
+        return eff.get(key, {}).get(n)
 
     if at("fmc_ddpg", 400) and at("lstm_closed", study["lstm_samples"]):
         d = difference("fmc_ddpg", at("fmc_ddpg", 400), "lstm_closed", at("lstm_closed", study["lstm_samples"]))

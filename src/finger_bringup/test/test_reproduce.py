@@ -53,6 +53,12 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
         assert (tmp_path / "runs" / "r" / "s1" / key / "checkpoints" / "800.yaml").is_file()
     assert (tmp_path / "runs" / "r" / "s1" / "fmc_dqn" / "fmc_dqn.yaml").is_file()
     assert "cannot tell (too few seeds)" in report  # two seeds decide no claim
+    again = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", "--report-only", "--name", "r",
+                            "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags" / "r"),
+                            "--results", str(tmp_path / "again")], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert (tmp_path / "again" / "r" / "report.md").read_text() == report  # the same report, from the same bags
+    assert json.loads((tmp_path / "again" / "r" / "study.json").read_text()) == study
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -60,6 +66,7 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
     (["--workers", "0"], "--workers must be >= 1, got 0"),
     (["--address", "127.0.0.1:9"], "the Ray cluster at 127.0.0.1:9 does not answer"),
     (["--only", "pid"], "unknown controllers pid"),
+    (["--report-only"], "no finished study to report on"),
 ])
 def test_bad_arguments_get_one_line(tmp_path, args, needle):
     done = _reproduce(tmp_path, "--quick", *args, timeout=120)

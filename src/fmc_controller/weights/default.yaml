@@ -1,12 +1,12 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -7.926854610443115
-- 2.9503490924835205
-- 0.51754230260849
-- 0.48270079493522644
-- 0.366279274225235
-bias: -0.004181522876024246
+- -9.917017936706543
+- 2.901668071746826
+- 0.507586658000946
+- 0.8173068165779114
+- 0.623843789100647
+bias: 0.00864388421177864
 activation: tanh
 scale: 20000.0
 offset: 0.0
@@ -14,10 +14,10 @@ dt: 0.05
 p_max: 25000.0
 provenance:
   algorithm: FMC-DDPG (stable-baselines3 DDPG, single-layer actor)
-  run: fmc_ddpg
+  run: job
   seed: 0
-  training_samples: 20400
-  episodes: 51
+  training_samples: 12800
+  episodes: 32
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -27,13 +27,15 @@ provenance:
   - 1003
   - 1004
   - 1005
+  validate_every: 4
   best:
-    episode: 51
-    env_steps: 20400
-    wall_time_s: 229.94
-    mean_episode_reward: -10.070611462032609
-    validation_error_deg: 1.9719353085030882
-  date: '2026-12-12'
+    episode: 32
+    env_steps: 12800
+    wall_time_s: 120.96
+    mean_episode_reward: -7.48681723415438
+    validation_error_deg: 1.9726958833157309
+    validation_excess_deg: 0.5967710970812699
+  date: '2026-12-15'
   complete: true
   interrupted: false
   config:
@@ -41,13 +43,15 @@ provenance:
     action_bound: 20000.0
     increments:
     - -8000.0
-    - -2000.0
-    - -500.0
+    - -3000.0
+    - -1000.0
+    - -300.0
     - -100.0
     - 0.0
     - 100.0
-    - 500.0
-    - 2000.0
+    - 300.0
+    - 1000.0
+    - 3000.0
     - 8000.0
     reward_floor: -1.0
     reward: squared

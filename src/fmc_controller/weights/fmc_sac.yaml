@@ -1,12 +1,12 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -12.875539779663086
-- 3.73309326171875
-- 0.23516274988651276
-- 0.032974906265735626
-- 1.0124413967132568
-bias: -0.002570078242570162
+- -13.089517593383789
+- 3.928622007369995
+- -0.21150566637516022
+- -0.12450584024190903
+- 1.5185786485671997
+bias: -0.005190214607864618
 activation: tanh
 scale: 20000.0
 offset: 0.0
@@ -14,10 +14,10 @@ dt: 0.05
 p_max: 25000.0
 provenance:
   algorithm: FMC-SAC (stable-baselines3 SAC, single-layer actor)
-  run: fmc_sac
+  run: job
   seed: 0
-  training_samples: 22400
-  episodes: 56
+  training_samples: 24000
+  episodes: 60
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -27,13 +27,15 @@ provenance:
   - 1003
   - 1004
   - 1005
+  validate_every: 4
   best:
-    episode: 56
-    env_steps: 22400
-    wall_time_s: 356.03
-    mean_episode_reward: -0.22797322961705663
-    validation_error_deg: 2.1803064566429713
-  date: '2026-12-12'
+    episode: 60
+    env_steps: 24000
+    wall_time_s: 316.85
+    mean_episode_reward: -0.3743832742012752
+    validation_error_deg: 2.2209823740762125
+    validation_excess_deg: 0.7852373528492494
+  date: '2026-12-15'
   complete: true
   interrupted: false
   config:
@@ -41,13 +43,15 @@ provenance:
     action_bound: 20000.0
     increments:
     - -8000.0
-    - -2000.0
-    - -500.0
+    - -3000.0
+    - -1000.0
+    - -300.0
     - -100.0
     - 0.0
     - 100.0
-    - 500.0
-    - 2000.0
+    - 300.0
+    - 1000.0
+    - 3000.0
     - 8000.0
     reward_floor: -1.0
     reward: squared
