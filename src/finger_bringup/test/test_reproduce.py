@@ -45,7 +45,7 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
     for section in ("## Over 2 seeds", "### Which differences are significant", "## Sample efficiency",
                     "## The paper's claims", "## Where the time went"):
         assert section in report
-    assert "--quick run" in report and (results / "animation_pi.gif").is_file()
+    assert "--quick run" in report and (results / "animation_fmc_ddpg.gif").is_file()
     assert (results / "fig_seeds_curves.png").is_file() and (results / "fig_sample_efficiency.png").is_file()
     for key in ("fmc_ddpg", "fmc_dqn"):  # checkpoints after 400 and 800 samples, per seed, as the table says
         assert sorted(study["efficiency"][key]) == ["400", "800"]

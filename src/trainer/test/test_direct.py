@@ -41,4 +41,4 @@ def test_bad_budgets_are_refused():
 def test_the_shipped_pi_is_the_default_start():
     from trainer.direct import shipped_pi_gains
 
-    assert shipped_pi_gains() == (1e4, 3.2e6)
+    assert shipped_pi_gains() == (2e4, 3.2e6)  # config/pi_controller.yaml, from the reproduction's PI grid
