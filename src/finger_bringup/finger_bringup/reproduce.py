@@ -19,7 +19,6 @@
 """
 from __future__ import annotations
 
-import csv
 import datetime
 import json
 import os
@@ -158,6 +157,11 @@ def _row_job(key: str) -> str:
     return "lstm" if key in ("lstm_open", "lstm_closed") else key
 
 
+def _job_name(key: str, seed: int) -> str:
+    """The training a row's controller comes from: the PI's one grid search, else the row's job of that seed."""
+    return "pi/s0" if key == "pi" else f"{_row_job(key)}/s{seed}"
+
+
 # ----------------------------------------------------------------------------- evaluation
 
 def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test",
@@ -238,7 +242,7 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) 
     items = []
     for key in keys:
         for seed in seeds:
-            result = trained.get(f"{_row_job(key)}/s{seed}")
+            result = trained.get(_job_name(key, seed))
             if not result:
                 continue
             if key.startswith(("fmc_", "rl_")) and key != "fmc_direct":
@@ -254,11 +258,6 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) 
     for (key, n, seed, _), e in zip(items, errors):
         table.setdefault(key, {}).setdefault(n, {})[seed] = e
     return {k: {n: [by_seed[s] for s in sorted(by_seed)] for n, by_seed in sorted(v.items())} for k, v in table.items()}
-
-
-def _curve(path: Path) -> list[float]:
-    with Path(path).open() as f:
-        return [float(row["mean_episode_reward"]) for row in csv.DictReader(f)]
 
 
 # ----------------------------------------------------------------------------- the study
@@ -320,9 +319,8 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
             for seed in ([seed_list[0]] if key in DETERMINISTIC else seed_list):
                 if key == "oracle":
                     to_run.append((key, seed, None))
-                elif f"{'pi' if key == 'pi' else _row_job(key)}/s{0 if key == 'pi' else seed}" in trained:
-                    job = "pi/s0" if key == "pi" else f"{_row_job(key)}/s{seed}"
-                    to_run.append((key, seed, Path(trained[job]["file"])))
+                elif _job_name(key, seed) in trained:
+                    to_run.append((key, seed, Path(trained[_job_name(key, seed)]["file"])))
         t_eval = time.perf_counter()
         _say(f"evaluating {len(to_run)} controllers on both references in the ROS graph")
         evaluated = _evaluate_all(to_run, bags, results)
@@ -362,7 +360,7 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
     """The report of a finished study, from its trainings (runs/<name>/trained.json, study_inputs.json)
     and the evaluation bags under ``bags`` (``finger reproduce --report-only``: no training, no run)."""
     from .report import write_report
-    from .study import write_study
+    from .study import read_rewards, write_study
 
     runs, bags, results = Path(runs), Path(bags), Path(results)
     try:
@@ -379,12 +377,12 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
         if (key, first, "test") not in evaluated:
             continue
         label, paper = PAPER[key]
-        job = trained.get("pi/s0" if key == "pi" else f"{_row_job(key)}/s{first}", {})
+        job = trained.get(_job_name(key, first), {})
         controllers.append(dict(key=key, label=label, bag=evaluated[(key, first, "test")],
                                 stress_bag=evaluated[(key, first, "stress")], paper=paper,
                                 training=job.get("training", {})))
         if job.get("curve"):
-            curves[_curve_label(key)] = _curve(job["curve"])
+            curves[_curve_label(key)] = read_rewards(job["curve"])
     meta = dict(inputs["meta"], bags=str(bags))
     results.mkdir(parents=True, exist_ok=True)
     report = write_report(results, controllers, curves, meta,

@@ -52,6 +52,12 @@ def per_seed_figures(study: dict) -> dict:
     return out
 
 
+def read_rewards(curve) -> list[float]:
+    """The mean reward per episode of a training's curve.csv (the paper's reward, unclipped)."""
+    with Path(curve).open() as f:
+        return [float(row["mean_episode_reward"]) for row in csv.DictReader(f)]
+
+
 def _metrics(bag) -> dict:
     run = read_run(Path(bag))
     return tracking_metrics(run.t, run.theta, run.theta_ref)
@@ -134,8 +140,7 @@ def _curves(out: Path, study: dict) -> str:
     for name, path in study["curves"].items():
         key = name.split("/")[0]
         try:
-            with Path(path).open() as f:
-                by_row.setdefault(key, []).append([float(r["mean_episode_reward"]) for r in csv.DictReader(f)])
+            by_row.setdefault(key, []).append(read_rewards(path))
         except OSError:
             continue
     if not by_row:
@@ -314,10 +319,7 @@ def _efficiency_claims(study: dict):
         curves = [c for name, c in study["curves"].items() if name.startswith(f"{key}/")]
         if not curves:
             continue
-        rewards = []
-        for path in curves:
-            with Path(path).open() as f:
-                rewards.append([float(r["mean_episode_reward"]) for r in csv.DictReader(f)])
+        rewards = [read_rewards(path) for path in curves]
         n = min(len(r) for r in rewards)
         if n < 20:
             continue
