@@ -6,6 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={package_name: ["roms/*.npz", "roms/*.yaml"]},  # the shipped reduced models
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -13,7 +14,7 @@ setup(
                                          "lib_shims/oracle_controller"]),
     ],
     install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "matplotlib", "PyYAML"],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",
     description="FEM simulation of a pneumatic soft finger whose output is the tip angle.",

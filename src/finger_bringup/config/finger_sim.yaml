@@ -8,14 +8,21 @@
     timeout_policy: hold      # hold | stop
     max_steps: 0              # 0: run until stopped
     mesh_every: 10            # publish the mesh Marker every N steps
-    mesh_nodes: 500
+    # the physical finger (docs/simulator.md): quadratic triangles on about 8 000 nodes, wall
+    # contact, SDIRK2 with two substeps, p_max 10 kPa, run by its shipped reduced model
+    mesh_order: 2
+    mesh_nodes: 8000
+    rom_file: auto            # auto: the shipped reduced model when one fits these settings; "": the full model
     material:
       law: neo_hookean
       young: 550000.0
       poisson: 0.45
+    contact:
+      enabled: true
     solver:
       dt: 0.05
-      substeps: 1
+      scheme: sdirk2
+      substeps: 2
       mode: newton
     limits:
-      p_max: 25000.0
+      p_max: 10000.0

@@ -6,7 +6,7 @@
     result.observation.tip_angle     # rad
     StepSensitivity(sim.model, state_before, result).jvp(d_command=1.0)   # d(next state)/dp
 """
-from .config import FingerConfig, LimitsConfig, MaterialConfig, SolverConfig
+from .config import FingerConfig, LimitsConfig, MaterialConfig, SolverConfig, linear_finger
 from .errors import (ConfigError, ElementInversionError, FingerSimError, InvalidCommandError,
                      NewtonDivergenceError, StepFailedError)
 from .geometry import FingerGeometry, Mesh, build_mesh
@@ -17,5 +17,5 @@ __all__ = [
     "ConfigError", "ElementInversionError", "FingerConfig", "FingerGeometry", "FingerModel", "FingerSim",
     "FingerSimError", "FingerState", "InvalidCommandError", "LimitsConfig", "MaterialConfig", "Mesh",
     "NewtonDivergenceError", "Observation", "SensitivityError", "SolverConfig", "StepFailedError", "StepResult",
-    "StepSensitivity", "build_mesh", "tracking_cost_and_gradient",
+    "StepSensitivity", "build_mesh", "linear_finger", "tracking_cost_and_gradient",
 ]

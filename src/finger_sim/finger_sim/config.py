@@ -32,11 +32,11 @@ class MaterialConfig:
 class SolverConfig:
     dt: float = 0.05
     """Control period [s]: one call of step() advances by dt."""
-    substeps: int = 1
-    """Implicit steps (stages of the scheme) per control period."""
-    scheme: str = "euler"
-    """'euler' (backward Euler: first order, one Newton solve per substep) or 'sdirk2'
-    (Alexander's two-stage SDIRK: second order, L-stable, two solves per substep)."""
+    substeps: int = 2
+    """Implicit steps of the scheme per control period."""
+    scheme: str = "sdirk2"
+    """'sdirk2' (default; Alexander's two-stage SDIRK: second order, L-stable, two solves per
+    substep) or 'euler' (backward Euler: first order, one Newton solve per substep)."""
     mode: str = "newton"
     """'newton' (iterate to tolerance) or 'linearized' (one linear solve per substep, as SOFA's EulerImplicit)."""
     newton_rtol: float = 1e-6
@@ -55,11 +55,10 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class ContactConfig:
-    enabled: bool = False
+    enabled: bool = True
     """Frictionless self-contact of the outer walls (the facing walls of the slits): a smooth
     log barrier in the incremental potential. Without it the walls pass through each other from
-    about 10 kPa on the default mesh (docs/simulator.md); off by default only until the shipped
-    controllers are re-trained on the plant with contact."""
+    about 3.75 kPa on converged meshes (docs/simulator.md)."""
     activation_distance: float = 1e-4
     """Gap [m] below which the barrier acts (IPC's d-hat): the walls never come closer than
     0 and start to push at this gap. 0.1 mm, 5 % of the 2 mm slit."""
@@ -73,8 +72,9 @@ class ContactConfig:
 
 @dataclass(frozen=True)
 class LimitsConfig:
-    p_max: float = 25e3
-    """Largest accepted chamber gauge pressure [Pa]; commands are clamped to [0, p_max]."""
+    p_max: float = 10e3
+    """Largest accepted chamber gauge pressure [Pa]; commands are clamped to [0, p_max]. 10 kPa
+    bends the finger with wall contact to about 100 degrees, the range of the paper's finger."""
     max_rate: float = 0.0
     """Largest pressure change per second [Pa/s]; 0 disables the rate limit."""
 
@@ -82,22 +82,25 @@ class LimitsConfig:
 @dataclass(frozen=True)
 class FingerConfig:
     geometry: FingerGeometry = field(default_factory=FingerGeometry)
-    mesh_nodes: int = 500
-    """Target node count of the mesh (the mesher lands within 5 %)."""
+    mesh_nodes: int = 8000
+    """Target node count of the mesh, mid-side nodes included (the mesher lands within 5 %).
+    8 000 quadratic nodes put the static tip angle within 3 % of the converged one."""
     mesh_min_angle: float = 30.0
     """Smallest triangle angle [deg] the mesher guarantees."""
-    mesh_order: int = 1
-    """1: linear (3-node) triangles; 2: quadratic (6-node) triangles, which do not lock in the
-    bending of the thin walls."""
+    mesh_order: int = 2
+    """2: quadratic (6-node) triangles, which do not lock in the bending of the thin walls;
+    1: linear (3-node) triangles (30-50 % too stiff on meshes that run fast)."""
     material: MaterialConfig = field(default_factory=MaterialConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     gravity: tuple[float, float] = (0.0, 0.0)
     """Body acceleration [m/s^2] in the section's plane; (0, -9.81) hangs the finger flat."""
-    rom_file: str = ""
-    """A reduced-order model (.npz from finger_rom) of exactly this configuration's full model, run
-    in its place; '' runs the full finite-element model."""
+    rom_file: str = "auto"
+    """A reduced-order model (.npz from finger_rom) of this configuration's full model (same mesh,
+    material, contact, damping and limits), run in its place: 'auto' takes the shipped one when
+    one fits (the default finger's does, 20 times faster than its full model) and otherwise runs
+    the full model; '' always runs the full finite-element model."""
 
     def __post_init__(self):
         _check(self)
@@ -288,3 +291,13 @@ def _field_docs(cls) -> dict[str, str]:
                 and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
             docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
+
+
+def linear_finger(**changes) -> FingerConfig:
+    """The earlier default plant: linear triangles on about 500 nodes, no wall contact, one
+    backward-Euler step per period, p_max 25 kPa. About 800 steps/s, but 30-50 % too stiff, its
+    transient twice too slow and its walls passing through each other (docs/simulator.md): for
+    tests of the machinery and quick experiments, not for results about the finger."""
+    base = FingerConfig(mesh_nodes=500, mesh_order=1, contact=ContactConfig(enabled=False),
+                        solver=SolverConfig(substeps=1, scheme="euler"), limits=LimitsConfig(p_max=25e3), rom_file="")
+    return base.replace(**changes) if changes else base

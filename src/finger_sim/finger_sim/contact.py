@@ -608,6 +608,11 @@ def max_step(x, dx, node, seg, fraction=0.8):
     t_hit = np.inf
     for m in range(len(node)):
         i, a, b = node[m], seg[m, 0], seg[m, 1]
+        # no point of the segment moves farther than its faster end: a pair whose gap exceeds what
+        # the node and the segment can close together over t in [0, 1] cannot touch (most pairs)
+        reach = math.hypot(dx[i, 0], dx[i, 1]) + max(math.hypot(dx[a, 0], dx[a, 1]), math.hypot(dx[b, 0], dx[b, 1]))
+        if _distance(x[i, 0], x[i, 1], x[a, 0], x[a, 1], x[b, 0], x[b, 1]) > 1.000001 * reach:
+            continue
         t = _first_touch(x[i, 0], x[i, 1], x[a, 0], x[a, 1], x[b, 0], x[b, 1],
                          dx[i, 0], dx[i, 1], dx[a, 0], dx[a, 1], dx[b, 0], dx[b, 1])
         if t < t_hit:

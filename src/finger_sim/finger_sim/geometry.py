@@ -249,7 +249,6 @@ def _polygon_area(p: np.ndarray) -> float:
 def _renumber(nodes, tris, seg):
     """Reverse Cuthill-McKee order: neighbouring nodes get neighbouring numbers (cache locality)."""
     import scipy.sparse as sp
-    from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     n = len(nodes)
     k = tris.shape[1]
@@ -257,10 +256,42 @@ def _renumber(nodes, tris, seg):
     i = tris[:, [a for a, _ in pairs]].ravel()
     j = tris[:, [b for _, b in pairs]].ravel()
     graph = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    order = reverse_cuthill_mckee(graph, symmetric_mode=True)
+    order = reverse_cuthill_mckee(graph)
     new_of_old = np.empty(n, dtype=np.int64)
     new_of_old[order] = np.arange(n)
     return nodes[order], new_of_old[tris], new_of_old[seg]
+
+
+def reverse_cuthill_mckee(graph) -> np.ndarray:
+    """The reverse Cuthill-McKee permutation of a symmetric sparse graph, ties broken by node number.
+
+    scipy's own breaks ties in degree with numpy's unstable argsort, whose order depends on the
+    CPU's SIMD level (AVX2 and AVX-512 give different 6-node meshes), and a mesh, hence a model id
+    and every file built on it, must be the same on every machine. Same algorithm: each component
+    from its lowest-degree node, breadth first, the new neighbours of a node by increasing degree.
+    """
+    graph = graph.tocsr()
+    graph.sum_duplicates()
+    graph.sort_indices()
+    ptr, ind = graph.indptr, graph.indices
+    degree = np.diff(ptr)
+    visited = np.zeros(graph.shape[0], dtype=bool)
+    order: list[int] = []
+    for start in np.argsort(degree, kind="stable"):
+        if visited[start]:
+            continue
+        visited[start] = True
+        head = len(order)
+        order.append(int(start))
+        while head < len(order):
+            v = order[head]
+            head += 1
+            new = ind[ptr[v]:ptr[v + 1]]
+            new = new[~visited[new]]
+            new = new[np.argsort(degree[new], kind="stable")]
+            visited[new] = True
+            order.extend(new.tolist())
+    return np.array(order[::-1], dtype=np.int64)
 
 
 def _counter_clockwise(nodes, tris):

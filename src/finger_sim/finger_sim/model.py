@@ -125,6 +125,10 @@ def sdirk2_second_stage(x1_minus_xn, v_n, h):
   # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
+# solver settings that only choose how time is stepped, not what is simulated
+TIME_STEPPING = ("dt", "substeps", "scheme", "mode", "newton_rtol", "newton_atol", "max_iterations")
+
+
 class FingerModel:
     """Geometry, mesh, materials and solver settings, built once; holds no state."""
 
@@ -186,8 +190,19 @@ class FingerModel:
         self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
         settings = c.to_dict()
         settings.pop("rom_file")  # a reduced model of this model runs with the same states
-        self.id = hashlib.sha256(np.ascontiguousarray(m.nodes).tobytes() + np.ascontiguousarray(m.connectivity).tobytes()
-                                 + repr(settings).encode()).hexdigest()[:16]
+        mesh_bytes = np.ascontiguousarray(m.nodes).tobytes() + np.ascontiguousarray(m.connectivity).tobytes()
+        self.id = hashlib.sha256(mesh_bytes + repr(settings).encode()).hexdigest()[:16]
+        # the model without its time stepping: what a reduced model's basis and cubature depend on
+        for key in TIME_STEPPING:
+            settings["solver"].pop(key)
+        self.space_id = hashlib.sha256(mesh_bytes + repr(settings).encode()).hexdigest()[:16]
+
+    @property
+    def description(self) -> str:
+        """One line for logs: what this model is."""
+        c = self.config
+        return (f"full model, {self.mesh.n_nodes} nodes of order {c.mesh_order}, contact "
+                f"{'on' if c.contact.enabled else 'off'}, {c.solver.scheme} x {c.solver.substeps}")
 
     # ---- state -------------------------------------------------------------------------
     def initial_state(self) -> FingerState:
@@ -590,16 +605,25 @@ class FingerModel:
         return None
 
 
+def reduced_or_full(full: "FingerModel"):
+    """The model ``full.config.rom_file`` asks for: the reduced model in that file, the shipped
+    reduced model of this full model for 'auto' (the full model itself when none fits), or the
+    full model for ''."""
+    rom_file = full.config.rom_file
+    if not rom_file:
+        return full
+    from .rom import load_rom, shipped_rom
+
+    path = shipped_rom(full) if rom_file == "auto" else rom_file
+    return load_rom(path, full) if path else full
+
+
 class FingerSim:
     """A model and its current state: the object a node or an environment holds."""
 
     def __init__(self, config: FingerConfig | None = None, model: FingerModel | None = None):
         if model is None:
-            model = FingerModel(config)
-            if model.config.rom_file:  # the reduced model of that full model runs in its place
-                from .rom import load_rom
-
-                model = load_rom(model.config.rom_file, model)
+            model = reduced_or_full(FingerModel(config))
         self.model = model
         self.state = self.model.initial_state()
         self.last: StepResult | None = None

@@ -31,6 +31,9 @@ THETA_TOLERANCE = 1e-7
 """[rad] the solve stops when the next θ is this close to the target (6e-6 deg)."""
 PRESSURE_TOLERANCE = 1e-3
 """[Pa] or when the bracket on the pressure is this narrow."""
+BRACKET_FRACTION = 0.01
+"""The first bracket around the pressure already applied, as a fraction of the range; it grows
+fourfold until it holds the root or reaches an end of the range."""
 
 
 @dataclass(frozen=True)
@@ -83,16 +86,47 @@ class Oracle:
                 trials[p] = self.model.step(state, p)
             return trials[p].observation.tip_angle - target
 
-        f_lo = theta_after(lo)
-        if f_lo >= 0.0 or hi <= lo:
-            return lo, trials[lo], "min" if f_lo > THETA_TOLERANCE else ""
-        try:
-            f_hi = theta_after(hi)
-        except StepFailedError:  # the model cannot take the whole range: search where it can
-            hi, f_hi = self._highest_feasible(theta_after, lo, hi)
-        if f_hi <= 0.0:
-            return hi, trials[hi], "max" if f_hi < -THETA_TOLERANCE else ""
-        p = _regula_falsi(theta_after, lo, f_lo, hi, f_hi)
+        if hi <= lo:  # the rate limit leaves one pressure
+            f = theta_after(lo)
+            return lo, trials[lo], "min" if f > THETA_TOLERANCE else "max" if f < -THETA_TOLERANCE else ""
+        # bracket the root outwards from the pressure already applied: the answer is usually near it,
+        # and a step to an end of the range is the model's most expensive one (a large jump)
+        p0 = min(max(state.pressure, lo), hi)
+        f0 = theta_after(p0)
+        if abs(f0) <= THETA_TOLERANCE:
+            return p0, trials[p0], ""
+        width = BRACKET_FRACTION * (hi - lo)
+        a, fa, b, fb = (p0, f0, None, None) if f0 < 0.0 else (None, None, p0, f0)
+        while True:
+            if f0 < 0.0:  # θ falls short: raise the pressure
+                p = min(a + width, hi)
+                try:
+                    fp = theta_after(p)
+                except StepFailedError:  # the model cannot take the whole range: search where it can
+                    p, fp = self._highest_feasible(theta_after, a, p)
+                    if fp <= 0.0:
+                        return p, trials[p], "max" if fp < -THETA_TOLERANCE else ""
+                if fp >= 0.0:
+                    b, fb = p, fp
+                    break
+                a, fa = p, fp
+                if p >= hi:
+                    return hi, trials[hi], "max" if fp < -THETA_TOLERANCE else ""
+            else:  # θ overshoots: lower it
+                p = max(b - width, lo)
+                fp = theta_after(p)
+                if fp <= 0.0:
+                    a, fa = p, fp
+                    break
+                b, fb = p, fp
+                if p <= lo:
+                    return lo, trials[lo], "min" if fp > THETA_TOLERANCE else ""
+            width *= 4.0
+        if abs(fa) <= THETA_TOLERANCE:
+            return a, trials[a], ""
+        if abs(fb) <= THETA_TOLERANCE:
+            return b, trials[b], ""
+        p = _regula_falsi(theta_after, a, fa, b, fb)
         return p, trials[p], ""
 
     @staticmethod

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--p-max", type=float, default=None, help="peak pressure [Pa] (default: the model's limits.p_max)")
     ap.add_argument("--rise", type=float, default=5.0, help="ramp duration [s]")
     ap.add_argument("--hold", type=float, default=2.0, help="hold at the peak [s]")
-    ap.add_argument("--nodes", type=int, default=None, help="mesh node target (default 500)")
+    ap.add_argument("--nodes", type=int, default=None, help="mesh node target (default: the physical finger's 8000, run by its reduced model; another target runs the full model)")
     ap.add_argument("--out", type=Path, default=Path("results/ramp"), help="folder for ramp.png, ramp.md, ramp.csv")
     args = ap.parse_args(argv)
     try:

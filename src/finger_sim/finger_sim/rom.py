@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -61,38 +62,104 @@ def reduced_energy(law, q, G, w, mu, lam):
 
 
 @nb.njit(cache=True)
-def reduced_force_and_tangent(law, q, G, w, mu, lam, force, tangent, with_tangent):
-    """force += sum_p w_p G_p^T P(F_p), tangent += sum_p w_p G_p^T C_p G_p; returns the smallest J."""
-    r = q.shape[0]
+def reduced_force_and_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_tangent):
+    """force += sum_p w_p G_p^T P(F_p), tangent += sum_p w_p G_p^T C_p G_p; returns the smallest J.
+
+    GT is G reshaped to (4 m, r) and transposed: both sums are one BLAS product over the points,
+    which is what makes a fresh tangent cheap enough to take at every Newton iteration."""
+    m, r = G.shape[0], q.shape[0]
     F = np.empty(4)
     P = np.empty(4)
     C = np.empty((4, 4))
-    CG = np.empty((4, r))
+    WP = np.empty(4 * m)
+    CG = np.empty((4 * m if with_tangent else 0, r))
     min_J = np.inf
-    for p in range(G.shape[0]):
+    for p in range(m):
         _point_F(q, G, p, F)
         J = stress_and_tangent(law, F, mu[p], lam[p], P, C)
         if J < min_J:
             min_J = J
             if J <= 0.0 and law == 1:
                 return J
-        for j in range(r):
-            force[j] += w[p] * (G[p, 0, j] * P[0] + G[p, 1, j] * P[1] + G[p, 2, j] * P[2] + G[p, 3, j] * P[3])
-        if not with_tangent:
-            continue
+        wp = w[p]
         for a in range(4):
-            for j in range(r):
-                CG[a, j] = w[p] * (C[a, 0] * G[p, 0, j] + C[a, 1] * G[p, 1, j] + C[a, 2] * G[p, 2, j]
-                                   + C[a, 3] * G[p, 3, j])
-        for i in range(r):
-            g0, g1, g2, g3 = G[p, 0, i], G[p, 1, i], G[p, 2, i], G[p, 3, i]
-            for j in range(i, r):
-                tangent[i, j] += g0 * CG[0, j] + g1 * CG[1, j] + g2 * CG[2, j] + g3 * CG[3, j]
+            WP[4 * p + a] = wp * P[a]
+        if with_tangent:
+            for a in range(4):
+                c0, c1, c2, c3 = wp * C[a, 0], wp * C[a, 1], wp * C[a, 2], wp * C[a, 3]
+                for j in range(r):
+                    CG[4 * p + a, j] = c0 * G[p, 0, j] + c1 * G[p, 1, j] + c2 * G[p, 2, j] + c3 * G[p, 3, j]
+    force += GT @ WP
     if with_tangent:
-        for i in range(r):
-            for j in range(i):
-                tangent[i, j] = tangent[j, i]
+        tangent += GT @ CG
     return min_J
+
+
+@nb.njit(cache=True)
+def contact_positions(q, X_c, phi_c, out):
+    """out (n_c, 2) = the wall nodes' positions X_c + Phi_c q."""
+    for c in range(X_c.shape[0]):
+        for k in range(2):
+            t = X_c[c, k]
+            for j in range(q.shape[0]):
+                t += phi_c[c, k, j] * q[j]
+            out[c, k] = t
+
+
+@nb.njit(cache=True)
+def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
+    """The barrier over every candidate pair at the wall positions xc: returns its energy [J] and
+    adds its reduced gradient (r,) and, with_hessian, its exact reduced Hessian Phi^T H Phi (r, r).
+    Only active pairs (d < dhat) cost more than a distance; inf as soon as one pair touches."""
+    r = phi_c.shape[2]
+    g = np.empty(6)
+    H = np.empty((6, 6))
+    Hp = np.empty((6, 6))
+    B = np.empty((6, r))
+    HB = np.empty((6, r))
+    total = 0.0
+    for k in range(pairs.shape[0]):
+        i, a, b = pairs[k, 0], pairs[k, 1], pairs[k, 2]
+        d = contact._distance(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1])
+        if d >= dhat:
+            continue
+        if d <= 0.0:
+            return np.inf
+        d = contact._distance_derivs(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1], g, H)
+        b0, b1, b2 = contact.barrier_derivatives(d, dhat)
+        total += b0
+        for n in range(3):
+            node = pairs[k, n]
+            for c in range(2):
+                for j in range(r):
+                    B[2 * n + c, j] = phi_c[node, c, j]
+        k1 = kappa * b1
+        for j in range(r):
+            t = 0.0
+            for e in range(6):
+                t += B[e, j] * g[e]
+            grad[j] += k1 * t
+        if not with_hessian:
+            continue
+        k2 = kappa * b2
+        for e in range(6):
+            for f in range(6):
+                Hp[e, f] = k2 * g[e] * g[f] + k1 * H[e, f]
+        for e in range(6):
+            for j in range(r):
+                t = 0.0
+                for f in range(6):
+                    t += Hp[e, f] * B[f, j]
+                HB[e, j] = t
+        for i2 in range(r):
+            for j in range(i2, r):
+                t = 0.0
+                for e in range(6):
+                    t += B[e, i2] * HB[e, j]
+                hess[i2, j] += t
+                if j != i2:
+                    hess[j, i2] += t
+    return kappa * total
 
 
 @nb.njit(cache=True)
@@ -112,32 +179,144 @@ def point_force_columns(law, Q, G, w, mu, lam, out):
 
 
 @nb.njit(cache=True)
-def reduce_pair_hessians(hess, local, phi_c, out):
-    """out += sum over pairs of Phi_pair^T H_pair Phi_pair (pairs with a zero block are skipped)."""
-    r = phi_c.shape[2]
-    B = np.empty((6, r))
-    HB = np.empty((6, r))
-    for k in range(hess.shape[0]):
-        if hess[k, 0, 0] == 0.0 and hess[k, 1, 1] == 0.0 and hess[k, 2, 2] == 0.0:
-            continue
-        for a in range(3):
-            for c in range(2):
-                for j in range(r):
-                    B[2 * a + c, j] = phi_c[local[k, a], c, j]
-        for a in range(6):
-            for j in range(r):
-                t = 0.0
-                for b in range(6):
-                    t += hess[k, a, b] * B[b, j]
-                HB[a, j] = t
-        for i in range(r):
-            for j in range(i, r):
-                t = 0.0
-                for a in range(6):
-                    t += B[a, i] * HB[a, j]
-                out[i, j] += t
-                if j != i:
-                    out[j, i] += t
+def _near_pairs(xc, pairs, limit):
+    """The candidate pairs closer than ``limit`` [m] at the wall positions xc (rows of pairs)."""
+    keep = np.empty(pairs.shape[0], np.int64)
+    n = 0
+    for k in range(pairs.shape[0]):
+        i, a, b = pairs[k, 0], pairs[k, 1], pairs[k, 2]
+        if contact._distance(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1]) < limit:
+            keep[n] = k
+            n += 1
+    return pairs[keep[:n]].copy()
+
+
+@nb.njit(cache=True)
+def _moved(xc, anchor, dxc):
+    """The farthest any wall node is from ``anchor`` along xc + t dxc, t in [0, 1] (a bound)."""
+    far = 0.0
+    for c in range(xc.shape[0]):
+        d = math.hypot(xc[c, 0] - anchor[c, 0], xc[c, 1] - anchor[c, 1]) + math.hypot(dxc[c, 0], dxc[c, 1])
+        if d > far:
+            far = d
+    return far
+
+
+NEAR_MARGIN = 1e-3
+"""[m] a stage works on the pairs closer than dhat + this at an anchor position: while no wall
+node is farther than half of it from the anchor, no other pair can come within dhat (a pair's
+distance falls by at most the motion of its node plus that of its segment's faster end)."""
+
+
+@nb.njit(cache=True)
+def _stage_potential(law, q, q_n, G, w, mu, lam, X_c, phi_c, pair_node, pair_seg, dhat, kappa, xc,
+                     diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv):
+    """The stage's incremental potential in q (see ReducedFinger._stage); inf where it is undefined."""
+    W = reduced_energy(law, q, G, w, mu, lam)
+    if not np.isfinite(W):
+        return np.inf
+    dq = q - q_n
+    E = 0.5 * diag * (dq @ dq) - dq @ rhs + W - pA * (area0 + area_grad @ q + 0.5 * (q @ (area_hess @ q)))
+    if bcv != 0.0:
+        E += 0.5 * bcv * (dq @ (K_n @ dq))
+    if pair_node.shape[0]:
+        contact_positions(q, X_c, phi_c, xc)
+        E += contact.energy(xc, pair_node, pair_seg, dhat, kappa)
+    return E
+
+
+NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TOUCH = 0, 1, 2, 3, 4
+
+
+@nb.njit(cache=True)
+def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg, dhat, kappa,
+                 area0, area_grad, area_hess, q_n, x0, f, K, min_J, diag, rhs, pA, K_n, bcv,
+                 atol, rtol, max_iterations, energy_resolution):
+    """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
+    iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
+    where the step does not descend, a continuous collision test before an Armijo line search.
+    f, K, min_J: the internal force, tangent and smallest J at x0, overwritten with those at the
+    result. Returns (status, x, iterations, residual norm); status is one of NEWTON_*."""
+    r = q_n.shape[0]
+    n_pairs = pairs.shape[0]
+    x = x0.copy()
+    xc = np.empty((X_c.shape[0], 2))
+    xt = np.empty((X_c.shape[0], 2))
+    dxc = np.empty((X_c.shape[0], 2))
+    zero_c = np.zeros((X_c.shape[0], 2))
+    gc = np.empty(r)
+    Hc = np.empty((r, r))
+    eye = np.eye(r)
+    ref = -1.0
+    rnorm = np.inf
+    E_x = np.nan
+    half = 0.5 * NEAR_MARGIN
+    anchor = np.full((X_c.shape[0], 2), np.inf)  # no near list yet
+    near = pairs[:0].copy()
+    for it in range(1, max_iterations + 1):
+        if it > 1:
+            f[:] = 0.0
+            K[:, :] = 0.0
+            min_J[0] = reduced_force_and_tangent(law, x, G, GT, w, mu, lam, f, K, True)
+        gc[:] = 0.0
+        Hc[:, :] = 0.0
+        if n_pairs:
+            contact_positions(x, X_c, phi_c, xc)
+            if _moved(xc, anchor, zero_c) > half:
+                anchor[:, :] = xc
+                near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
+            if not np.isfinite(reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)):
+                return NEWTON_TOUCH, x, it - 1, rnorm
+        dq = x - q_n
+        load = pA * (area_grad + area_hess @ x)
+        res = diag * dq - rhs + f + gc - load
+        if bcv != 0.0:
+            res += bcv * (K_n @ dq)
+        if ref < 0.0:
+            ref = max(np.linalg.norm(load), np.linalg.norm(rhs), atol)
+        rnorm = np.linalg.norm(res)
+        if not np.isfinite(rnorm):
+            return NEWTON_NONFINITE, x, it - 1, rnorm
+        if rnorm <= atol or rnorm <= rtol * ref:
+            return NEWTON_OK, x, it - 1, rnorm
+        A = K + Hc + diag * eye - pA * area_hess
+        if bcv != 0.0:
+            A += bcv * K_n
+        step = np.linalg.solve(A, -res)
+        if not res @ step < 0.0:  # indefinite: shift the diagonal until the step descends
+            big = np.abs(np.diag(A)).max()
+            for shift in (1e-2, 1e-1, 1.0, 10.0, 100.0):
+                step = np.linalg.solve(A + shift * big * eye, -res)
+                if res @ step < 0.0:
+                    break
+        t = 1.0
+        covered = True  # the whole step stays where the near list holds every pair that matters
+        if n_pairs:
+            contact_positions(step, zero_c, phi_c, dxc)
+            covered = _moved(xc, anchor, dxc) <= half
+            use = near if covered else pairs
+            t = contact.max_step(xc, dxc, use[:, 0].copy(), use[:, 1:].copy())
+        use = near if covered else pairs
+        node_use, seg_use = use[:, 0].copy(), use[:, 1:].copy()
+        if np.isnan(E_x):
+            E_x = _stage_potential(law, x, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
+                                   diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+        slope = res @ step
+        accepted = False
+        trial = x
+        E1 = np.inf
+        for _ in range(30):
+            trial = x + t * step
+            E1 = _stage_potential(law, trial, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
+                                  diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+            if E1 <= E_x + 1e-4 * t * slope or (-slope <= energy_resolution and np.isfinite(E1)):
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return NEWTON_NO_DESCENT, x, it - 1, rnorm
+        x, E_x = trial, E1  # the true energy either way: pairs off the near list add 0 where it covers
+    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm
 
 
 # ---- offline --------------------------------------------------------------------------------
@@ -260,6 +439,8 @@ class ReducedFinger:
     """The reduced model: the full model's interface (step, observe, initial_state, limit, ...)."""
 
     def __init__(self, full: FingerModel, phi_free, G, w, mu, lam, report: RomReport | None = None):
+        if full.config.solver.mode != "newton":
+            raise RomError(f"solver.mode = {full.config.solver.mode!r}: the reduced model iterates Newton; use 'newton'")
         self.full = full
         self.config = full.config
         self.mesh = full.mesh
@@ -297,11 +478,18 @@ class ReducedFinger:
         self._pair_local = np.ascontiguousarray(local.astype(np.int64))
         self._phi_c = np.ascontiguousarray(self._phi_nodes[self._contact_nodes])
         self._X_c = X[self._contact_nodes]
-        self._pair_hess = np.zeros((len(pairs), 6, 6))
+        self._pair_node = np.ascontiguousarray(self._pair_local[:, 0])
+        self._pair_seg = np.ascontiguousarray(self._pair_local[:, 1:])
+        self._GT = np.ascontiguousarray(self.G.reshape(-1, r).T)  # (r, 4 m): one BLAS product per sum
         self._dhat, self._kappa = full._dhat, full._kappa
         self._energy_resolution = full._energy_resolution
         self._converged = (None, None, np.inf)  # (q, reduced tangent, min J) of the last converged stage
         self._min_J = np.inf
+
+    @property
+    def description(self) -> str:
+        """One line for logs: what this model is."""
+        return f"reduced model ({self.modes} modes, {len(self.w)} cubature points) of the {self.full.description}"
 
     # ---- files ---------------------------------------------------------------------------------
     def save(self, path) -> None:
@@ -309,7 +497,7 @@ class ReducedFinger:
         report = dataclasses.asdict(self.report) if self.report else {}
         arrays = dict(phi=self.phi, G=self.G, w=self.w, mu=self.mu, lam=self.lam)
         digest = _digest(arrays)
-        meta = dict(format="finger_rom/1", full_model_id=self.full.id, sha256=digest, report=report,
+        meta = dict(format="finger_rom/2", space_id=self.full.space_id, sha256=digest, report=report,
                     config=self.config.replace(rom_file="").to_dict())
         with open(path, "wb") as f:
             np.savez(f, meta=json.dumps(meta), **arrays)
@@ -340,39 +528,42 @@ class ReducedFinger:
         return x
 
     def _contact_x(self, q):
-        return self._X_c + self._phi_c @ q
+        out = np.empty_like(self._X_c)
+        contact_positions(q, self._X_c, self._phi_c, out)
+        return out
 
     # ---- physics in q --------------------------------------------------------------------------
     def _internal(self, q, with_tangent=True):
         r = self.modes
         f, K = np.zeros(r), np.zeros((r, r))
-        mj = reduced_force_and_tangent(self.law, q, self.G, self.w, self.mu, self.lam, f, K, with_tangent)
+        mj = reduced_force_and_tangent(self.law, q, self.G, self._GT, self.w, self.mu, self.lam, f, K, with_tangent)
         return f, K, mj
 
-    def _contact(self, q, with_hessian=True):
-        """(barrier energy, gradient (r,), Hessian (r, r))."""
+    def _contact(self, q, with_hessian=True, xc=None):
+        """(barrier energy, gradient (r,), Hessian (r, r)); xc: the wall positions at q if known."""
         r = self.modes
+        g, H = np.zeros(r), np.zeros((r, r))
         if not len(self._pair_local):
-            return 0.0, np.zeros(r), np.zeros((r, r))
-        xc = self._contact_x(q)
-        pl = self._pair_local
-        E = float(contact.energy(xc, pl[:, 0], pl[:, 1:], self._dhat, self._kappa))
-        g = np.zeros_like(xc)
-        H = np.zeros((r, r))
-        if E > 0.0 or with_hessian:
-            contact.add_gradient_and_hessian(xc, pl[:, 0], pl[:, 1:], self._dhat, self._kappa, g, self._pair_hess)
-            if with_hessian:
-                reduce_pair_hessians(self._pair_hess, pl, self._phi_c, H)
-        return E, np.einsum("cik,ci->k", self._phi_c, g), H
+            return 0.0, g, H
+        xc = self._contact_x(q) if xc is None else xc
+        E = reduced_contact(xc, self._phi_c, self._pair_local, self._dhat, self._kappa, g, H, with_hessian)
+        return E, g, H
+
+    def _contact_energy(self, q) -> float:
+        if not len(self._pair_local):
+            return 0.0
+        return float(contact.energy(self._contact_x(q), self._pair_node, self._pair_seg, self._dhat, self._kappa))
 
     def _area(self, q):
         return self._area0 + self._area_grad @ q + 0.5 * q @ self._area_hess @ q
 
-    def _cross_free_fraction(self, q, dq) -> float:
+    def _cross_free_fraction(self, q, dq, xc=None) -> float:
         if not len(self._pair_local):
             return 1.0
-        pl = self._pair_local
-        return float(contact.max_step(self._contact_x(q), self._phi_c @ dq, pl[:, 0], pl[:, 1:]))
+        xc = self._contact_x(q) if xc is None else xc
+        dxc = np.empty_like(xc)
+        contact_positions(dq, np.zeros_like(xc), self._phi_c, dxc)
+        return float(contact.max_step(xc, dxc, self._pair_node, self._pair_seg))
 
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, state: FingerState, command: float) -> StepResult:
@@ -446,66 +637,23 @@ class ReducedFinger:
         if K_n is not None:
             rhs = rhs + beta * K_n @ b_v
 
-        def potential(q):
-            dq = q - q_n
-            W = reduced_energy(self.law, q, self.G, self.w, self.mu, self.lam)
-            if not np.isfinite(W):
-                return np.inf
-            E = 0.5 * diag * dq @ dq - dq @ (rhs + self._grav) + W + self._contact(q, False)[0] - p * depth * self._area(q)
-            if K_n is not None:
-                E += 0.5 * beta * c_v * dq @ K_n @ dq
-            return E
-
-        ref = None
-        rnorm = np.inf
-        E_x = None  # the potential at x, known after a line search
-        refresh, K_at_x = False, True
-        previous = np.inf
-        for it in range(1, s.max_iterations + 1):
-            if it > 1:
-                # chord Newton: the material tangent is refreshed only when the residual stalls
-                f, K_new, mj = self._internal(x, refresh)
-                K, K_at_x = (K_new, True) if refresh else (K, False)
-            _, gc, Hc = self._contact(x, True)
-            dq = x - q_n
-            r = diag * dq - rhs + f + gc - p * depth * (self._area_grad + self._area_hess @ x) - self._grav
-            if K_n is not None:
-                r += beta * c_v * K_n @ dq
-            if ref is None:
-                ref = max(np.linalg.norm(p * depth * (self._area_grad + self._area_hess @ x) + self._grav),
-                          np.linalg.norm(rhs), s.newton_atol)
-            rnorm = np.linalg.norm(r)
-            if not np.isfinite(rnorm):
-                raise NewtonDivergenceError(f"non-finite residual at p = {p:.6g} Pa (reduced model)", state0.copy(), p)
-            if rnorm <= s.newton_atol or rnorm <= s.newton_rtol * ref:
-                self._converged = (x, K if K_at_x else None, mj)
-                return x, it - 1
-            refresh = rnorm > 0.25 * previous
-            previous = rnorm
-            A = K + Hc + diag * np.eye(self.modes) - p * depth * self._area_hess
-            if K_n is not None:
-                A += beta * c_v * K_n
-            step = np.linalg.solve(A, -r)
-            if not np.dot(r, step) < 0.0:  # indefinite: shift the diagonal until the step descends
-                for mu_shift in (1e-2, 1e-1, 1.0, 10.0, 100.0):
-                    step = np.linalg.solve(A + mu_shift * np.abs(np.diag(A)).max() * np.eye(self.modes), -r)
-                    if np.dot(r, step) < 0.0:
-                        break
-            t = self._cross_free_fraction(x, step)
-            E0 = potential(x) if E_x is None else E_x
-            slope = float(np.dot(r, step))
-            for _ in range(30):
-                trial = x + t * step
-                E1 = potential(trial)
-                if E1 <= E0 + 1e-4 * t * slope or (-slope <= self._energy_resolution and np.isfinite(E1)):
-                    break
-                t *= 0.5
-            else:
-                raise NewtonDivergenceError(f"no Newton step reduces the energy at p = {p:.6g} Pa (reduced model)",
-                                            state0.copy(), p)
-            x, E_x = trial, E1
-        raise NewtonDivergenceError(f"Newton did not converge in {s.max_iterations} iterations at p = {p:.6g} Pa "
-                                    f"(reduced model, residual {rnorm:.3g})", state0.copy(), p)
+        bcv = beta * c_v if K_n is not None else 0.0
+        K_n = K_n if K_n is not None else np.zeros((self.modes, self.modes))
+        f, K = f.copy(), K.copy()
+        min_J = np.array([mj])
+        status, x, its, rnorm = newton_stage(
+            self.law, self.G, self._GT, self.w, self.mu, self.lam, self._X_c, self._phi_c, self._pair_local,
+            self._pair_node, self._pair_seg, self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
+            q_n, x, f, K, min_J, diag, rhs + self._grav, p * depth, K_n, bcv,
+            s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution)
+        if status == NEWTON_OK:
+            self._converged = (x, K, float(min_J[0]))
+            return x, its
+        why = {NEWTON_NONFINITE: "non-finite residual",
+               NEWTON_NO_DESCENT: "no Newton step reduces the energy",
+               NEWTON_TOUCH: "a wall node touched its segment",
+               NEWTON_MAX_ITERATIONS: f"Newton did not converge in {s.max_iterations} iterations"}[status]
+        raise NewtonDivergenceError(f"{why} at p = {p:.6g} Pa (reduced model, residual {rnorm:.3g})", state0.copy(), p)
 
 
 def _digest(arrays: dict) -> str:
@@ -516,6 +664,26 @@ def _digest(arrays: dict) -> str:
     return h.hexdigest()
 
 
+SHIPPED = Path(__file__).resolve().parent / "roms"
+"""The reduced models that come with the package, each beside the settings of its full model."""
+
+
+def _meta(path) -> dict:
+    with np.load(path, allow_pickle=False) as f:
+        return json.loads(str(f["meta"]))
+
+
+def shipped_rom(full: FingerModel) -> Path | None:
+    """The shipped reduced model of exactly this full model (same space id), or None."""
+    for path in sorted(SHIPPED.glob("*.npz")):
+        try:
+            if _meta(path).get("space_id") == full.space_id:
+                return path
+        except (OSError, KeyError, ValueError):
+            continue
+    return None
+
+
 def load_rom(path, full: FingerModel) -> ReducedFinger:
     """The reduced model in ``path`` for this full model; one-line RomError if it is not one, is
     damaged, or was built from another mesh or configuration."""
@@ -523,15 +691,17 @@ def load_rom(path, full: FingerModel) -> ReducedFinger:
         with np.load(path, allow_pickle=False) as f:
             meta = json.loads(str(f["meta"]))
             arrays = {k: f[k].copy() for k in ("phi", "G", "w", "mu", "lam")}
+        if not isinstance(meta, dict):
+            raise ValueError("its metadata is not a mapping")
     except (OSError, KeyError, ValueError) as exc:
         raise RomError(f"{path}: not a reduced finger model ({exc})") from None
-    if meta.get("format") != "finger_rom/1":
-        raise RomError(f"{path}: format {meta.get('format')!r}, expected 'finger_rom/1'")
+    if meta.get("format") != "finger_rom/2":
+        raise RomError(f"{path}: format {meta.get('format')!r}, expected 'finger_rom/2' (rebuild it with finger_rom)")
     if _digest(arrays) != meta.get("sha256"):
         raise RomError(f"{path}: its arrays do not match their sha256 (damaged file)")
-    if meta.get("full_model_id") != full.id:
-        raise RomError(f"{path}: built from another full model (id {meta.get('full_model_id')}, this one {full.id}): "
-                       "rebuild it with finger_rom for these settings")
+    if meta.get("space_id") != full.space_id:
+        raise RomError(f"{path}: built from another full model (id {meta.get('space_id')}, this one {full.space_id}: "
+                       f"mesh, material, contact, damping or limits differ): rebuild it with finger_rom for these settings")
     if arrays["phi"].shape[0] != full.pattern.n_free:
         raise RomError(f"{path}: its basis has {arrays['phi'].shape[0]} dofs, the model {full.pattern.n_free}")
     report = meta.get("report") or {}

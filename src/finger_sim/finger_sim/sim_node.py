@@ -107,7 +107,7 @@ class FingerSimNode(Node):
         else:
             self.create_timer(0.005, self._lockstep_watch)
         self.get_logger().info(
-            f"finger ready: {self.sim.model.mesh.n_nodes} nodes, {cfg.material.law}, dt {cfg.solver.dt} s, "
+            f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
             f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
 
     # ---- parameters --------------------------------------------------------------------

@@ -4,7 +4,8 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from finger_sim import FingerConfig, FingerModel
+from finger_sim import FingerModel
+from finger_sim.config import linear_finger
 from finger_sim.geometry import build_rectangle_mesh
 
 L, H = 0.1, 0.01
@@ -12,7 +13,7 @@ L, H = 0.1, 0.01
 
 def tip_deflection_error(n_nodes, poisson, load=1e-3, order=1):
     """Relative error of the linear tip deflection under a parabolic end shear of `load` newtons."""
-    cfg = FingerConfig().replace(**{"material.poisson": poisson, "mesh_order": order})
+    cfg = linear_finger().replace(**{"material.poisson": poisson, "mesh_order": order})
     mesh = build_rectangle_mesh(L, H, n_nodes, order=order)
     model = FingerModel(cfg, mesh=mesh)
     depth, E = cfg.geometry.depth, cfg.material.young

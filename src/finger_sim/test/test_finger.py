@@ -6,6 +6,7 @@ import pytest
 
 from finger_sim import (ConfigError, ElementInversionError, FingerConfig, FingerModel, FingerSim, FingerSimError,
                         FingerState, InvalidCommandError, NewtonDivergenceError, build_mesh)
+from finger_sim.config import linear_finger
 from finger_sim.geometry import FingerGeometry
 from finger_sim.pressure import loop_area
 
@@ -16,6 +17,28 @@ def test_mesh_is_deterministic_and_near_its_target():
     assert 475 <= a.n_nodes <= 525
     assert len(a.chambers) == 7 and len(a.clamped) >= 3 and len(a.tip_face) >= 3
     assert set(np.unique(a.region)) == {0, 1}
+
+
+def test_the_mesh_is_the_same_whatever_the_cpus_simd_level():
+    """Its numbering once followed numpy's unstable sort, whose tie order differs between AVX2 and
+    AVX-512: the shipped reduced model then refused to load on another machine. A mesh (and its
+    model id) must not depend on the CPU: built here with numpy's SIMD dispatch at its best and
+    with AVX2 and above switched off, the 8k-node quadratic mesh is the same to the bit."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hashlib, numpy as np; from finger_sim import FingerGeometry, build_mesh; "
+            "m = build_mesh(FingerGeometry(), 8000, 30.0, 2); "
+            "print(hashlib.sha256(m.nodes.tobytes() + m.elements.tobytes()).hexdigest())")
+    digests = set()
+    for disabled in ("", "X86_V3 X86_V4"):
+        env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=disabled)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        digests.add(out.stdout.strip())
+    m = build_mesh(FingerGeometry(), 8000, 30.0, 2)
+    assert digests == {hashlib.sha256(m.nodes.tobytes() + m.elements.tobytes()).hexdigest()}
 
 
 def test_rest_state_outputs(default_model):
@@ -45,7 +68,7 @@ def test_static_curve_is_monotone_and_smooth(default_model):
 
 
 def test_neo_hookean_reaches_60_degree_chord_without_inversion():
-    m = FingerModel(FingerConfig().replace(**{"limits.p_max": 60e3}))
+    m = FingerModel(linear_finger().replace(**{"limits.p_max": 60e3}))
     s, p = m.initial_state(), 0.0
     while m.observe(s).chord_angle < math.radians(60):
         p += 2.5e3
@@ -74,7 +97,7 @@ def test_step_response_is_stable_and_settles_on_the_static_angle(default_model):
 
 def test_time_step_convergence():
     """Backward Euler is first order: halving the substep halves the error of theta(t = 0.4 s)."""
-    cfg = FingerConfig().replace(mesh_nodes=200)
+    cfg = linear_finger().replace(mesh_nodes=200)
     model_of = {n: FingerModel(cfg.replace(**{"solver.substeps": n})) for n in (1, 2, 4, 8, 16)}
     theta = {}
     for n, model in model_of.items():
@@ -150,7 +173,7 @@ def test_newton_failure_carries_the_state_before_the_step(any_order_model):
 
 def test_inversion_raises_with_the_state_before():
     """A corotational finger one linearised step into a huge pressure turns elements inside out."""
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "material.law": "corotational",
+    cfg = linear_finger().replace(**{"mesh_nodes": 200, "material.law": "corotational",
                                     "solver.mode": "linearized", "limits.p_max": 1e7})
     m = FingerModel(cfg)
     s = m.initial_state()
@@ -176,7 +199,7 @@ def test_chamber_volume_grows_with_pressure(any_order_model):
 ])
 def test_bad_settings_are_refused_with_their_name(change, message):
     with pytest.raises(ConfigError, match=message):
-        FingerConfig().replace(**change)
+        linear_finger().replace(**change)
 
 
 def test_config_from_dict_names_unknown_and_mistyped_keys():

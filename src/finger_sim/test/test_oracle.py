@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from finger_sim import FingerConfig, FingerModel
+from finger_sim.config import linear_finger
 from finger_sim.oracle import Oracle, OracleMemory, follow, followability
 from finger_sim.reference import constant, stress_trajectory
 
 
 @pytest.fixture(scope="module")
 def model():
-    return FingerModel(FingerConfig())
+    return FingerModel(linear_finger())
 
 
 def test_a_reachable_target_is_met_to_the_solver_tolerance(model):
@@ -39,7 +40,7 @@ def test_targets_out_of_reach_saturate_at_the_nearer_limit(model):
 
 
 def test_the_rate_limit_narrows_the_range_the_oracle_searches():
-    model = FingerModel(FingerConfig().replace(**{"limits.max_rate": 20e3}))  # 1 kPa per 0.05 s step
+    model = FingerModel(linear_finger().replace(**{"limits.max_rate": 20e3}))  # 1 kPa per 0.05 s step
     oracle = Oracle(model)
     state = model.step(model.initial_state(), 1e3).state
     assert oracle.range(state) == pytest.approx((0.0, 2e3))
@@ -91,7 +92,7 @@ def test_the_oracle_reads_its_plant_from_the_simulators_params_file(tmp_path):
     from finger_sim import ConfigError
 
     shipped = Path(__file__).resolve().parents[2] / "finger_bringup" / "config" / "finger_sim.yaml"
-    assert FingerConfig.from_params_file(shipped) == FingerConfig()
+    assert FingerConfig.from_params_file(shipped) == FingerConfig()  # the shipped plant is the default one
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**/finger_sim:\n  ros__parameters:\n    limits: {p_max: -3.0}\n")
     with pytest.raises(ConfigError, match=r"bad.yaml: .*limits.p_max"):
@@ -104,7 +105,7 @@ def test_the_oracle_reads_its_plant_from_the_simulators_params_file(tmp_path):
 
 
 def test_a_reference_given_as_a_spec_is_read_and_a_bad_one_is_one_line():
-    model = FingerModel(FingerConfig().replace(mesh_nodes=150))
+    model = FingerModel(linear_finger().replace(mesh_nodes=150))
     run = follow(model, {"kind": "constant", "value": 0.3}, 3)
     assert run.theta_ref[0] == pytest.approx(0.3)
     for bad, needle in [("nonsense.csv", "file not found"), ({"kind": "sine", "frequency": -1}, "frequency"),

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from finger_sim import FingerConfig, FingerModel
+from finger_sim import FingerModel
+from finger_sim.config import linear_finger
 from finger_sim.pressure import cavity_area
 from finger_sim.materials import COROTATIONAL, NEO_HOOKEAN, energy_density, stress_and_tangent
 
@@ -73,7 +74,7 @@ def _perturbed(model, rng, scale=2e-4):
 
 @pytest.mark.parametrize("law", ["corotational", "neo_hookean"])
 def test_internal_force_and_tangent(law):
-    model = FingerModel(FingerConfig().replace(**{"mesh_nodes": 100, "material.law": law}))
+    model = FingerModel(linear_finger().replace(**{"mesh_nodes": 100, "material.law": law}))
     rng = np.random.default_rng(3)
     x = _perturbed(model, rng)
     free = model.pattern.dof_of_free

@@ -4,14 +4,15 @@ import math
 import numpy as np
 import pytest
 
-from finger_sim import ConfigError, FingerConfig, FingerModel, FingerSim
+from finger_sim import ConfigError, FingerModel, FingerSim
+from finger_sim.config import linear_finger
 from finger_sim.pressure import loop_area
 from test_physics_fd import _full, _plus_minus, assert_pressure_derivatives
 
 
 @pytest.fixture(scope="module")
 def p2_model():
-    return FingerModel(FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True}))
+    return FingerModel(linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True}))
 
 
 def test_quadratic_mesh_has_midside_nodes_on_the_geometry(p2_model):
@@ -45,7 +46,7 @@ def test_curved_wall_area_is_the_integral_along_the_quadratic_edges(p2_model):
 
 @pytest.mark.parametrize("law", ["corotational", "neo_hookean"])
 def test_quadratic_internal_force_and_tangent(law):
-    model = FingerModel(FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "material.law": law}))
+    model = FingerModel(linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "material.law": law}))
     rng = np.random.default_rng(3)
     x = model.mesh.nodes + 2e-5 * rng.standard_normal(model.mesh.nodes.shape)
     free = model.pattern.dof_of_free
@@ -122,7 +123,7 @@ def test_walls_do_not_interpenetrate_up_to_p_max_and_contact_is_reported(p2_mode
 
 def test_contact_bends_the_finger_more_than_overlapping_walls():
     """The walls pushing on each other add to the bending moment (how a PneuNet bends)."""
-    base = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100})
+    base = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100})
     free = FingerModel(base)
     touching = FingerModel(base.replace(**{"contact.enabled": True}), mesh=free.mesh)
     a = free.observe(free.equilibrium(free.initial_state(), 10e3)).tip_angle
@@ -139,7 +140,7 @@ def _theta_at(cfg, n_steps, p=12.5e3):
 
 def test_sdirk2_is_second_order_and_euler_first():
     """In the small-strain range, halving the substep divides the error by 4 (SDIRK2) or 2 (Euler)."""
-    base = FingerConfig().replace(mesh_nodes=200)
+    base = linear_finger().replace(mesh_nodes=200)
     for scheme, expected in (("sdirk2", 4.0), ("euler", 2.0)):
         theta = {n: _theta_at(base.replace(**{"solver.scheme": scheme, "solver.substeps": n}), 5, p=100.0)
                  for n in (2, 4, 8, 64)}
@@ -149,7 +150,7 @@ def test_sdirk2_is_second_order_and_euler_first():
 
 
 def test_sdirk2_restore_is_bit_exact(tmp_path):
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "solver.scheme": "sdirk2", "contact.enabled": True})
+    cfg = linear_finger().replace(**{"mesh_nodes": 200, "solver.scheme": "sdirk2", "contact.enabled": True})
     sim = FingerSim(cfg)
     commands = 2.5e4 * np.abs(np.sin(np.arange(40) * 0.1))
     for p in commands[:15]:
@@ -169,12 +170,12 @@ def test_sdirk2_restore_is_bit_exact(tmp_path):
 ])
 def test_bad_new_settings_name_the_setting_and_the_limit(change, message):
     with pytest.raises(ConfigError, match=message):
-        FingerConfig().replace(**change)
+        linear_finger().replace(**change)
 
 
 def test_a_mesh_the_mesher_cannot_build_is_refused_in_one_line():
     with pytest.raises(ConfigError, match="mesh_nodes"):
-        FingerModel(FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 50}))
+        FingerModel(linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 50}))
 
 
 def test_physical_model_reaches_60_degree_chord_without_inversion(p2_model):

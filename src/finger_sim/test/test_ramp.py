@@ -4,7 +4,7 @@ from finger_sim import ramp
 
 def test_ramp_writes_plot_table_and_csv(tmp_path, capsys):
     out = tmp_path / "ramp"
-    assert ramp.main(["--nodes", "150", "--rise", "1", "--hold", "0.5", "--out", str(out)]) == 0
+    assert ramp.main(["--nodes", "1200", "--rise", "1", "--hold", "0.5", "--out", str(out)]) == 0
     for name in ("ramp.png", "ramp.md", "ramp.csv"):
         assert (out / name).stat().st_size > 0
     text = capsys.readouterr().out
@@ -21,5 +21,5 @@ def test_ramp_refuses_pressure_beyond_the_limit(tmp_path, capsys):
 def test_ramp_reports_an_unwritable_folder(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert ramp.main(["--nodes", "150", "--rise", "0.2", "--hold", "0", "--out", str(blocker / "sub")]) == 2
+    assert ramp.main(["--nodes", "1200", "--rise", "0.2", "--hold", "0", "--out", str(blocker / "sub")]) == 2
     assert "cannot write results" in capsys.readouterr().err

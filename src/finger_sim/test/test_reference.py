@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from finger_sim import reference as ref
+from finger_sim.config import linear_finger
 
 T = np.arange(0.0, 20.0 + 1e-9, 0.01)          # 10 ms grid over the 20 s episodes
 TRAINING_SEEDS = range(200)
@@ -58,10 +59,10 @@ def test_test_trajectory_describe_names_its_parts(test_traj):
 
 
 def test_the_oracle_follows_the_test_trajectory_to_a_hundredth_of_a_degree(test_traj):
-    from finger_sim import FingerConfig, FingerModel
+    from finger_sim import FingerModel
     from finger_sim.oracle import follow, followability
 
-    f = followability(follow(FingerModel(FingerConfig()), test_traj, 401))
+    f = followability(follow(FingerModel(linear_finger()), test_traj, 401))
     assert f["followable"] and f["max_after_deg"] <= 0.01 and f["saturated_spans_s"] == []
 
 

@@ -3,15 +3,16 @@ import numpy as np
 import pytest
 
 from finger_sim import FingerConfig, FingerModel, FingerSim
+from finger_sim.config import linear_finger
 from finger_sim.rom import (RomError, ReducedFinger, build_rom, compare, load_rom, pod_basis, point_gradients,
-                            training_pressures, validation_history)
+                            shipped_rom, training_pressures, validation_history)
 
 P_MAX = 10e3
 
 
 @pytest.fixture(scope="module")
 def full():
-    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True,
+    cfg = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True,
                                     "limits.p_max": P_MAX})
     return FingerModel(cfg)
 
@@ -95,13 +96,28 @@ def test_the_shipped_reduced_model_fits_its_settings():
     """The committed reduced model of the 8k-node physical finger loads against the settings beside
     it: a change of any default that changes that full model would make it refuse to load."""
     import yaml
-    from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[1] / "roms"
-    settings = yaml.safe_load((folder / "p2_8k_contact_sdirk2x2.yaml").read_text())
-    cfg = FingerConfig.from_dict(settings).replace(rom_file=str(folder / "p2_8k_contact_sdirk2x2.npz"))
+    from finger_sim.rom import SHIPPED
+
+    settings = yaml.safe_load((SHIPPED / "p2_8k_contact_sdirk2x2.yaml").read_text())
+    cfg = FingerConfig.from_dict(settings).replace(rom_file=str(SHIPPED / "p2_8k_contact_sdirk2x2.npz"))
     sim = FingerSim(cfg)
     assert isinstance(sim.model, ReducedFinger) and sim.model.modes == 30
     for _ in range(10):
         r = sim.step(8e3)
     assert r.observation.contact_force > 0 and r.observation.min_gap > 0
+
+
+def test_the_default_finger_is_the_shipped_reduced_model_and_auto_falls_back_to_the_full_one():
+    """FingerConfig() is the physical finger, run by its shipped reduced model ('auto'); the time
+    stepping may differ from the file's (the basis and cubature do not depend on it); any change to
+    what is simulated makes 'auto' run the full model, and '' always does."""
+    default = FingerSim(FingerConfig()).model
+    assert isinstance(default, ReducedFinger) and "reduced model" in default.description
+    finer = FingerSim(FingerConfig().replace(**{"solver.substeps": 4})).model
+    assert isinstance(finer, ReducedFinger)
+    assert type(FingerSim(FingerConfig().replace(rom_file="")).model) is FingerModel
+    stiffer = FingerConfig().replace(**{"material.young": 0.6e6})
+    assert type(FingerSim(stiffer).model) is FingerModel
+    with pytest.raises(RomError, match="another full model"):
+        FingerSim(stiffer.replace(rom_file=str(shipped_rom(default.full))))

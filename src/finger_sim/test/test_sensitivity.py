@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from finger_sim import FingerConfig, FingerModel, FingerSim
+from finger_sim import FingerModel, FingerSim
+from finger_sim.config import linear_finger
 from finger_sim.sensitivity import SensitivityError, StepSensitivity, tip_angle_gradient, tracking_cost_and_gradient
 
 TIGHT = {"solver.newton_rtol": 1e-11, "solver.newton_atol": 1e-10, "solver.max_iterations": 60}
@@ -13,7 +14,7 @@ TIGHT = {"solver.newton_rtol": 1e-11, "solver.newton_atol": 1e-10, "solver.max_i
 def moving(request):
     """A model and a state in motion (mid-ramp), with contact active in the second case."""
     touching, scheme = request.param
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "contact.enabled": touching, "limits.p_max": 40e3,
+    cfg = linear_finger().replace(**{"mesh_nodes": 200, "contact.enabled": touching, "limits.p_max": 40e3,
                                     "solver.scheme": scheme}, **TIGHT)
     model = FingerModel(cfg)
     sim = FingerSim(model=model)
@@ -85,7 +86,7 @@ def test_tip_angle_gradient_matches_finite_differences(moving):
 
 @pytest.mark.parametrize("scheme", ["euler", "sdirk2"])
 def test_trajectory_gradient_matches_finite_differences(scheme):
-    cfg = FingerConfig().replace(**{"mesh_nodes": 200, "solver.substeps": 2, "solver.scheme": scheme}, **TIGHT)
+    cfg = linear_finger().replace(**{"mesh_nodes": 200, "solver.substeps": 2, "solver.scheme": scheme}, **TIGHT)
     model = FingerModel(cfg)
     commands = 8e3 + 4e3 * np.sin(np.arange(10) * 0.6)
     reference = np.radians(np.linspace(5.0, 25.0, 10))
@@ -99,7 +100,7 @@ def test_trajectory_gradient_matches_finite_differences(scheme):
 
 
 def test_a_clamped_command_has_no_sensitivity():
-    model = FingerModel(FingerConfig().replace(mesh_nodes=200))
+    model = FingerModel(linear_finger().replace(mesh_nodes=200))
     s = model.initial_state()
     r = model.step(s, 2 * model.config.limits.p_max)
     assert StepSensitivity(model, s, r).vjp(gx=np.ones_like(s.x))[0] == 0.0
@@ -107,14 +108,14 @@ def test_a_clamped_command_has_no_sensitivity():
 
 @pytest.mark.parametrize("change, message", [({"solver.mode": "linearized"}, "solver.mode .newton")])
 def test_unsupported_settings_are_one_line_errors(change, message):
-    model = FingerModel(FingerConfig().replace(mesh_nodes=200, **change))
+    model = FingerModel(linear_finger().replace(mesh_nodes=200, **change))
     s = model.initial_state()
     with pytest.raises(SensitivityError, match=message):
         StepSensitivity(model, s, model.step(s, 1e4))
 
 
 def test_a_result_of_another_state_is_refused():
-    model = FingerModel(FingerConfig().replace(mesh_nodes=200))
+    model = FingerModel(linear_finger().replace(mesh_nodes=200))
     s = model.initial_state()
     r = model.step(s, 1e4)
     with pytest.raises(SensitivityError, match="does not follow"):

@@ -15,15 +15,15 @@ if str(BENCH) not in sys.path:
 
 import skfem_finger  # noqa: E402
 
-from finger_sim.config import FingerConfig  # noqa: E402
 from finger_sim.model import FingerSim  # noqa: E402
+from finger_sim.config import linear_finger  # noqa: E402
 
 
 @pytest.mark.parametrize("mode", ["newton", "linearized"])
 @pytest.mark.parametrize("law", ["neo_hookean", "corotational"])
 def test_tip_angle_matches_skfem(law, mode):
     # 40 kPa is past the default limits.p_max (25 kPa): raise the limit so the ramp is not clamped
-    cfg = FingerConfig().replace(**{"mesh_nodes": 300, "material.law": law, "solver.mode": mode,
+    cfg = linear_finger().replace(**{"mesh_nodes": 300, "material.law": law, "solver.mode": mode,
                                     "limits.p_max": 50e3})
     ours = FingerSim(cfg)
     ref = skfem_finger.SkfemFinger(ours.model)
@@ -50,7 +50,7 @@ def test_quadratic_static_angle_matches_skfem_p2(law, pressure):
     from finger_sim.materials import lame
     from finger_sim.model import FingerModel
 
-    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "material.law": law})
+    cfg = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "material.law": law})
     ours = FingerModel(cfg)
     m, mat = ours.mesh, cfg.material
     soft = lame(mat.young, mat.poisson)

@@ -41,7 +41,7 @@ class FiniteMemoryController:
     activation: str = "linear"
     scale: float = 1.0
     """Pressure increment for a unit activation output [Pa]."""
-    p_max: float = 25e3
+    p_max: float = 10e3
     """Pressure limit [Pa] the output is clipped to."""
     provenance: dict = field(default_factory=dict, compare=False)
     offset: float = 0.0
@@ -99,7 +99,7 @@ class DiscreteFiniteMemoryController:
     bias: tuple[float, ...]
     increments: tuple[float, ...]
     """F: the pressure increments [Pa] the controller chooses from."""
-    p_max: float = 25e3
+    p_max: float = 10e3
     provenance: dict = field(default_factory=dict, compare=False)
     activation: str = "argmax"
     hidden_weights: tuple[tuple[float, ...], ...] = ()
@@ -154,7 +154,7 @@ class DiscreteFiniteMemoryController:
         return self.step(state, measurement, reference_preview[0])
 
 
-def pid_controller(kp: float, ki: float, kd: float, dt: float, p_max: float = 25e3,
+def pid_controller(kp: float, ki: float, kd: float, dt: float, p_max: float = 10e3,
                    provenance: dict | None = None) -> FiniteMemoryController:
     """Incremental PID as a three-tap FMC: du = Kp de' + Ki dt e' + Kd/dt (e'_t - 2 e'_{t-1} + e'_{t-2})."""
     c = pi_controller(kp, ki, dt, p_max)
@@ -165,7 +165,7 @@ def pid_controller(kp: float, ki: float, kd: float, dt: float, p_max: float = 25
                                   dict(provenance or {}, kind="pid", kp=kp, ki=ki, kd=kd, dt=dt))
 
 
-def pi_controller(kp: float, ki: float, dt: float, p_max: float = 25e3, provenance: dict | None = None
+def pi_controller(kp: float, ki: float, dt: float, p_max: float = 10e3, provenance: dict | None = None
                   ) -> FiniteMemoryController:
     """Incremental PI, gains in physical units: kp [Pa/rad], ki [Pa/(rad s)], dt [s]."""
     for name, v in (("kp", kp), ("ki", ki), ("dt", dt)):

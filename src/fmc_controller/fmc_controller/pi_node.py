@@ -14,7 +14,7 @@ GAINS = {
     "ki": (3.2e6, "integral gain [Pa/(rad s)]", (0.0, 1e9)),
     "kd": (0.0, "derivative gain [Pa s/rad]; 0: PI", (0.0, 1e7)),
     "dt": (0.05, "control period [s]; must match the simulator's solver.dt", (1e-5, 1.0)),
-    "p_max": (25000.0, "pressure limit [Pa]; must match the simulator's limits.p_max", (1.0, 1e7)),
+    "p_max": (10000.0, "pressure limit [Pa]; must match the simulator's limits.p_max", (1.0, 1e7)),
 }
 
 

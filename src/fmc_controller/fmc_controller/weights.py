@@ -8,7 +8,7 @@
     scale: 500.0               # [Pa] increment for a unit activation output
     offset: 0.0                # [Pa] added to the increment (centres a sigmoid: -scale/2)
     dt: 0.05                   # [s] control period the weights were made for
-    p_max: 25000.0             # [Pa]
+    p_max: 10000.0             # [Pa]
     provenance: {algorithm: ..., seed: ..., training_samples: ..., episodes: ..., date: ..., config: ...}
 
 A DQN's FMC (``DiscreteFiniteMemoryController``) has ``activation: argmax``, ``weights`` as one

@@ -10,7 +10,7 @@
       "normalisation": {"input_mean": [m0, m1], "input_std": [s0, s1],
                         "output_mean": mu, "output_std": su},
       "dt": 0.05,                             # control period the model was trained at [s]
-      "p_max": 25000.0,                       # pressure range of the training data [Pa]
+      "p_max": 10000.0,                       # pressure range of the training data [Pa]
       "provenance": {"algorithm": ..., "seed": ..., "samples": ..., "epochs": ...,
                      "date": ..., "data": ..., "validation_loss": ..., "config": {...}, ...}
     }
@@ -90,7 +90,7 @@ def metadata_of(model: InverseModel, provenance: dict | None = None, dt: float |
         "output": "u_t [Pa], the pressure applied from t to t+1",
         "normalisation": model.normalisation(),
         "dt": float(dt if dt is not None else meta.get("dt", 0.05)),
-        "p_max": float(p_max if p_max is not None else meta.get("p_max", 25e3)),
+        "p_max": float(p_max if p_max is not None else meta.get("p_max", 10e3)),
         "provenance": dict(provenance if provenance is not None else meta.get("provenance", {})),
     }
 

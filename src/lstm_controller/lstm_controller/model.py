@@ -109,7 +109,7 @@ class LstmController:
         if model.input_size != 2:
             raise ValueError(f"LSTM controller needs a model with 2 inputs (θ_t, θ_t+1), got {model.input_size}")
         if p_max is None:
-            p_max = float(model.metadata.get("p_max", 25e3))
+            p_max = float(model.metadata.get("p_max", 10e3))
         p_max = float(p_max)
         if not (math.isfinite(p_max) and p_max > 0):
             raise ValueError(f"LSTM controller p_max must be a finite number > 0 Pa, got {p_max!r}")

@@ -39,7 +39,7 @@ def build(node):
         description="model folder (model.json + model.pt) or its model.json; default: the shipped default model"))
     node.declare_parameter("mode", "closed_loop", ParameterDescriptor(
         description="open_loop: feed (theta_r(t), theta_r(t+dt)); closed_loop: feed (theta(t) measured, theta_r(t+dt))"))
-    node.declare_parameter("p_max", 25000.0, ParameterDescriptor(
+    node.declare_parameter("p_max", 10000.0, ParameterDescriptor(
         description="pressure limit [Pa] the output is clipped to; must match the simulator's limits.p_max",
         floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1e7, step=0.0)]))
     path = node.get_parameter("model").value

@@ -36,16 +36,16 @@ import torch
 from .model import InverseModel, LstmController
 
 DT = 0.05
-P_MAX = 25e3
+P_MAX = 10e3
 SEGMENT_KINDS = ("steps", "ramps", "random_walk", "chirp")
 
 DATA_DESCRIPTION = (
-    "finger_sim.FingerSim with the default FingerConfig (dt 0.05 s, pressure 0..25 kPa), in process. "
+    "finger_sim.FingerSim with the default FingerConfig (dt 0.05 s, pressure 0..p_max), in process. "
     "Episodes of {episode_steps} steps, each from the finger at rest (reset between episodes), driven by "
     "a pressure sequence made of consecutive random segments of 2-8 s, kind drawn uniformly from: "
     "steps (levels uniform in [0, 25] kPa held 0.2-2 s, raw or first-order smoothed with tau 0.05-0.5 s), "
     "ramps (piecewise linear between uniform levels, knots every 0.3-3 s), "
-    "random_walk (Gaussian increments of 100-2000 Pa per step, log-uniform, reflected at 0 and 25 kPa), "
+    "random_walk (Gaussian increments of 0.4-8 % of p_max per step, log-uniform, reflected at 0 and p_max), "
     "chirp (sine in pressure, linear sweep between f0 and f1 log-uniform in [0.05, 3] Hz, amplitude "
     "1-12.5 kPa, offset uniform where it fits). Samples (theta_t, theta_t+1, u_t) with u_t the pressure "
     "applied from t to t+1; numpy.random.default_rng(seed)."
@@ -106,7 +106,7 @@ def _segment(kind: str, rng: np.random.Generator, n: int, p0: float, p_max: floa
             knots_p.append(rng.uniform(0.0, p_max))
         return np.interp(np.arange(1, n + 1), knots_t, knots_p)
     if kind == "random_walk":
-        sigma = math.exp(rng.uniform(math.log(100.0), math.log(2000.0)))
+        sigma = math.exp(rng.uniform(math.log(0.004 * p_max), math.log(0.08 * p_max)))  # 100-2000 Pa at 25 kPa
         x, p = np.empty(n), p0
         for i in range(n):
             p += rng.normal(0.0, sigma)
@@ -115,7 +115,7 @@ def _segment(kind: str, rng: np.random.Generator, n: int, p0: float, p_max: floa
         return x
     if kind == "chirp":
         f0, f1 = (math.exp(rng.uniform(math.log(0.05), math.log(3.0))) for _ in range(2))
-        amp = rng.uniform(1e3, 0.5 * p_max)
+        amp = rng.uniform(0.04 * p_max, 0.5 * p_max)
         off = rng.uniform(amp, p_max - amp)
         t = np.arange(1, n + 1) * dt
         T = n * dt

@@ -10,6 +10,7 @@ import torch
 
 from lstm_controller import InverseModel, LstmController, ModelFileError, load_model, save_model
 from lstm_controller.io import SCHEMA
+from finger_sim.config import linear_finger
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
 
@@ -230,8 +231,8 @@ def test_a_tiny_training_run_gives_a_model_that_loads(tmp_path):
 
 @pytest.fixture(scope="module")
 def sim():
-    from finger_sim import FingerConfig, FingerSim
-    return FingerSim(FingerConfig())
+    from finger_sim import FingerSim
+    return FingerSim(linear_finger())
 
 
 def test_shipped_default_model_is_documented():

@@ -4,10 +4,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import trainer  # noqa: F401  (registers the environment)
-from finger_sim import FingerConfig, FingerSim
+from finger_sim import FingerSim
+from finger_sim.config import linear_finger
 from trainer import FingerTrackingEnv
 
-COARSE = FingerConfig().replace(mesh_nodes=150)
+COARSE = linear_finger().replace(mesh_nodes=150)
 
 
 @pytest.fixture(scope="module")

@@ -5,12 +5,12 @@ import json
 
 import pytest
 
-from finger_sim import FingerConfig
+from finger_sim.config import linear_finger
 from fmc_controller import pi_controller
 from trainer import objective
 from trainer.objective import EXCESS_FLOOR_DEG, ValidationObjective, geometric_mean, oracle_floors
 
-CONFIG = FingerConfig().replace(mesh_nodes=150)
+CONFIG = linear_finger().replace(mesh_nodes=150)
 
 
 def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path):

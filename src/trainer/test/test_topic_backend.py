@@ -11,13 +11,14 @@ pytest.importorskip("rclpy")
 
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
-from finger_sim import FingerConfig, StepFailedError  # noqa: E402
+from finger_sim import StepFailedError  # noqa: E402
+from finger_sim.config import linear_finger  # noqa: E402
 from trainer.envs import FAILURE_REWARD, FingerTrackingEnv, InProcessBackend  # noqa: E402
 from trainer.topic_backend import (LockstepError, Simulators, TopicBackend,  # noqa: E402
                                    make_topic_vec_env)
 
 COARSE = {"mesh_nodes": 150}
-CONFIG = FingerConfig().replace(mesh_nodes=150)
+CONFIG = linear_finger().replace(mesh_nodes=150)
 STEPS = 20
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_sim import FingerConfig, FingerSim
+from finger_sim import FingerSim
+from finger_sim.config import linear_finger
 from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController, FmcState, load_weights
 from trainer.policy import PolicyFileError, load_policy, save_policy
 from trainer.rl import Settings, fmc_of, make_env, make_model, train
@@ -25,7 +26,7 @@ CASES = [(kind, algorithm) for kind in ("fmc", "rl") for algorithm in ("ddpg", "
 
 @pytest.fixture(scope="module")
 def sim():
-    return FingerSim(FingerConfig().replace(mesh_nodes=COARSE))
+    return FingerSim(linear_finger().replace(mesh_nodes=COARSE))
 
 
 @pytest.mark.parametrize("kind, algorithm", CASES)
@@ -132,7 +133,7 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
 def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
     from trainer.pi_tuning import tune_pi, write_pi
 
-    result = tune_pi((5e3, 1e4), (1.6e6, 3.2e6), seeds=(1003,), config=FingerConfig().replace(mesh_nodes=COARSE),
+    result = tune_pi((5e3, 1e4), (1.6e6, 3.2e6), seeds=(1003,), config=linear_finger().replace(mesh_nodes=COARSE),
                      cache=tmp_path)
     assert len(result["table"]) == 4
     assert result["best"]["validation_excess_deg"] == min(r["validation_excess_deg"] for r in result["table"])

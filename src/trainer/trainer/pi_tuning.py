@@ -22,8 +22,8 @@ from fmc_controller import pi_controller, save_weights
 
 from .objective import VALIDATION_SEEDS, ValidationObjective, geometric_mean
 
-KP = (2.5e3, 5e3, 1e4, 2e4, 4e4, 8e4)
-KI = (8e5, 1.6e6, 3.2e6, 6.4e6, 1.28e7)
+KP = (1e3, 2e3, 4e3, 8e3, 1.6e4, 3.2e4)
+KI = (3.2e5, 6.4e5, 1.28e6, 2.56e6, 5.12e6, 1.024e7)
 
 
 def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig | None = None, progress=None,

@@ -63,14 +63,16 @@ class Settings:
     episodes: int = 60
     seed: int = 0
     memory_units: int = 4
-    action_bound: float = 20000.0
-    """[Pa] the pressure increment of a unit action (continuous actions). Below ~20 kPa the tanh
-    caps the increments the tuned PI uses at fast steps (measured: the PI written as a tanh FMC loses
-    11 % of its accuracy at 5 kPa, 3 % at 10 kPa, 0.5 % at 20 kPa)."""
-    increments: tuple[float, ...] = (-8000.0, -3000.0, -1000.0, -300.0, -100.0, 0.0, 100.0, 300.0, 1000.0, 3000.0,
-                                     8000.0)
-    """[Pa] the paper's F for DQN: about a factor 3 apart. Measured on FMC-DQN (test trajectory, in process,
-    16 000 / 20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart (+-100 ... +-8000), 0.54 / 0.51."""
+    action_bound: float = 8000.0
+    """[Pa] the pressure increment of a unit action (continuous actions), 0.8 p_max. Measured on
+    the earlier 25 kPa plant: below ~0.8 p_max the tanh caps the increments the tuned PI uses at
+    fast steps (the PI written as a tanh FMC lost 11 % of its accuracy at 0.2 p_max, 3 % at 0.4,
+    0.5 % at 0.8)."""
+    increments: tuple[float, ...] = (-3200.0, -1200.0, -400.0, -120.0, -40.0, 0.0, 40.0, 120.0, 400.0, 1200.0,
+                                     3200.0)
+    """[Pa] the paper's F for DQN: about a factor 3 apart, up to 0.32 p_max. Measured on FMC-DQN on
+    the earlier 25 kPa plant (the same fractions of its p_max; test trajectory, in process, 16 000 /
+    20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart, 0.54 / 0.51."""
     reward_floor: float | None = -1.0
     """The agent's per-step reward is clipped here (|e| > 1.8 deg); curves keep the paper's reward.
     Measured on FMC-DDPG (test trajectory, in process): no clip 1.3-1.4 deg and erratic, -10: 1.0-1.4,
