@@ -30,7 +30,7 @@ import numba  # noqa: E402
 import scipy  # noqa: E402
 import skfem  # noqa: E402
 
-from finger_sim.config import FingerConfig  # noqa: E402
+from finger_sim.config import FingerConfig, linear_finger  # noqa: E402
 from finger_sim.model import FingerSim  # noqa: E402
 from skfem_finger import SkfemFinger  # noqa: E402
 
@@ -67,7 +67,7 @@ def run(step, iterations, pressures):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--law", default="neo_hookean", choices=["neo_hookean", "corotational"])
-    ap.add_argument("--nodes", type=int, default=500)
+    ap.add_argument("--nodes", type=int, default=500, help="mesh of the linear model against scikit-fem P1 (default 500)")
     ap.add_argument("--steps", type=int, default=400,
                     help="steps of ours (default two pressure periods of 200 steps)")
     ap.add_argument("--skfem-steps", type=int, default=None,
@@ -86,7 +86,8 @@ def main():
     rows = []
     n_nodes = None
     for mode in ("linearized", "newton"):
-        cfg = FingerConfig().replace(**{"solver.mode": mode, "material.law": a.law, "mesh_nodes": a.nodes})
+        # the linear model, which the scikit-fem baseline implements too
+        cfg = linear_finger().replace(**{"solver.mode": mode, "material.law": a.law, "mesh_nodes": a.nodes})
         sim = FingerSim(cfg)
         n_nodes = sim.model.mesh.n_nodes
         ref = SkfemFinger(sim.model)
@@ -124,12 +125,17 @@ def models(n_steps):
     print("| order | nodes | contact | scheme | substeps | steps/s | Newton iterations/step |")
     print("|---:|---:|---|---|---:|---:|---:|")
     for order, nodes, contact, scheme, sub in MODELS:
-        cfg = FingerConfig().replace(**{"mesh_order": order, "mesh_nodes": nodes, "contact.enabled": contact,
-                                        "solver.scheme": scheme, "solver.substeps": sub, "limits.p_max": 10e3})
+        cfg = linear_finger().replace(**{"mesh_order": order, "mesh_nodes": nodes, "contact.enabled": contact,
+                                         "solver.scheme": scheme, "solver.substeps": sub, "limits.p_max": 10e3})
         sim = FingerSim(cfg)
         rate, its, _ = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_steps, 10e3))
         print(f"| {order} | {sim.model.mesh.n_nodes} | {'on' if contact else 'off'} | {scheme} | {sub} | "
               f"{rate:.1f} | {its:.2f} |", flush=True)
+    sim = FingerSim(FingerConfig())  # the default: the physical finger by its shipped reduced model
+    c = sim.model.config
+    rate, its, _ = run(sim.step, lambda: sim.last.newton_iterations, trajectory(n_steps, c.limits.p_max))
+    print(f"| {c.mesh_order} | {sim.model.mesh.n_nodes} (default, reduced model) | on | {c.solver.scheme} | "
+          f"{c.solver.substeps} | {rate:.1f} | {its:.2f} |", flush=True)
 
 
 def p2_static(nodes, pressure=12.5e3):
@@ -139,7 +145,7 @@ def p2_static(nodes, pressure=12.5e3):
     from finger_sim.materials import lame
     from finger_sim.model import FingerModel
 
-    cfg = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": nodes})
+    cfg = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": nodes})  # contact off, like skfem_p2
     ours = FingerModel(cfg)
     m, mat = ours.mesh, cfg.material
     soft, stiff = lame(mat.young, mat.poisson), lame(mat.young * mat.limiting_stiffness_ratio, mat.limiting_poisson)

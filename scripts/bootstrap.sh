@@ -21,5 +21,5 @@ done
 # lib/<package>/<executable> shims and the share/ files. Run the bootstrap again after editing src/.
 "${pip[@]}" install -c constraints.txt --no-deps --force-reinstall "${packages[@]}"
 # compile the numba kernels once now rather than in the user's first run
-.venv/bin/python -c 'import finger_sim; finger_sim.FingerSim(finger_sim.FingerConfig().replace(mesh_nodes=100)).step(1.0)'
+.venv/bin/python -c 'import finger_sim; finger_sim.FingerSim(finger_sim.linear_finger(mesh_nodes=100)).step(1.0); finger_sim.FingerSim().step(1.0)'
 echo "bootstrap: ready (.venv)"

@@ -13,7 +13,7 @@ setup(
         ("lib/" + package_name, ["lib_shims/finger_sim", "lib_shims/reference_publisher",
                                          "lib_shims/oracle_controller"]),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "matplotlib", "PyYAML"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "triangle", "qdldl", "threadpoolctl", "matplotlib", "PyYAML"],
     zip_safe=False,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",

@@ -48,7 +48,7 @@ MODULE_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib":
                "triangle": "python3-triangle-pip", "gymnasium": "python3-gymnasium-pip",
                "stable_baselines3": "python3-stable-baselines3-pip"}
 #: Python modules with no suitable rosdep key: the image installs them from PyPI (docker/requirements.txt)
-PYPI_ONLY = {"numba": "numba", "qdldl": "qdldl", "torch": "torch", "cma": "cma", "ray": "ray"}
+PYPI_ONLY = {"numba": "numba", "qdldl": "qdldl", "torch": "torch", "cma": "cma", "ray": "ray", "threadpoolctl": "threadpoolctl"}
 #: distributions of setup.py install_requires that apt provides through these rosdep keys
 APT_DISTRIBUTIONS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib",
                      "pyyaml": "python3-yaml"}

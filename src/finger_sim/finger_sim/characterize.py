@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import FingerConfig
+from .config import FingerConfig, linear_finger
 from .model import FingerModel, FingerSim
 
 
@@ -114,8 +114,8 @@ def fidelity(max_nodes: int, p_max: float) -> None:
             for n in counts:
                 if n > max_nodes:
                     continue
-                cfg = FingerConfig().replace(**{"mesh_order": order, "mesh_nodes": n, "contact.enabled": contact,
-                                                "limits.p_max": max(pressures)})
+                cfg = linear_finger().replace(**{"mesh_order": order, "mesh_nodes": n, "contact.enabled": contact,
+                                                 "limits.p_max": max(pressures)})
                 nodes, angles, gap, sec = static_angles(cfg, pressures)
                 if order == 2:
                     p2_rows.append((nodes, angles))
@@ -133,7 +133,7 @@ def fidelity(max_nodes: int, p_max: float) -> None:
     print("## step response against the time-converged one (order 2, 1 100 nodes, contact on, dt = 0.05 s)\n")
     print("| step to | scheme | substeps | θ(0.25 s) | θ(0.5 s) | θ(1 s) | 63 % rise [s] | error at 0.25 / 0.5 / 1 s, rise | steps/s |")
     print("|---:|---|---:|---:|---:|---:|---:|---|---:|")
-    base = FingerConfig().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True, "limits.p_max": p_max})
+    base = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100, "contact.enabled": True, "limits.p_max": p_max})
     mesh = FingerModel(base).mesh
     for p in (p_max / 2, p_max):
         ref = None
@@ -182,10 +182,12 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     args.out.mkdir(parents=True, exist_ok=True)
-    base = FingerConfig()
+    # the linear model (the earlier default), whose refinement and time-step studies are cheap; the
+    # physical default is characterised by --fidelity and benchmarks/bench_rom.py
+    base = linear_finger()
     p_max = base.limits.p_max
     deg = np.degrees
-    print(f"# finger characterisation (default config, p_max = {p_max / 1e3:g} kPa)\n")
+    print(f"# finger characterisation (the linear model, linear_finger(), p_max = {p_max / 1e3:g} kPa)\n")
 
     # 0. the default mesh
     mesh = FingerModel(base).mesh
@@ -198,7 +200,7 @@ def main(argv=None) -> int:
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title(f"default mesh: {mesh.n_nodes} nodes, {len(mesh.triangles)} triangles; chamber walls red, "
+    ax.set_title(f"linear model's mesh: {mesh.n_nodes} nodes, {len(mesh.triangles)} triangles; chamber walls red, "
                  "limiting layer at the bottom", fontsize=8)
     fig.tight_layout()
     fig.savefig(args.out / "mesh.png", dpi=110)

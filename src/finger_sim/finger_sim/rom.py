@@ -435,6 +435,22 @@ def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histo
 
 
 # ---- online ---------------------------------------------------------------------------------
+_blas = None
+
+
+def one_blas_thread():
+    """A context in which BLAS runs on one thread. The reduced model's products are 30 x 1 300 x 30:
+    OpenBLAS's threads cost far more than they save there (steps measured 2.5-5 times slower on
+    this 2-core machine with its default two threads, and worse beside other busy processes)."""
+    global _blas
+    if _blas is None:
+        import scipy.linalg.cython_blas  # noqa: F401  (numba's BLAS: loaded before it is looked for)
+        from threadpoolctl import ThreadpoolController
+
+        _blas = ThreadpoolController().select(user_api="blas")
+    return _blas.limit(limits=1)
+
+
 class ReducedFinger:
     """The reduced model: the full model's interface (step, observe, initial_state, limit, ...)."""
 
@@ -568,6 +584,10 @@ class ReducedFinger:
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, state: FingerState, command: float) -> StepResult:
         """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+        with one_blas_thread():
+            return self._step(state, command)
+
+    def _step(self, state: FingerState, command: float) -> StepResult:
         requested, p, why = self.full.accept(state, command)
         s = self.config.solver
         h = s.dt / s.substeps
