@@ -22,6 +22,13 @@ from finger_common.run_spec import parse_run_spec  # noqa: E402
 SLOW_SINE = "{kind: sine, amplitude: 0.2, offset: 0.6, frequency: 0.1, duration: 60}"
 
 
+def shipped_p_max() -> float:
+    """The shipped simulator params file's pressure limit [Pa]."""
+    from finger_sim import FingerConfig
+
+    return FingerConfig.from_params_file(config_dir() / "finger_sim.yaml").limits.p_max
+
+
 @pytest.fixture(scope="module", autouse=True)
 def ros():
     rclpy.init()
@@ -200,7 +207,7 @@ def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to(
         stamps = sorted(probe.states)
         applied = {s0: probe.states[s1][1] for s0, s1 in zip(stamps, stamps[1:])}  # pressure that led to s1
         b, a = probe.commands["b"], probe.commands["a"]
-        assert all(applied[k] == pytest.approx(min(b[k], 25e3)) for k in applied if k in b)
+        assert all(applied[k] == pytest.approx(min(b[k], shipped_p_max())) for k in applied if k in b)
         assert sum(1 for k in applied if k in a and not math.isclose(a[k], applied[k])) > 10
     finally:
         probe.close()
@@ -357,6 +364,6 @@ def test_the_lstm_controller_closes_the_loop(mode):
     s = s.with_node(NodeSpec(name="lstm_controller", package="lstm_controller", executable="lstm_controller",
                              parameters=(config_dir() / "lstm_controller.yaml", {"mode": mode})))
     t, theta, ref, u = run_and_monitor(s)
-    assert len(t) == 101 and np.all((u >= 0) & (u <= 25e3))
+    assert len(t) == 101 and np.all((u >= 0) & (u <= shipped_p_max()))
     m = tracking_metrics(t[t >= 2.0], theta[t >= 2.0], ref[t >= 2.0])
     assert m["mean_abs_deg"] < (10.0 if mode == "open_loop" else 3.0), m

@@ -293,11 +293,24 @@ def _field_docs(cls) -> dict[str, str]:
     return docs
 
 
+LINEAR = {"mesh_order": 1, "mesh_nodes": 500, "contact.enabled": False, "solver.scheme": "euler",
+          "solver.substeps": 1, "limits.p_max": 25e3, "rom_file": ""}
+"""The linear model's settings over the default's (dotted names: FingerConfig.replace, a
+simulator node's parameters, `--set`)."""
+PLANTS = ("physical", "linear")
+"""The named plants: the default (physical) finger and linear_finger()."""
+
+
 def linear_finger(**changes) -> FingerConfig:
     """The earlier default plant: linear triangles on about 500 nodes, no wall contact, one
     backward-Euler step per period, p_max 25 kPa. About 800 steps/s, but 30-50 % too stiff, its
     transient twice too slow and its walls passing through each other (docs/simulator.md): for
     tests of the machinery and quick experiments, not for results about the finger."""
-    base = FingerConfig(mesh_nodes=500, mesh_order=1, contact=ContactConfig(enabled=False),
-                        solver=SolverConfig(substeps=1, scheme="euler"), limits=LimitsConfig(p_max=25e3), rom_file="")
-    return base.replace(**changes) if changes else base
+    return FingerConfig().replace(**{**LINEAR, **changes})
+
+
+def plant_config(plant: str = "physical", **changes) -> FingerConfig:
+    """The named plant's configuration, with dotted-path changes; ConfigError for an unknown name."""
+    if plant not in PLANTS:
+        raise ConfigError(f"plant {plant!r} is not one of {', '.join(PLANTS)}")
+    return (linear_finger() if plant == "linear" else FingerConfig()).replace(**changes)

@@ -45,9 +45,9 @@ def test_the_shipped_fmcs_load_and_carry_their_provenance(name):
 def test_the_shipped_direct_fmc_is_of_the_ddpg_class_and_says_how_it_was_found():
     c, data = load_weights(DEFAULT.parent / "fmc_direct.yaml")
     prov = data["provenance"]
-    assert c.memory_units == 4 and c.activation == "tanh" and c.scale == 20000.0
+    assert c.memory_units == 4 and c.activation == "tanh" and c.scale == 8000.0  # 0.8 p_max, the DDPG's bound
     assert prov["algorithm"].startswith("CMA-ES") and prov["validation_excess_deg"] < prov["start_validation_excess_deg"]
-    assert prov["evaluations"] == 160 and prov["training_samples"] == 160 * 6 * 400
+    assert prov["evaluations"] == 64 and prov["training_samples"] == 64 * 6 * 400
 
 
 @pytest.mark.parametrize("data, message", [

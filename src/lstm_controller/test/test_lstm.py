@@ -10,7 +10,6 @@ import torch
 
 from lstm_controller import InverseModel, LstmController, ModelFileError, load_model, save_model
 from lstm_controller.io import SCHEMA
-from finger_sim.config import linear_finger
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
 
@@ -34,6 +33,7 @@ def gate_model(w_first, w_second):
         m.lstm.weight_ih_l0[2] = torch.tensor([w_first, w_second])  # the cell input g
         m.lstm.bias_ih_l0[:] = torch.tensor([50.0, -50.0, 0.0, 50.0])  # i open, f closed, o open
         m.head.weight[0, 0] = 1.0
+    m.metadata = {"dt": 0.05, "p_max": 25e3}  # u spans 0..20 kPa: no clipping at this p_max
     return m
 
 
@@ -231,8 +231,8 @@ def test_a_tiny_training_run_gives_a_model_that_loads(tmp_path):
 
 @pytest.fixture(scope="module")
 def sim():
-    from finger_sim import FingerSim
-    return FingerSim(linear_finger())
+    from finger_sim import FingerConfig, FingerSim
+    return FingerSim(FingerConfig())  # the plant the shipped model was trained on
 
 
 def test_shipped_default_model_is_documented():
@@ -256,7 +256,7 @@ def test_shipped_model_tracks_a_slow_sine_closed_loop_better_than_open_loop(sim)
     closed, open_ = res["closed_loop"], res["open_loop"]
     assert closed["mean_abs_deg"] < 1.5
     assert closed["mean_abs_after_1s_deg"] < 0.05
-    assert np.all((closed["pressure"] >= 0) & (closed["pressure"] <= 25e3))
+    assert np.all((closed["pressure"] >= 0) & (closed["pressure"] <= sim.model.config.limits.p_max))
     assert open_["mean_abs_deg"] > closed["mean_abs_deg"]
     assert open_["mean_abs_after_1s_deg"] > closed["mean_abs_after_1s_deg"]
 
@@ -285,7 +285,7 @@ def test_node_build_loads_the_default_and_refuses_bad_settings(tmp_path):
     from lstm_controller.node import build, default_model_path
     assert (default_model_path() / "model.json").is_file()
     c = build(FakeNode())
-    assert isinstance(c, LstmController) and c.mode == "closed_loop" and c.p_max == 25000.0
+    assert isinstance(c, LstmController) and c.mode == "closed_loop" and c.p_max == 10000.0
     assert build(FakeNode(mode="open_loop", p_max=20000.0)).p_max == 20000.0
     with pytest.raises(ValueError, match="parameter 'mode'"):
         build(FakeNode(mode="closedloop"))

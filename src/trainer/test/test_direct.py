@@ -7,7 +7,7 @@ from fmc_controller import load_weights
 from trainer.direct import optimise, start_point, write_direct
 from trainer.rl import Settings
 
-SMALL = Settings(kind="fmc", algorithm="ddpg", mesh_nodes=150, validation_seeds=(1000,))
+SMALL = Settings(kind="fmc", algorithm="ddpg", mesh_nodes=150, plant="linear", validation_seeds=(1000,))
 
 
 def test_the_pi_is_the_start_point_of_the_search():

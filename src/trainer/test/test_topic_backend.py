@@ -12,12 +12,12 @@ pytest.importorskip("rclpy")
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 from finger_sim import StepFailedError  # noqa: E402
-from finger_sim.config import linear_finger  # noqa: E402
+from finger_sim.config import LINEAR, linear_finger  # noqa: E402
 from trainer.envs import FAILURE_REWARD, FingerTrackingEnv, InProcessBackend  # noqa: E402
 from trainer.topic_backend import (LockstepError, Simulators, TopicBackend,  # noqa: E402
                                    make_topic_vec_env)
 
-COARSE = {"mesh_nodes": 150}
+COARSE = {**LINEAR, "mesh_nodes": 150}  # the simulator nodes run the linear model on a coarse mesh
 CONFIG = linear_finger().replace(mesh_nodes=150)
 STEPS = 20
 
@@ -177,7 +177,7 @@ def test_an_fmc_trains_over_topics_on_two_simulators_at_once(sims, tmp_path):
     from fmc_controller import load_weights
     from trainer.rl import Settings, train
 
-    settings = Settings(episodes=2, mesh_nodes=150, validation_seeds=(1000,), hyperparameters=dict(learning_starts=100))
+    settings = Settings(episodes=2, mesh_nodes=150, plant="linear", validation_seeds=(1000,), hyperparameters=dict(learning_starts=100))
     env = make_topic_vec_env(sims["plain"].namespaces, observation="errors", action="continuous",
                              action_bound=settings.action_bound, reward_floor=settings.reward_floor)
     summary = train(settings, tmp_path, "over_topics", env=env, progress=False)

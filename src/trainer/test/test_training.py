@@ -31,7 +31,7 @@ def sim():
 
 @pytest.mark.parametrize("kind, algorithm", CASES)
 def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind, algorithm):
-    settings = Settings(kind=kind, algorithm=algorithm, episodes=2, mesh_nodes=COARSE,
+    settings = Settings(kind=kind, algorithm=algorithm, episodes=2, mesh_nodes=COARSE, plant="linear",
                         validation_seeds=(1000,), hyperparameters=dict(learning_starts=100))
     summary = train(settings, tmp_path, "run", progress=False)
     folder = tmp_path / "run"
@@ -107,7 +107,7 @@ def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
 def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     """The signal may land anywhere, also inside a numba kernel of the simulator: the stop is cooperative."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "trainer.cli", "fmc", "--episodes", "100", "--mesh-nodes",
+    proc = subprocess.Popen([sys.executable, "-m", "trainer.cli", "fmc", "--episodes", "100", "--plant", "linear", "--mesh-nodes",
                              str(COARSE), "--out", str(tmp_path), "--name", "cut", "--no-progress",
                              "--set", "learning_starts=50"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)

@@ -40,7 +40,7 @@ def cmd_rl(args, kind: str) -> int:
     try:
         settings = Settings(kind=kind, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed,
                             selection=args.selection, hyperparameters=_hyperparameters(args.set),
-                            mesh_nodes=args.mesh_nodes)
+                            mesh_nodes=args.mesh_nodes, plant=args.plant)
     except ValueError as exc:
         print(f"trainer: {exc}", file=sys.stderr)
         return 2
@@ -133,7 +133,9 @@ def main(argv=None) -> int:
         p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="override an SB3 argument, e.g. gamma=0.95")
         p.add_argument("--backend", choices=["inprocess", "topics"], default="inprocess")
         p.add_argument("--namespaces", nargs="*", help="--backend topics: namespaces of running finger_sim nodes")
-        p.add_argument("--mesh-nodes", type=int, default=0, help="in-process finger mesh (0: the default)")
+        p.add_argument("--mesh-nodes", type=int, default=0, help="in-process finger mesh (0: the plant's own)")
+        p.add_argument("--plant", choices=("physical", "linear"), default="physical",
+                       help="in-process finger: the physical default, or the 8x faster linear model (not its physics)")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.set_defaults(func=lambda a, k=("fmc" if kind == "fmc" else "rl"): cmd_rl(a, k))
     p = sub.add_parser("pi", help="tune the PI gains on the training family")

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from finger_sim import FingerConfig
+from finger_sim.config import PLANTS, plant_config
 from .envs import FingerTrackingEnv
 from .objective import VALIDATION_SEEDS, ValidationObjective, geometric_mean
 
@@ -88,13 +89,18 @@ class Settings:
     hyperparameters: dict = field(default_factory=dict)
     """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
     mesh_nodes: int = 0
-    """0: the default FingerConfig mesh."""
+    """0: the plant's own mesh."""
+    plant: str = "physical"
+    """'physical' (the default finger) or 'linear' (finger_sim.linear_finger(): 8 times faster, not
+    the finger's physics; for quick experiments and tests)."""
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
         if self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.episodes < 1:
@@ -107,7 +113,7 @@ class Settings:
         return f"FMC-{self.algorithm.upper()}" if self.kind == "fmc" else self.algorithm.upper()
 
     def config(self) -> FingerConfig:
-        return FingerConfig().replace(mesh_nodes=self.mesh_nodes) if self.mesh_nodes else FingerConfig()
+        return plant_config(self.plant, **({"mesh_nodes": self.mesh_nodes} if self.mesh_nodes else {}))
 
 
 # SB3 constructor arguments per (kind, algorithm); measured choices, see the README's trainer section
@@ -349,7 +355,7 @@ class TrainingRun:
             complete=final and not interrupted, interrupted=interrupted,
             config=dict(memory_units=s.memory_units, action_bound=s.action_bound, increments=list(s.increments),
                         reward_floor=s.reward_floor, reward=s.reward,
-                        mesh_nodes=s.mesh_nodes or FingerConfig().mesh_nodes, sb3=json.loads(json.dumps(hp, default=str))),
+                        mesh_nodes=s.mesh_nodes or s.config().mesh_nodes, plant=s.plant, sb3=json.loads(json.dumps(hp, default=str))),
         )
 
     def _write_curve(self):

@@ -408,7 +408,7 @@ SIMULATOR_PARAMETERS = {
 class Simulators:
     """N ``finger_sim`` processes, one per namespace, started and stopped with finger_bringup's launcher.
 
-        with Simulators(["/finger_0", "/finger_1"], {"mesh_nodes": 150}) as sims:
+        with Simulators(["/finger_0", "/finger_1"], {**LINEAR, "mesh_nodes": 150}) as sims:  # finger_sim.config.LINEAR
             env = make_topic_vec_env(sims.namespaces, episode_steps=40)
     """
 
