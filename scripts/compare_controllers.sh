@@ -8,7 +8,8 @@ finger=.venv/bin/finger
 weights=src/fmc_controller/weights
 policies=src/trainer/policies
 for trajectory in test stress; do
-  for entry in oracle: pi: fmc: "fmc:$weights/fmc_sac.yaml" "fmc:$weights/fmc_dqn.yaml" lstm_open: lstm_closed: \
+  for entry in oracle: pi: fmc: "fmc:$weights/fmc_sac.yaml" "fmc:$weights/fmc_dqn.yaml" "fmc:$weights/fmc_direct.yaml" \
+               lstm_open: lstm_closed: \
                "rl:$policies/ddpg" "rl:$policies/dqn" "rl:$policies/sac"; do
     controller=${entry%%:*}
     file=${entry#*:}

@@ -75,6 +75,12 @@ def build_spec(args):
         spec = with_controller(spec, args.controller, args.controller_file)
         spec = spec.with_overrides(name=f"{args.controller}_test")
     sim = spec.ends_with
+    if getattr(args, "plant", "physical") == "linear":  # the simulator and an oracle on the linear model
+        from finger_sim.config import LINEAR
+
+        spec = spec.with_parameters(sim, LINEAR)
+        if "oracle_controller" in spec.node_names and args.controller_file is None:
+            spec = spec.with_parameters("oracle_controller", {"plant": "linear"})
     if args.steps is not None:
         spec = spec.with_parameters(sim, {"max_steps": args.steps})
     # the loop starts when the controller and the listener (recorder or monitor) subscribe
@@ -292,6 +298,9 @@ def main(argv=None) -> int:
                      help="the controller's file: FMC weights, LSTM model folder, RL policy folder, a PI params YAML, "
                           "or the oracle's plant (a simulator params YAML)")
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
+    run.add_argument("--plant", choices=("physical", "linear"), default="physical",
+                     help="the simulator's plant: the physical finger (default) or the 8x faster linear model "
+                          "(not the finger's physics: for quick experiments)")
     run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")

@@ -64,11 +64,12 @@ def _relative(path: Path, folder: Path) -> str:
 
 # ----------------------------------------------------------------------------- the jobs (one Ray task each)
 
-def job_pi(folder: Path, grid, seeds, floors) -> dict:
+def job_pi(folder: Path, grid, seeds, floors, plant: str = "physical") -> dict:
+    from finger_sim.config import plant_config
     from trainer.pi_tuning import KI, KP, tune_pi, write_pi
 
     kp, ki = grid or (KP, KI)
-    result = tune_pi(kp, ki, seeds, floors=floors)
+    result = tune_pi(kp, ki, seeds, config=plant_config(plant), floors=floors)
     files = write_pi(result, folder)
     b = result["best"]
     (folder / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -79,13 +80,13 @@ def job_pi(folder: Path, grid, seeds, floors) -> dict:
              f"{len(result['seeds'])} references of 400 steps"))
 
 
-def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors) -> dict:
+def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, plant: str = "physical") -> dict:
     """CMA-ES from this run's PI on the validation objective of the RL rows."""
     from trainer.direct import optimise, write_direct
     from trainer.rl import Settings
 
     kp, ki = gains
-    settings = Settings(kind="fmc", algorithm="ddpg", validation_seeds=tuple(seeds))
+    settings = Settings(kind="fmc", algorithm="ddpg", validation_seeds=tuple(seeds), plant=plant)
     result = optimise(kp, ki, evaluations, workers=1, seed=seed, settings=settings, floors=floors)
     files = write_direct(result, folder)
     return dict(file=_relative(files["weights"], folder), training=dict(
@@ -95,10 +96,10 @@ def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors) 
              f"{result['start_validation_excess_deg']:.4f} -> {result['validation_excess_deg']:.4f} deg"))
 
 
-def job_lstm(folder: Path, samples: int, epochs: int, seed: int) -> dict:
+def job_lstm(folder: Path, samples: int, epochs: int, seed: int, plant: str = "physical") -> dict:
     from lstm_controller.train import main as lstm_main
 
-    code = lstm_main(["--samples", str(samples), "--epochs", str(epochs), "--seed", str(seed),
+    code = lstm_main(["--samples", str(samples), "--epochs", str(epochs), "--seed", str(seed), "--plant", plant,
                       "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
     if code != 0:
         raise RuntimeError(f"LSTM training failed (exit {code})")
@@ -109,10 +110,12 @@ def job_lstm(folder: Path, samples: int, epochs: int, seed: int) -> dict:
     return dict(file="./model", training=training)
 
 
-def job_rl(folder: Path, kind: str, algorithm: str, episodes: int, seed: int, seeds, floors) -> dict:
+def job_rl(folder: Path, kind: str, algorithm: str, episodes: int, seed: int, seeds, floors,
+           plant: str = "physical") -> dict:
     from trainer.rl import Settings, train
 
-    settings = Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed, validation_seeds=tuple(seeds))
+    settings = Settings(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed, validation_seeds=tuple(seeds),
+                        plant=plant)
     summary = train(settings, folder.parent, folder.name, progress=False, floors=floors)
     if summary["interrupted"]:
         raise RuntimeError("the training was interrupted")
@@ -127,29 +130,31 @@ def job_rl(folder: Path, kind: str, algorithm: str, episodes: int, seed: int, se
                 checkpoints=checkpoints)
 
 
-def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_seeds) -> list:
+def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_seeds, plant: str = "physical") -> list:
     """Every training of the study, the longest first (so that two workers end close together)."""
     from .parallel import Job
 
     jobs = []
     if "pi" in keys or "fmc_direct" in keys:
-        jobs.append(Job("pi", 0, job_pi, dict(grid=budget["pi_grid"], seeds=validation_seeds, floors=floors)))
+        jobs.append(Job("pi", 0, job_pi, dict(grid=budget["pi_grid"], seeds=validation_seeds, floors=floors,
+                                              plant=plant)))
     for seed in seeds:
         if "fmc_direct" in keys:
             jobs.append(Job("fmc_direct", seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=seed: dict(
                 evaluations=budget["direct_evaluations"], seed=seed, gains=done["pi/s0"]["gains"],
-                seeds=validation_seeds, floors=floors)))
+                seeds=validation_seeds, floors=floors, plant=plant)))
         for key in ("fmc_sac", "rl_sac", "fmc_ddpg", "rl_ddpg", "fmc_dqn", "rl_dqn"):
             if key in keys:
                 kind, algorithm = key.split("_")
                 episodes = budget["fmc_episodes" if kind == "fmc" else "rl_episodes"][algorithm]
                 jobs.append(Job(key, seed, job_rl, dict(kind=kind, algorithm=algorithm, episodes=episodes, seed=seed,
-                                                         seeds=validation_seeds, floors=floors)))
+                                                         seeds=validation_seeds, floors=floors, plant=plant)))
         if "lstm_open" in keys or "lstm_closed" in keys:
             jobs.append(Job("lstm", seed, job_lstm, dict(samples=budget["lstm_samples"], epochs=budget["lstm_epochs"],
-                                                          seed=seed)))
+                                                          seed=seed, plant=plant)))
             for n in budget["lstm_efficiency"]:
-                jobs.append(Job(f"lstm_{n}", seed, job_lstm, dict(samples=n, epochs=budget["lstm_epochs"], seed=seed)))
+                jobs.append(Job(f"lstm_{n}", seed, job_lstm, dict(samples=n, epochs=budget["lstm_epochs"], seed=seed,
+                                                                   plant=plant)))
     return jobs
 
 
@@ -165,7 +170,7 @@ def _job_name(key: str, seed: int) -> str:
 # ----------------------------------------------------------------------------- evaluation
 
 def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test",
-              domain: int | None = None) -> Path:
+              domain: int | None = None, plant: str = "physical") -> Path:
     """`finger run` of one controller on a reference ('test' or 'stress'); returns its bag."""
     choice = {"pi": "pi", "lstm_open": "lstm_open", "lstm_closed": "lstm_closed", "oracle": "oracle"}.get(
         key, "fmc" if key.startswith("fmc_") else "rl")
@@ -175,7 +180,7 @@ def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path,
     shutil.rmtree(bag, ignore_errors=True)
     given = [] if controller_file is None else ["--controller-file", str(controller_file)]
     cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--controller", choice, *given, "--trajectory",
-           trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key)]
+           trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key), "--plant", plant]
     env = dict(os.environ, **({"ROS_DOMAIN_ID": str(domain)} if domain is not None else {}))
     _say("  " + " ".join(cmd[2:]))
     done = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -184,7 +189,7 @@ def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path,
     return bag
 
 
-def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results: Path) -> dict:
+def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results: Path, plant: str = "physical") -> dict:
     """Every (key, seed, file) on both references, two runs side by side in their own ROS domains."""
     from concurrent.futures import ThreadPoolExecutor
     from queue import Queue
@@ -197,7 +202,7 @@ def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results:
         key, seed, file, trajectory = item
         domain = domains.get()
         try:
-            return _evaluate(key, file, bags / f"s{seed}", results / f"s{seed}", trajectory, domain)
+            return _evaluate(key, file, bags / f"s{seed}", results / f"s{seed}", trajectory, domain, plant)
         finally:
             domains.put(domain)
 
@@ -224,17 +229,17 @@ def _load_core(key: str, file: Path):
 
 def _test_error(item) -> float:
     """The paper's average error [deg] of one trained file on the test trajectory, in process."""
-    from finger_sim import FingerConfig
+    from finger_sim.config import plant_config
     from finger_sim.reference import test_trajectory
     from trainer.objective import errors_deg
 
-    key, file = item
-    config = FingerConfig()
+    key, file, plant = item
+    config = plant_config(plant)
     steps = int(round(test_trajectory().duration / config.solver.dt)) + 1
     return errors_deg(_load_core(key, Path(file)), [test_trajectory()], config, steps=steps)[0]
 
 
-def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) -> dict:
+def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict, plant: str = "physical") -> dict:
     """{row: {samples: [test error per seed]}}: the checkpoints of the learned rows and the LSTMs trained
     on fewer samples, each run in process on the test trajectory (two at a time)."""
     from concurrent.futures import ProcessPoolExecutor
@@ -253,7 +258,7 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) 
                     if trained.get(f"lstm_{n}/s{seed}"):
                         items.append((key, n, seed, trained[f"lstm_{n}/s{seed}"]["file"]))
     with ProcessPoolExecutor(max_workers=2) as pool:
-        errors = list(pool.map(_test_error, [(k, f) for k, _, _, f in items]))
+        errors = list(pool.map(_test_error, [(k, f, plant) for k, _, _, f in items]))
     table: dict = {}
     for (key, n, seed, _), e in zip(items, errors):
         table.setdefault(key, {}).setdefault(n, {})[seed] = e
@@ -264,8 +269,9 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict) 
 
 def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("runs"), bags: Path = Path("bags"),
               results: Path = Path("results"), seeds: int = 5, only=None, reuse: bool = False,
-              address: str | None = None, workers: int | None = None, first_seed: int = 0) -> int:
-    from finger_sim import FingerConfig
+              address: str | None = None, workers: int | None = None, first_seed: int = 0,
+              plant: str = "physical") -> int:
+    from finger_sim.config import plant_config
     from trainer.objective import VALIDATION_SEEDS, oracle_floors
 
     from .parallel import ClusterError, check_address, run_jobs, stop_ray
@@ -299,9 +305,9 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
     validation_seeds = tuple(budget["validation_seeds"] or VALIDATION_SEEDS)
     _say(f"{name}: budget {budget_name}, seeds {', '.join(map(str, seed_list))}, controllers {', '.join(keys)}")
     try:
-        floors = oracle_floors(FingerConfig(), validation_seeds, cache=runs)
+        floors = oracle_floors(plant_config(plant), validation_seeds, cache=runs)
         timing["oracle_floors_s"] = round(time.perf_counter() - t0, 1)
-        jobs = [j for j in _jobs(keys, budget, seed_list, floors, validation_seeds) if j.name not in trained]
+        jobs = [j for j in _jobs(keys, budget, seed_list, floors, validation_seeds, plant) if j.name not in trained]
         t_train = time.perf_counter()
         def keep(job_name: str, result: dict) -> None:  # each finished training, at once: --reuse finds it
             trained[job_name] = result
@@ -323,10 +329,10 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                     to_run.append((key, seed, Path(trained[_job_name(key, seed)]["file"])))
         t_eval = time.perf_counter()
         _say(f"evaluating {len(to_run)} controllers on both references in the ROS graph")
-        evaluated = _evaluate_all(to_run, bags, results)
+        evaluated = _evaluate_all(to_run, bags, results, plant)
         timing["evaluation_s"] = round(time.perf_counter() - t_eval, 1)
         t_eff = time.perf_counter()
-        efficiency = _efficiency(trained, keys, seed_list, budget)
+        efficiency = _efficiency(trained, keys, seed_list, budget, plant)
         timing["sample_efficiency_s"] = round(time.perf_counter() - t_eff, 1)
     except ClusterError as exc:
         print(f"finger reproduce: {exc}", file=sys.stderr)
@@ -336,8 +342,9 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         return 130
     finally:
         stop_ray()
-    meta = dict(run=name, budget=budget_name, seed=seed_list[0], seeds=seed_list,
-                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}",
+    meta = dict(run=name, budget=budget_name, seed=seed_list[0], seeds=seed_list, plant=plant,
+                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}"
+                        + (f" --plant {plant}" if plant != "physical" else ""),
                 date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
@@ -489,7 +496,8 @@ def _discussion(budget: str) -> str:
 
 DISCUSSION = """\
 - **The plant is not SOFA's finger.** Ours is a 2-D plane-strain FEM section (docs/simulator.md)
-  with its own stiffness, damping and pressure range (0-25 kPa), stepped at 0.05 s; the paper's is
+  with its own stiffness, damping, wall contact and pressure range (see the plant in the provenance),
+  stepped at 0.05 s; the paper's is
   SOFA's 3-D PneuNet. Absolute errors cannot match; the ranking is what can be compared.
 - **Two references of ours** (the paper's Fig. 5.2 is not given numerically). `test` (the default,
   finger_sim.reference.TestTrajectory) was chosen by a stated rule before any controller ran on
@@ -526,6 +534,9 @@ def main(argv=None) -> int:
     ap.add_argument("--address", help="an existing Ray cluster (host:port, ray://host:port or auto); "
                                       "default: Ray on this machine")
     ap.add_argument("--workers", type=int, help="trainings at a time on this machine (default: its cores)")
+    ap.add_argument("--plant", choices=("physical", "linear"), default="physical",
+                    help="the plant of every training and run: the physical finger (default) or the 8x faster "
+                         "linear model (not the finger's physics: for smoke tests)")
     ap.add_argument("--out", type=Path, default=Path("runs"))
     ap.add_argument("--bags", type=Path, help="folder of the bags (default bags/; with --report-only, the folder "
                                               "that holds s<seed>/, default bags/<name>)")
@@ -562,7 +573,7 @@ def main(argv=None) -> int:
         return reproduce(name=args.name, quick=args.quick, runs=args.out, bags=args.bags or Path("bags"),
                          results=args.results,
                          seeds=args.seeds, first_seed=args.seed, only=args.only, reuse=args.reuse,
-                         address=args.address, workers=args.workers)
+                         address=args.address, workers=args.workers, plant=args.plant)
     except KeyboardInterrupt:
         print("finger reproduce: interrupted", file=sys.stderr)
         return 130

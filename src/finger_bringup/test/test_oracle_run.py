@@ -24,8 +24,18 @@ def test_the_oracle_node_follows_the_test_trajectory_exactly_over_dds(tmp_path):
 
 
 def test_an_oracle_on_another_plant_says_so_and_a_bad_plant_file_is_one_line(tmp_path):
+    from finger_sim.config import LINEAR
+
+    # a stiffer linear model: another plant, and one the oracle can step fast enough for lockstep
+    plant = {}
+    for key, value in {**LINEAR, "material.young": 7e5}.items():
+        *parents, leaf = key.split(".")
+        node = plant
+        for name in parents:
+            node = node.setdefault(name, {})
+        node[leaf] = value
     stiffer = tmp_path / "stiffer.yaml"
-    stiffer.write_text(yaml.safe_dump({"/**/finger_sim": {"ros__parameters": {"material": {"young": 7e5}}}}))
+    stiffer.write_text(yaml.safe_dump({"/**/finger_sim": {"ros__parameters": plant}}))
     done = finger_run(tmp_path, "--steps", "20", "--no-record", "--name", "other", "--controller-file", str(stiffer))
     assert done.returncode == 0, done.stderr[-3000:]
     assert "differs from the oracle's model" in done.stderr

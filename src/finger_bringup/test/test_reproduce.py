@@ -20,7 +20,7 @@ def _reproduce(tmp_path, *args, timeout=900):
 
 
 def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(tmp_path):
-    done = _reproduce(tmp_path, "--quick", "--seeds", "2", "--only", *ROWS)
+    done = _reproduce(tmp_path, "--quick", "--seeds", "2", "--plant", "linear", "--only", *ROWS)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     results = tmp_path / "results" / "r"
     report = (results / "report.md").read_text()

@@ -14,7 +14,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from finger_common.controller_node import run
 
-from .config import FingerConfig
+from .config import PLANTS, FingerConfig, plant_config
 from .errors import FingerSimError
 from .model import FingerSim
 from .oracle import Oracle
@@ -44,10 +44,12 @@ class NodeOracle(Oracle):
 
 def build(node):
     node.declare_parameter("plant", "", ParameterDescriptor(
-        description="the simulator's params file (its plant settings are the oracle's model); '' for the default"))
+        description="the simulator's params file (its plant settings are the oracle's model), or a plant's name "
+                    "(physical, linear); '' for the default"))
     path = node.get_parameter("plant").value
     try:
-        config = FingerConfig.from_params_file(path) if path else FingerConfig()
+        config = (plant_config(path) if path in PLANTS else FingerConfig.from_params_file(path) if path
+                  else FingerConfig())
         model = FingerSim(config).model
     except FingerSimError as exc:
         raise ValueError(f"parameter 'plant': {exc}") from None

@@ -363,15 +363,18 @@ def main(argv=None) -> int:
     ap.add_argument("--noise-fraction", type=float, default=0.5, help="share of the steps perturbed (and left out of the loss)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument("--no-eval", action="store_true", help="skip the test-trajectory figures in the provenance")
+    ap.add_argument("--plant", choices=("physical", "linear"), default="physical",
+                    help="the simulator core the samples come from (linear: 8x faster, not the finger's physics)")
     ap.add_argument("--out", required=True, help="model folder to write (model.pt, model.json)")
     ap.add_argument("--bag", help="also record the collected samples as a rosbag2 MCAP bag in this folder")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
 
-    from finger_sim import FingerConfig, FingerSim
+    from finger_sim import FingerSim
+    from finger_sim.config import plant_config
     from .io import save_model
     t_start = time.perf_counter()
-    sim = FingerSim(FingerConfig())
+    sim = FingerSim(plant_config(a.plant))
     data = collect(a.samples, a.seed, a.episode_steps, sim, log=print)
     t_collect = time.perf_counter() - t_start
     if a.bag:
