@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 3645170422
+    nanoseconds: 2134315183
   starting_time:
-    nanoseconds_since_epoch: 1797066659542956445
-  message_count: 568
+    nanoseconds_since_epoch: 1797607720730047852
+  message_count: 526
   topics_with_message_count:
     - topic_metadata:
         name: /clock
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-      message_count: 116
+      message_count: 102
     - topic_metadata:
         name: /finger/tip
         type: geometry_msgs/msg/PointStamped
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_179b33eba59d676f6d967ac71fe35e7ca2f64b2f3928f4a018cec115e213796e
-      message_count: 132
+      message_count: 104
     - topic_metadata:
         name: /finger/pressure_cmd
         type: sensor_msgs/msg/FluidPressure
@@ -168,12 +168,12 @@ rosbag2_bagfile_information:
   files:
     - path: pi_reference_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797066659542956445
+        nanoseconds_since_epoch: 1797607720730047852
       duration:
-        nanoseconds: 3645170422
-      message_count: 568
+        nanoseconds: 2134315183
+      message_count: 526
   custom_data:
     run_name: pi_reference
     namespace: /finger
-    nodes: "[{\"name\": \"finger_sim\", \"package\": \"finger_sim\", \"executable\": \"finger_sim\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/finger_sim.yaml\", \"sha256\": \"b8f47e314061100cc5c57d0a6dc2e004b26605e863bc91cc2d2abe3efc9ad9d5\", \"content\": \"# The simulator node. Every setting of finger_sim.FingerConfig is a parameter under the same\\n# dotted name (solver.dt, limits.p_max, ...); out-of-range values are refused at start-up with\\n# the parameter's name. Units: SI.\\n/**/finger_sim:\\n  ros__parameters:\\n    mode: lockstep            # lockstep | realtime\\n    lockstep_timeout: 1.0     # [s wall] before timeout_policy applies\\n    timeout_policy: hold      # hold | stop\\n    max_steps: 0              # 0: run until stopped\\n    mesh_every: 10            # publish the mesh Marker every N steps\\n    mesh_nodes: 500\\n    material:\\n      law: neo_hookean\\n      young: 550000.0\\n      poisson: 0.45\\n    solver:\\n      dt: 0.05\\n      substeps: 1\\n      mode: newton\\n    limits:\\n      p_max: 25000.0\\n\"}, {\"max_steps\": 400}, {\"max_steps\": 100}, {\"start_after_subscribers\": 2}], \"remappings\": {}}, {\"name\": \"reference_publisher\", \"package\": \"finger_sim\", \"executable\": \"reference_publisher\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/reference_publisher.yaml\", \"sha256\": \"96301de42e4cba75a46f48b21efb7e9d0e626a16af6ed3f13e86fc85154307c3\", \"content\": \"/**/reference_publisher:\\n  ros__parameters:\\n    use_sim_time: true\\n    trajectory: test          # test | a YAML/JSON mapping, e.g. \\\"{kind: sine, amplitude: 0.3, ...}\\\" | \\\"{kind: csv, path: ...}\\\"\\n    preview_steps: 1          # points after the current one (the LSTM needs theta_r(t + dt))\\n    dt: 0.05                  # [s], the simulator's solver.dt\\n\"}], \"remappings\": {}}, {\"name\": \"pi_controller\", \"package\": \"fmc_controller\", \"executable\": \"pi_controller\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/pi_controller.yaml\", \"sha256\": \"1a526f742400c0605140320536bbb0a4ae7c0642bc519b1dc68a79eaf67ff99a\", \"content\": \"# Incremental PI (an FMC with two taps). Gains from a documented grid search, not hand-picked:\\n#   PYTHONPATH=src/finger_sim:src/fmc_controller .venv/bin/python scripts/tune_pi.py\\n# 25 (kp, ki) pairs, in-process closed loop, 400 steps on random_training(seed) for seeds 0..3\\n# (never the test trajectory): best kp = 1e4, ki = 3.2e6 with 1.305 deg mean |e| there\\n# (0.702 deg on the test trajectory). The trainer's tuner will replace these.\\n/**:  # any PI node, whatever its name (the remapping tests run two)\\n  ros__parameters:\\n    use_sim_time: true\\n    kp: 10000.0   # [Pa/rad]\\n    ki: 3200000.0   # [Pa/(rad s)]\\n    dt: 0.05      # [s], the simulator's solver.dt\\n    p_max: 25000.0  # [Pa], the simulator's limits.p_max\\n\"}], \"remappings\": {}}]"
+    nodes: "[{\"name\": \"finger_sim\", \"package\": \"finger_sim\", \"executable\": \"finger_sim\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/finger_sim.yaml\", \"sha256\": \"51b5546bb26d1adca29f1cdc3f300076d3d084cbc2d6ce3a95c802d038ae4a36\", \"content\": \"# The simulator node. Every setting of finger_sim.FingerConfig is a parameter under the same\\n# dotted name (solver.dt, limits.p_max, ...); out-of-range values are refused at start-up with\\n# the parameter's name. Units: SI.\\n/**/finger_sim:\\n  ros__parameters:\\n    mode: lockstep            # lockstep | realtime\\n    lockstep_timeout: 1.0     # [s wall] before timeout_policy applies\\n    timeout_policy: hold      # hold | stop\\n    max_steps: 0              # 0: run until stopped\\n    mesh_every: 10            # publish the mesh Marker every N steps\\n    # the physical finger (docs/simulator.md): quadratic triangles on about 8 000 nodes, wall\\n    # contact, SDIRK2 with two substeps, p_max 10 kPa, run by its shipped reduced model\\n    mesh_order: 2\\n    mesh_nodes: 8000\\n    rom_file: auto            # auto: the shipped reduced model when one fits these settings; \\\"\\\": the full model\\n    material:\\n      law: neo_hookean\\n      young: 550000.0\\n      poisson: 0.45\\n    contact:\\n      enabled: true\\n    solver:\\n      dt: 0.05\\n      scheme: sdirk2\\n      substeps: 2\\n      mode: newton\\n    limits:\\n      p_max: 10000.0\\n\"}, {\"max_steps\": 400}, {\"max_steps\": 100}, {\"start_after_subscribers\": 2}], \"remappings\": {}}, {\"name\": \"reference_publisher\", \"package\": \"finger_sim\", \"executable\": \"reference_publisher\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/reference_publisher.yaml\", \"sha256\": \"96301de42e4cba75a46f48b21efb7e9d0e626a16af6ed3f13e86fc85154307c3\", \"content\": \"/**/reference_publisher:\\n  ros__parameters:\\n    use_sim_time: true\\n    trajectory: test          # test | a YAML/JSON mapping, e.g. \\\"{kind: sine, amplitude: 0.3, ...}\\\" | \\\"{kind: csv, path: ...}\\\"\\n    preview_steps: 1          # points after the current one (the LSTM needs theta_r(t + dt))\\n    dt: 0.05                  # [s], the simulator's solver.dt\\n\"}], \"remappings\": {}}, {\"name\": \"pi_controller\", \"package\": \"fmc_controller\", \"executable\": \"pi_controller\", \"parameters\": [{\"file\": \"/work/main/.venv/share/finger_bringup/config/pi_controller.yaml\", \"sha256\": \"57f73052c999bbb38a13161ead03ac1388f3ba5df80ce52ca1535c8291533a05\", \"content\": \"# Incremental PI (an FMC with two taps), written by `trainer pi` on 2026-12-18:\\n# grid search of 36 (kp, ki) pairs, in-process closed loop, 400 steps on\\n# random_training(seed) for seeds 1000, 1001, 1002, 1003, 1004, 1005 (never the test trajectory):\\n# best kp = 4000 Pa/rad, ki = 640000 Pa/(rad s), 0.6109 deg of error\\n# in excess of the feasibility oracle's there (geometric mean over the references).\\n/**:\\n  ros__parameters:\\n    use_sim_time: true\\n    kp: 4000.0\\n    ki: 640000.0\\n    dt: 0.05\\n    p_max: 10000.0\\n\"}], \"remappings\": {}}]"
   ros_distro: jazzy

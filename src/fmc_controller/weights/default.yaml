@@ -1,23 +1,23 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -9.917017936706543
-- 2.901668071746826
-- 0.507586658000946
-- 0.8173068165779114
-- 0.623843789100647
-bias: 0.00864388421177864
+- -4.280182361602783
+- 1.4509459733963013
+- 0.4728391766548157
+- -0.2981431782245636
+- -0.038045547902584076
+bias: 0.0008861655951477587
 activation: tanh
-scale: 20000.0
+scale: 8000.0
 offset: 0.0
 dt: 0.05
-p_max: 25000.0
+p_max: 10000.0
 provenance:
   algorithm: FMC-DDPG (stable-baselines3 DDPG, single-layer actor)
   run: job
   seed: 0
-  training_samples: 12800
-  episodes: 32
+  training_samples: 20800
+  episodes: 52
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -29,33 +29,33 @@ provenance:
   - 1005
   validate_every: 4
   best:
-    episode: 32
-    env_steps: 12800
-    wall_time_s: 120.96
-    mean_episode_reward: -7.48681723415438
-    validation_error_deg: 1.9726958833157309
-    validation_excess_deg: 0.5967710970812699
-  date: '2026-12-15'
+    episode: 52
+    env_steps: 20800
+    wall_time_s: 1338.41
+    mean_episode_reward: -0.7006094427212008
+    validation_error_deg: 0.9274477804589691
+    validation_excess_deg: 0.6621629890690728
+  date: '2026-12-18'
   complete: true
   interrupted: false
   config:
     memory_units: 4
-    action_bound: 20000.0
+    action_bound: 8000.0
     increments:
-    - -8000.0
-    - -3000.0
-    - -1000.0
-    - -300.0
-    - -100.0
+    - -3200.0
+    - -1200.0
+    - -400.0
+    - -120.0
+    - -40.0
     - 0.0
-    - 100.0
-    - 300.0
-    - 1000.0
-    - 3000.0
-    - 8000.0
+    - 40.0
+    - 120.0
+    - 400.0
+    - 1200.0
+    - 3200.0
     reward_floor: -1.0
     reward: squared
-    mesh_nodes: 500
+    mesh_nodes: 8000
     sb3:
       learning_rate: 0.003
       gamma: 0.9

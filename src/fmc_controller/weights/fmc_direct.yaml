@@ -1,21 +1,21 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -10.110630752848158
-- 1.5477413046863107
-- 1.1962989323522935
-- 0.9429254287902837
-- 0.4827328154850079
-bias: 0.00022221669572238483
+- -4.758527183093879
+- 0.551732192794661
+- 0.5074797345205823
+- -0.6642385954304224
+- -0.1890202702984116
+bias: -0.0015223595296707491
 activation: tanh
-scale: 20000.0
+scale: 8000.0
 offset: 0.0
 dt: 0.05
-p_max: 25000.0
+p_max: 10000.0
 provenance:
   algorithm: CMA-ES (cma 4.6.0) on the validation objective, from the tuned PI
-  validation_excess_deg: 0.5262324373282221
-  start_validation_excess_deg: 0.6298686450783787
+  validation_excess_deg: 0.6265452455301257
+  start_validation_excess_deg: 0.6628453020727496
   validation_seeds:
   - 1000
   - 1001
@@ -23,9 +23,9 @@ provenance:
   - 1003
   - 1004
   - 1005
-  evaluations: 160
-  training_samples: 384000
-  wall_time_s: 785.0
+  evaluations: 64
+  training_samples: 153600
+  wall_time_s: 2525.83
   seed: 0
   sigma0: 0.2
-  date: '2026-12-15'
+  date: '2026-12-18'

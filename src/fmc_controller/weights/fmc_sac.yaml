@@ -1,23 +1,23 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -13.089517593383789
-- 3.928622007369995
-- -0.21150566637516022
-- -0.12450584024190903
-- 1.5185786485671997
-bias: -0.005190214607864618
+- -4.674124717712402
+- 0.5685484409332275
+- 0.6388603448867798
+- -0.062140267342329025
+- 0.02008315548300743
+bias: 0.0020333381835371256
 activation: tanh
-scale: 20000.0
+scale: 8000.0
 offset: 0.0
 dt: 0.05
-p_max: 25000.0
+p_max: 10000.0
 provenance:
   algorithm: FMC-SAC (stable-baselines3 SAC, single-layer actor)
   run: job
   seed: 0
-  training_samples: 24000
-  episodes: 60
+  training_samples: 17600
+  episodes: 44
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -29,33 +29,33 @@ provenance:
   - 1005
   validate_every: 4
   best:
-    episode: 60
-    env_steps: 24000
-    wall_time_s: 316.85
-    mean_episode_reward: -0.3743832742012752
-    validation_error_deg: 2.2209823740762125
-    validation_excess_deg: 0.7852373528492494
-  date: '2026-12-15'
+    episode: 44
+    env_steps: 17600
+    wall_time_s: 795.07
+    mean_episode_reward: -0.7284376251625371
+    validation_error_deg: 0.8137768035240912
+    validation_excess_deg: 0.5358369095435804
+  date: '2026-12-18'
   complete: true
   interrupted: false
   config:
     memory_units: 4
-    action_bound: 20000.0
+    action_bound: 8000.0
     increments:
-    - -8000.0
-    - -3000.0
-    - -1000.0
-    - -300.0
-    - -100.0
+    - -3200.0
+    - -1200.0
+    - -400.0
+    - -120.0
+    - -40.0
     - 0.0
-    - 100.0
-    - 300.0
-    - 1000.0
-    - 3000.0
-    - 8000.0
+    - 40.0
+    - 120.0
+    - 400.0
+    - 1200.0
+    - 3200.0
     reward_floor: -1.0
     reward: squared
-    mesh_nodes: 500
+    mesh_nodes: 8000
     sb3:
       learning_rate: 0.003
       gamma: 0.9
