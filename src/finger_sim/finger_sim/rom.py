@@ -555,28 +555,19 @@ class ReducedFinger:
         mj = reduced_force_and_tangent(self.law, q, self.G, self._GT, self.w, self.mu, self.lam, f, K, with_tangent)
         return f, K, mj
 
-    def _contact(self, q, with_hessian=True, xc=None):
-        """(barrier energy, gradient (r,), Hessian (r, r)); xc: the wall positions at q if known."""
+    def _contact(self, q, with_hessian=True):
+        """(barrier energy, gradient (r,), Hessian (r, r)) over every candidate pair."""
         r = self.modes
         g, H = np.zeros(r), np.zeros((r, r))
         if not len(self._pair_local):
             return 0.0, g, H
-        xc = self._contact_x(q) if xc is None else xc
-        E = reduced_contact(xc, self._phi_c, self._pair_local, self._dhat, self._kappa, g, H, with_hessian)
+        E = reduced_contact(self._contact_x(q), self._phi_c, self._pair_local, self._dhat, self._kappa, g, H, with_hessian)
         return E, g, H
 
-    def _contact_energy(self, q) -> float:
-        if not len(self._pair_local):
-            return 0.0
-        return float(contact.energy(self._contact_x(q), self._pair_node, self._pair_seg, self._dhat, self._kappa))
-
-    def _area(self, q):
-        return self._area0 + self._area_grad @ q + 0.5 * q @ self._area_hess @ q
-
-    def _cross_free_fraction(self, q, dq, xc=None) -> float:
+    def _cross_free_fraction(self, q, dq) -> float:
         if not len(self._pair_local):
             return 1.0
-        xc = self._contact_x(q) if xc is None else xc
+        xc = self._contact_x(q)
         dxc = np.empty_like(xc)
         contact_positions(dq, np.zeros_like(xc), self._phi_c, dxc)
         return float(contact.max_step(xc, dxc, self._pair_node, self._pair_seg))
