@@ -564,6 +564,10 @@ class ReducedFinger:
         E = reduced_contact(self._contact_x(q), self._phi_c, self._pair_local, self._dhat, self._kappa, g, H, with_hessian)
         return E, g, H
 
+    def _area(self, q):
+        """The chamber area at q, exact (a quadratic in q); newton_stage evaluates the same sum."""
+        return self._area0 + self._area_grad @ q + 0.5 * q @ self._area_hess @ q
+
     def _cross_free_fraction(self, q, dq) -> float:
         if not len(self._pair_local):
             return 1.0
