@@ -48,6 +48,7 @@ COPY src/finger_common/package.xml src/finger_common/
 COPY src/finger_sim/package.xml src/finger_sim/
 COPY src/fmc_controller/package.xml src/fmc_controller/
 COPY src/lstm_controller/package.xml src/lstm_controller/
+COPY src/rl_controller/package.xml src/rl_controller/
 COPY src/finger_bringup/package.xml src/finger_bringup/
 COPY src/trainer/package.xml src/trainer/
 # (rosdep runs apt-get itself, unpinned, as on any ROS machine; without recommended packages here)
@@ -76,7 +77,7 @@ RUN . "/opt/ros/${ROS_DISTRO}/setup.bash" \
     && python3 -m colcon build --base-paths src --event-handlers console_cohesion+ \
     && rm -rf build log \
     && . install/setup.bash \
-    && python3 -c 'import finger_sim; finger_sim.FingerSim(finger_sim.FingerConfig().replace(mesh_nodes=100)).step(1.0)'
+    && python3 -c 'import finger_sim; finger_sim.FingerSim(finger_sim.linear_finger(mesh_nodes=100)).step(1.0); finger_sim.FingerSim().step(1.0)'
 
 COPY --chmod=0755 docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 finger=.venv/bin/finger
 weights=src/fmc_controller/weights
-policies=src/trainer/policies
+policies=src/rl_controller/policies
 for trajectory in test stress; do
   for entry in oracle: pi: fmc: "fmc:$weights/fmc_sac.yaml" "fmc:$weights/fmc_dqn.yaml" "fmc:$weights/fmc_direct.yaml" \
                lstm_open: lstm_closed: \

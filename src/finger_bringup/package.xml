@@ -29,6 +29,7 @@
   <exec_depend>finger_sim</exec_depend>
   <exec_depend>fmc_controller</exec_depend>
   <exec_depend>lstm_controller</exec_depend>
+  <exec_depend>rl_controller</exec_depend>
   <exec_depend>trainer</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -16,6 +16,7 @@
   <exec_depend>finger_sim</exec_depend>
   <exec_depend>fmc_controller</exec_depend>
   <exec_depend>lstm_controller</exec_depend>
+  <exec_depend>rl_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip keys (docker/Dockerfile skips them and pins them from PyPI, with torch, tqdm, rich, tensorboard) -->

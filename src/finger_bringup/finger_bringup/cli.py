@@ -25,110 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from finger_common.launcher import Launcher, LaunchError
-from finger_common.paths import child_env, config_dir
-from finger_common.run_spec import RunSpecError, load_run_spec
+from finger_common.paths import child_env
+from finger_common.run_spec import RunSpecError
 
+from .controllers import RegistryError, registry
 from .metrics import markdown_table, tracking_metrics
-
-CONTROLLERS = {
-    # choice: (node name, package, executable, params file in config/, inline parameters)
-    "pi": ("pi_controller", "fmc_controller", "pi_controller", "pi_controller.yaml", {}),
-    "fmc": ("fmc_controller", "fmc_controller", "fmc_controller", "fmc_controller.yaml", {}),
-    "lstm_open": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
-                  {"mode": "open_loop"}),
-    "lstm_closed": ("lstm_controller", "lstm_controller", "lstm_controller", "lstm_controller.yaml",
-                    {"mode": "closed_loop"}),
-    "rl": ("rl_controller", "trainer", "rl_controller", "rl_controller.yaml", {}),
-    "oracle": ("oracle_controller", "finger_sim", "oracle_controller", "oracle_controller.yaml", {}),
-}
-CONTROLLER_FILE = {
-    # choice: the parameter --controller-file sets (None: the file is a params YAML added to the node's)
-    "pi": None, "fmc": "weights_file", "lstm_open": "model", "lstm_closed": "model", "rl": "policy",
-    "oracle": "plant",
-}
-CONTROLLER_NODES = {c[0] for c in CONTROLLERS.values()}
-
-
-def with_controller(spec, choice: str, controller_file: Path | None = None):
-    """The run with its controller node replaced by the chosen one (the default spec has the PI),
-    loading ``controller_file`` (weights, model, policy, or for the PI a params file) if given."""
-    from finger_common.run_spec import NodeSpec
-
-    name, package, executable, params, inline = CONTROLLERS[choice]
-    spec = spec.without_nodes(*[n for n in spec.node_names if n in CONTROLLER_NODES])
-    files = (config_dir() / params,)
-    if controller_file is not None:
-        if not Path(controller_file).exists():
-            raise RunSpecError(f"--controller-file {controller_file}: no such file or folder")
-        key = CONTROLLER_FILE[choice]
-        if key is None:
-            files = files + (Path(controller_file).resolve(),)
-        else:
-            inline = dict(inline, **{key: str(Path(controller_file).resolve())})
-    return spec.with_node(NodeSpec(name=name, package=package, executable=executable,
-                                   parameters=files + ((inline,) if inline else ())))
-
-
-def build_spec(args):
-    spec = load_run_spec(args.spec or config_dir() / "run_pi.yaml")
-    if args.spec is None:
-        spec = with_controller(spec, args.controller, args.controller_file)
-        spec = spec.with_overrides(name=f"{args.controller}_test")
-    sim = spec.ends_with
-    if getattr(args, "plant", "physical") == "linear":  # the simulator and an oracle on the linear model
-        from finger_sim.config import LINEAR
-
-        spec = spec.with_parameters(sim, LINEAR)
-        if "oracle_controller" in spec.node_names and args.controller_file is None:
-            spec = spec.with_parameters("oracle_controller", {"plant": "linear"})
-    if args.steps is not None:
-        spec = spec.with_parameters(sim, {"max_steps": args.steps})
-    # the loop starts when the controller and the listener (recorder or monitor) subscribe
-    spec = spec.with_parameters(sim, {"start_after_subscribers": 2})
-    if args.trajectory is not None:
-        spec = spec.with_parameters("reference_publisher", {"trajectory": args.trajectory})
-    if args.name:
-        spec = spec.with_overrides(name=args.name)
-    return spec
-
-
-def free_bag_dir(root: Path, name: str) -> Path:
-    """bags/<name>, or bags/<name>_2, _3, ... if it is taken: a run never overwrites a bag."""
-    path, k = root / name, 1
-    while path.exists() and any(path.iterdir()):
-        k += 1
-        path = root / f"{name}_{k}"
-    return path
-
-
-def run_config(spec) -> dict:
-    """What produced the run, stored in its bag: nodes, parameters (file contents and hashes), remaps."""
-    import hashlib
-
-    nodes = []
-    for n in spec.nodes:
-        params = []
-        for item in n.parameters:
-            if isinstance(item, dict):
-                params.append(item)
-            else:
-                data = Path(item).read_bytes()
-                params.append({"file": str(item), "sha256": hashlib.sha256(data).hexdigest(),
-                               "content": data.decode("utf-8", "replace")})
-        nodes.append(dict(name=n.name, package=n.package, executable=n.executable, parameters=params,
-                          remappings=dict(n.remappings)))
-    return {"run_name": spec.name, "namespace": spec.namespace, "nodes": nodes}
-
-
-def with_recorder(spec, bag: Path, compression: str):
-    from finger_common.run_spec import NodeSpec
-
-    import json
-    recorder = NodeSpec(name="recorder", package="finger_bringup", executable="recorder",
-                        parameters=({"bag": str(bag.resolve()), "compression": compression,
-                                     "run_config": json.dumps(run_config(spec))},))
-    return spec.with_node(recorder)
-
+from .runs import describe_run, free_bag_dir, with_recorder
 
 def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
     import matplotlib
@@ -165,11 +67,12 @@ def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
 
 def cmd_run(args) -> int:
     try:
-        spec = build_spec(args)
+        spec = describe_run(spec_file=args.spec, controller=args.controller, controller_file=args.controller_file,
+                            plant=args.plant, steps=args.steps, trajectory=args.trajectory, name=args.name)
         bag = None if args.no_record else free_bag_dir(args.bags, spec.name)
         if bag is not None:
             spec = with_recorder(spec, bag, args.compression)
-    except RunSpecError as exc:
+    except (RunSpecError, RegistryError) as exc:
         print(f"finger run: {exc}", file=sys.stderr)
         return 2
     import rclpy
@@ -289,14 +192,19 @@ def cmd_bag(args) -> int:
 
 
 def main(argv=None) -> int:
+    try:
+        controllers = registry()
+    except RegistryError as exc:
+        print(f"finger: {exc}", file=sys.stderr)
+        return 2
     ap = argparse.ArgumentParser(prog="finger", description="The soft finger's graph: run it, record it, judge it.")
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="start the graph, record it, then print and plot the tracking error")
     run.add_argument("--spec", type=Path, help="run description YAML (default: config/run_pi.yaml)")
-    run.add_argument("--controller", choices=sorted(CONTROLLERS), default="pi")
+    run.add_argument("--controller", choices=sorted(controllers), default="pi",
+                     help="the controller node (finger_bringup/controllers.py's registry)")
     run.add_argument("--controller-file", type=Path,
-                     help="the controller's file: FMC weights, LSTM model folder, RL policy folder, a PI params YAML, "
-                          "or the oracle's plant (a simulator params YAML)")
+                     help="the controller's file: " + "; ".join(f"{e.name}: {e.file_kind}" for e in controllers.values()))
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
     run.add_argument("--plant", choices=("physical", "linear"), default="physical",
                      help="the simulator's plant: the physical finger (default) or the 8x faster linear model "

@@ -222,7 +222,7 @@ def _load_core(key: str, file: Path):
         from fmc_controller import load_weights
 
         return load_weights(file)[0]
-    from trainer.policy import load_policy
+    from rl_controller.policy import load_policy
 
     return load_policy(file)
 
@@ -450,7 +450,7 @@ def install_defaults(runs: Path, source: Path = Path("."), seed: int = 0) -> lis
         written.append(target)
     for algorithm in ("ddpg", "dqn", "sac"):
         if (runs / f"rl_{algorithm}" / f"rl_{algorithm}" / "policy.json").is_file():
-            target = source / "src" / "trainer" / "policies" / algorithm
+            target = source / "src" / "rl_controller" / "policies" / algorithm
             shutil.rmtree(target, ignore_errors=True)
             shutil.copytree(runs / f"rl_{algorithm}" / f"rl_{algorithm}", target)
             written.append(target)

@@ -1,30 +1,72 @@
-"""The finger graph for a normal ROS 2 install: `ros2 launch finger_bringup finger.launch.py`.
+"""`ros2 launch finger_bringup finger.launch.py`: the same run as `finger run`, for a normal ROS 2 install.
 
-The same nodes and parameter files as `finger run` (config/run_pi.yaml). Arguments:
-namespace (default finger), controller (pi), max_steps (0: run until stopped).
+The nodes come from the run description `finger run` starts (finger_bringup.runs.describe_run), so
+the two cannot drift apart. Arguments (`--show-args` lists them): controller, controller_file,
+trajectory, max_steps, record, bag, namespace, mode, plant. The launch ends when the simulator
+finishes the run (every node stopped, the bag closed); it exits non-zero when a node dies.
 """
-import os
+from pathlib import Path
 
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-CONTROLLERS = {"pi": ("fmc_controller", "pi_controller", "pi_controller.yaml")}
+from finger_bringup.controllers import registry
+from finger_bringup.runs import MODES, PLANTS, describe_run, free_bag_dir, with_recorder
+
+ARGUMENTS = (
+    ("controller", "pi", "the controller node", sorted(registry())),
+    ("controller_file", "", "the controller's file (weights, model or policy folder, params YAML); '' its default", None),
+    ("trajectory", "test", "reference: test, stress or a YAML mapping, e.g. \"{kind: sine}\"", None),
+    ("max_steps", "400", "control steps before the simulator ends the run (400: the test trajectory)", None),
+    ("record", "true", "record the run to an MCAP bag", ["true", "false"]),
+    ("bag", "", "the bag folder ('' : bags/<controller>_test, or _2, _3 ... if taken)", None),
+    ("namespace", "/finger", "the finger's namespace", None),
+    ("mode", "lockstep", "lockstep: step on each command; realtime: on a wall timer", list(MODES)),
+    ("plant", "physical", "the simulator's plant", list(PLANTS)),
+)
+
+
+def _steps(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"max_steps:={text!r}: expected a whole number of control steps") from None
+
+
+def _nodes(context):
+    arg = {name: LaunchConfiguration(name).perform(context) for name, *_ in ARGUMENTS}
+    spec = describe_run(controller=arg["controller"], controller_file=Path(arg["controller_file"]) if arg["controller_file"] else None,
+                        plant=arg["plant"], steps=_steps(arg["max_steps"]), trajectory=arg["trajectory"],
+                        namespace=arg["namespace"], mode=arg["mode"])
+    if arg["record"] == "true":
+        spec = with_recorder(spec, Path(arg["bag"]) if arg["bag"] else free_bag_dir(Path("bags"), spec.name), "zstd")
+    actions = []
+    for n in spec.nodes:
+        node = Node(package=n.package, executable=n.executable, name=n.name, namespace=spec.namespace,
+                    parameters=[str(p) if isinstance(p, Path) else p for p in n.parameters],
+                    remappings=list(n.remappings.items()), arguments=list(n.arguments), output="screen")
+        actions += [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_exit(n.name, spec.ends_with)))]
+    return actions
+
+
+def _on_exit(name: str, ends_with: str):
+    """The simulator's clean end shuts the launch down; any node's failure fails it (non-zero exit)."""
+    def handler(event, context):
+        if context.is_shutdown:
+            return None
+        if event.returncode != 0:
+            raise RuntimeError(f"node {name} exited with code {event.returncode}")
+        if name == ends_with:
+            return [EmitEvent(event=Shutdown(reason=f"{name} finished the run"))]
+        raise RuntimeError(f"node {name} exited before {ends_with} finished the run")
+    return handler
 
 
 def generate_launch_description():
-    config = os.path.join(get_package_share_directory("finger_bringup"), "config")
-    namespace = LaunchConfiguration("namespace")
-    package, executable, params = CONTROLLERS["pi"]
-    return LaunchDescription([
-        DeclareLaunchArgument("namespace", default_value="finger"),
-        DeclareLaunchArgument("max_steps", default_value="0", description="0: run until stopped"),
-        Node(package="finger_sim", executable="finger_sim", name="finger_sim", namespace=namespace,
-             parameters=[os.path.join(config, "finger_sim.yaml"), {"max_steps": LaunchConfiguration("max_steps")}]),
-        Node(package="finger_sim", executable="reference_publisher", name="reference_publisher",
-             namespace=namespace, parameters=[os.path.join(config, "reference_publisher.yaml")]),
-        Node(package=package, executable=executable, name=executable, namespace=namespace,
-             parameters=[os.path.join(config, params)]),
-    ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text, choices=choices)
+         for name, default, text, choices in ARGUMENTS] + [OpaqueFunction(function=_nodes)])

@@ -13,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 
 from finger_common import ros_interface as ri  # noqa: E402
-from finger_bringup.cli import child_env, config_dir  # noqa: E402
+from finger_common.paths import child_env, config_dir  # noqa: E402
 from finger_common.launcher import Launcher, LaunchError  # noqa: E402
 from finger_bringup.metrics import tracking_metrics  # noqa: E402
 from finger_bringup.monitor_node import Monitor  # noqa: E402

@@ -1,16 +1,18 @@
 """The installation: `ros2 run` finds every executable, and the launch file names real configs."""
-import ast
+import importlib.util
 import os
 import sys
+import types
 from pathlib import Path
 
 import pytest
 
-from finger_bringup.cli import config_dir
+from finger_bringup.controllers import registry
+from finger_bringup.runs import describe_run, with_recorder
 from finger_common.launcher import find_executable
 
 EXECUTABLES = [("finger_sim", "finger_sim"), ("finger_sim", "reference_publisher"), ("finger_sim", "oracle_controller"),
-               ("fmc_controller", "pi_controller"), ("finger_bringup", "finger")]
+               ("fmc_controller", "pi_controller"), ("rl_controller", "rl_controller"), ("finger_bringup", "finger")]
 LAUNCH = Path(__file__).resolve().parents[1] / "launch" / "finger.launch.py"
 
 
@@ -23,9 +25,74 @@ def test_ros2_run_finds_the_executable_in_lib(package, executable):
     assert (Path(sys.prefix) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
 
 
-def test_launch_file_is_valid_python_naming_installed_configs():
-    tree = ast.parse(LAUNCH.read_text())
-    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
-    for config in ("finger_sim.yaml", "reference_publisher.yaml", "pi_controller.yaml"):
-        assert config in names and (config_dir() / config).is_file()
-    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+class Recorded:
+    """Stands for a launch action: keeps what the launch file built it with."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class Config:
+    def __init__(self, name):
+        self.name = name
+
+    def perform(self, context):
+        return context[self.name]
+
+
+def load_launch_file(monkeypatch):
+    """The launch file with `launch` and `launch_ros` stood in for (they are not in the pip install)."""
+    modules = {"launch": dict(LaunchDescription=Recorded),
+               "launch.actions": dict(DeclareLaunchArgument=Recorded, EmitEvent=Recorded, OpaqueFunction=Recorded,
+                                      RegisterEventHandler=Recorded),
+               "launch.event_handlers": dict(OnProcessExit=Recorded), "launch.events": dict(Shutdown=Recorded),
+               "launch.substitutions": dict(LaunchConfiguration=Config), "launch_ros": {},
+               "launch_ros.actions": dict(Node=Recorded)}
+    for name, attrs in modules.items():
+        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+    spec = importlib.util.spec_from_file_location("finger_launch", LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_launch_file_offers_every_controller_and_refuses_others(monkeypatch):
+    module = load_launch_file(monkeypatch)
+    declared = {a.args[0]: a.kwargs for a in module.generate_launch_description().args[0][:-1]}
+    assert set(declared) == {"controller", "controller_file", "trajectory", "max_steps", "record", "bag",
+                             "namespace", "mode", "plant"}
+    assert declared["controller"]["choices"] == sorted(registry())
+    assert declared["max_steps"]["default_value"] == "400"
+
+
+def test_the_launch_file_starts_the_run_finger_run_describes(monkeypatch, tmp_path):
+    module = load_launch_file(monkeypatch)
+    args = {name: default for name, default, *_ in module.ARGUMENTS}
+    args.update(controller="lstm_closed", max_steps="120", bag=str(tmp_path / "bag"), namespace="/f3")
+    actions = module._nodes(args)
+    nodes = [a for a in actions if isinstance(a, Recorded) and "package" in a.kwargs]
+    expected = with_recorder(describe_run(controller="lstm_closed", steps=120, trajectory="test", namespace="/f3",
+                                          mode="lockstep"), tmp_path / "bag", "zstd")
+    assert [n.kwargs["name"] for n in nodes] == expected.node_names
+    for node, want in zip(nodes, expected.nodes):
+        assert node.kwargs["package"] == want.package and node.kwargs["executable"] == want.executable
+        assert node.kwargs["namespace"] == "/f3"
+        got = [p for p in node.kwargs["parameters"] if not (isinstance(p, dict) and "run_config" in p)]
+        assert got == [str(p) if isinstance(p, Path) else p for p in want.parameters if not
+                       (isinstance(p, dict) and "run_config" in p)]
+    assert len(actions) == 2 * len(nodes), "every node has its exit handler"
+
+
+def test_the_launch_ends_with_the_simulator_and_fails_when_a_node_dies(monkeypatch):
+    module = load_launch_file(monkeypatch)
+    running, stopping = types.SimpleNamespace(is_shutdown=False), types.SimpleNamespace(is_shutdown=True)
+    exited = lambda code: types.SimpleNamespace(returncode=code)  # noqa: E731
+    [shutdown] = module._on_exit("finger_sim", "finger_sim")(exited(0), running)
+    assert "finger_sim finished the run" in shutdown.kwargs["event"].kwargs["reason"]
+    with pytest.raises(RuntimeError, match="node finger_sim exited with code 2"):
+        module._on_exit("finger_sim", "finger_sim")(exited(2), running)
+    with pytest.raises(RuntimeError, match="node pi_controller exited before finger_sim finished the run"):
+        module._on_exit("pi_controller", "finger_sim")(exited(0), running)
+    assert module._on_exit("pi_controller", "finger_sim")(exited(-2), stopping) is None
+    with pytest.raises(ValueError, match="max_steps:='many': expected a whole number"):
+        module._steps("many")

@@ -17,7 +17,7 @@ import pytest
 from finger_sim import FingerSim
 from finger_sim.config import linear_finger
 from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController, FmcState, load_weights
-from trainer.policy import PolicyFileError, load_policy, save_policy
+from rl_controller.policy import PolicyFileError, load_policy, save_policy
 from trainer.rl import Settings, fmc_of, make_env, make_model, train
 
 COARSE = 150

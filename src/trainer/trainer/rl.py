@@ -210,7 +210,7 @@ def controller_of(model, env: FingerTrackingEnv, settings: Settings):
     """The deployable controller core of the model (what the node will run), for validation."""
     if settings.kind == "fmc":
         return fmc_of(model, env)
-    from .policy import PolicyController
+    from rl_controller.policy import PolicyController
 
     return PolicyController.from_model(model, env)
 
@@ -221,7 +221,7 @@ def export(model, env: FingerTrackingEnv, settings: Settings, path: Path, proven
         from fmc_controller import save_weights
 
         return save_weights(path, fmc_of(model, env, provenance), env.dt, provenance)
-    from .policy import save_policy
+    from rl_controller.policy import save_policy
 
     return save_policy(path, model, env, provenance)
 
@@ -438,7 +438,7 @@ def export_best_provenance(artifact: Path, settings: Settings, provenance: dict)
         tmp.write_text(yaml.safe_dump(data, sort_keys=False))
         tmp.replace(artifact)
     else:
-        from .policy import rewrite_provenance
+        from rl_controller.policy import rewrite_provenance
 
         rewrite_provenance(artifact, provenance)
 

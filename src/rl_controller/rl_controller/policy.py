@@ -5,7 +5,7 @@ replay buffer) and ``policy.json``:
 
     schema: rl_policy/1
     algorithm: ddpg | dqn | sac
-    observation: [tip_angle, reference, pressure / p_max]   (envs.py, observation "tip")
+    observation: [tip_angle, reference, pressure / p_max]   (the trainer's envs.py, observation "tip")
     action: {kind: continuous, bound: 5000.0} | {kind: discrete, increments: [...]}
     dt, p_max, provenance
 

@@ -16,7 +16,7 @@ from finger_common.controller_node import run
 
 def default_policy(algorithm: str = "ddpg") -> Path:
     for prefix in [Path(sys.prefix)] + [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]:
-        installed = prefix / "share" / "trainer" / "policies" / algorithm
+        installed = prefix / "share" / "rl_controller" / "policies" / algorithm
         if (installed / "policy.json").is_file():
             return installed
     return Path(__file__).resolve().parents[1] / "policies" / algorithm

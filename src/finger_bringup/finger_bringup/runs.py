@@ -1,0 +1,109 @@
+"""The run description `finger run` and `ros2 launch finger_bringup finger.launch.py` both start.
+
+One function builds it from the user's choices (controller, its file, trajectory, steps, plant,
+namespace, mode), so the two ways of starting the finger cannot drift apart; the recorder is
+added by `with_recorder`. No ROS here: the launch file maps the nodes to launch_ros actions.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from finger_common.paths import config_dir
+from finger_common.run_spec import NodeSpec, RunSpec, RunSpecError, load_run_spec
+
+from .controllers import lookup, registry
+
+MODES = ("lockstep", "realtime")
+PLANTS = ("physical", "linear")
+
+
+def with_controller(spec: RunSpec, choice: str, controller_file: Path | None = None) -> RunSpec:
+    """The run with its controller node replaced by the chosen one (the default spec has the PI),
+    loading ``controller_file`` (weights, model, policy, or for the PI a params file) if given."""
+    entries = registry()
+    entry = lookup(choice, entries)
+    controller_nodes = {e.node for e in entries.values()}
+    spec = spec.without_nodes(*[n for n in spec.node_names if n in controller_nodes])
+    files = (config_dir() / entry.params,) if entry.params else ()
+    inline = dict(entry.inline)
+    if controller_file is not None:
+        if not Path(controller_file).exists():
+            raise RunSpecError(f"--controller-file {controller_file}: no such file or folder")
+        if entry.file_parameter is None:
+            files = files + (Path(controller_file).resolve(),)
+        else:
+            inline[entry.file_parameter] = str(Path(controller_file).resolve())
+    return spec.with_node(NodeSpec(name=entry.node, package=entry.package, executable=entry.executable,
+                                   parameters=files + ((inline,) if inline else ())))
+
+
+def describe_run(*, spec_file: Path | None = None, controller: str = "pi", controller_file: Path | None = None,
+                 plant: str = "physical", steps: int | None = None, trajectory: str | None = None,
+                 name: str | None = None, namespace: str | None = None, mode: str | None = None) -> RunSpec:
+    """The run: config/run_pi.yaml (or ``spec_file``, then controller and file are its own) with the choices."""
+    if plant not in PLANTS:
+        raise RunSpecError(f"plant {plant!r}: choose one of {', '.join(PLANTS)}")
+    if mode is not None and mode not in MODES:
+        raise RunSpecError(f"mode {mode!r}: choose one of {', '.join(MODES)}")
+    if steps is not None and steps < 1:
+        raise RunSpecError(f"steps {steps}: a run needs at least 1 control step")
+    spec = load_run_spec(spec_file or config_dir() / "run_pi.yaml")
+    if spec_file is None:
+        spec = with_controller(spec, controller, controller_file)
+        spec = spec.with_overrides(name=f"{controller}_test")
+    sim = spec.ends_with
+    if plant == "linear":  # the simulator and an oracle on the linear model
+        from finger_sim.config import LINEAR
+
+        spec = spec.with_parameters(sim, LINEAR)
+        if "oracle_controller" in spec.node_names and controller_file is None:
+            spec = spec.with_parameters("oracle_controller", {"plant": "linear"})
+    if steps is not None:
+        spec = spec.with_parameters(sim, {"max_steps": steps})
+    if mode is not None:
+        spec = spec.with_parameters(sim, {"mode": mode})
+    # the loop starts when the controller and the listener (recorder or monitor) subscribe
+    spec = spec.with_parameters(sim, {"start_after_subscribers": 2})
+    if trajectory is not None:
+        spec = spec.with_parameters("reference_publisher", {"trajectory": trajectory})
+    if name:
+        spec = spec.with_overrides(name=name)
+    if namespace:
+        spec = spec.with_overrides(namespace=namespace)
+    return spec
+
+
+def free_bag_dir(root: Path, name: str) -> Path:
+    """bags/<name>, or bags/<name>_2, _3, ... if it is taken: a run never overwrites a bag."""
+    path, k = root / name, 1
+    while path.exists() and any(path.iterdir()):
+        k += 1
+        path = root / f"{name}_{k}"
+    return path
+
+
+def run_config(spec: RunSpec) -> dict:
+    """What produced the run, stored in its bag: nodes, parameters (file contents and hashes), remaps."""
+    nodes = []
+    for n in spec.nodes:
+        params = []
+        for item in n.parameters:
+            if isinstance(item, dict):
+                params.append(item)
+            else:
+                data = Path(item).read_bytes()
+                params.append({"file": str(item), "sha256": hashlib.sha256(data).hexdigest(),
+                               "content": data.decode("utf-8", "replace")})
+        nodes.append(dict(name=n.name, package=n.package, executable=n.executable, parameters=params,
+                          remappings=dict(n.remappings)))
+    return {"run_name": spec.name, "namespace": spec.namespace, "nodes": nodes}
+
+
+def with_recorder(spec: RunSpec, bag: Path, compression: str) -> RunSpec:
+    """The run with a recorder of its namespace writing ``bag`` (the run's description in the bag)."""
+    recorder = NodeSpec(name="recorder", package="finger_bringup", executable="recorder",
+                        parameters=({"bag": str(bag.resolve()), "compression": compression,
+                                     "run_config": json.dumps(run_config(spec))},))
+    return spec.with_node(recorder)

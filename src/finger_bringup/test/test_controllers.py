@@ -1,0 +1,133 @@
+"""The controller registry: what `finger run --controller` and the launch file offer, and adding one."""
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_bringup.controllers import ControllerEntry, RegistryError, lookup, markdown_table, registry
+from finger_bringup.evaluate import read_run
+from finger_bringup.runs import describe_run
+from finger_common.launcher import find_executable
+from finger_common.paths import config_dir
+
+DOCS = Path(__file__).resolve().parents[3] / "docs" / "controllers.md"
+
+
+@pytest.mark.parametrize("entry", registry().values(), ids=lambda e: e.name)
+def test_every_registered_controller_has_its_executable_and_params_file(entry):
+    assert find_executable(entry.package, entry.executable).is_file()
+    if entry.params:
+        assert (config_dir() / entry.params).is_file()
+
+
+def test_the_docs_show_the_registry():
+    assert markdown_table() in DOCS.read_text(), \
+        "docs/controllers.md's table is stale: python -m finger_bringup.controllers prints it"
+
+
+def test_an_unknown_controller_is_one_line_with_the_choices():
+    with pytest.raises(RegistryError, match="unknown controller 'pid'; choose one of fmc, lstm_closed"):
+        lookup("pid")
+
+
+def test_the_run_description_puts_the_chosen_controller_in_place_of_the_pi(tmp_path):
+    weights = tmp_path / "w.yaml"
+    weights.write_text("x")
+    spec = describe_run(controller="fmc", controller_file=weights, steps=50, namespace="/f2", mode="realtime")
+    assert spec.node_names == ["finger_sim", "reference_publisher", "fmc_controller"]
+    assert spec.namespace == "/f2"
+    assert spec.node("fmc_controller").parameters[-1] == {"weights_file": str(weights.resolve())}
+    sim_params = {k: v for p in spec.node("finger_sim").parameters if isinstance(p, dict) for k, v in p.items()}
+    assert sim_params["max_steps"] == 50 and sim_params["mode"] == "realtime"
+
+
+PLUGIN = '''
+"""A controller that holds 1 kPa: one file and one registry entry (docs/controllers.md's recipe)."""
+import sys
+
+from finger_bringup.controllers import ControllerEntry
+from finger_common.controller_node import run
+
+
+class Hold:
+    def initial_state(self):
+        return None
+
+    def act(self, state, measurement, reference_preview):
+        return 1000.0, state
+
+
+ENTRY = ControllerEntry("hold", package="hold_controller", executable="hold_controller", node="hold_controller",
+                        summary="holds 1 kPa")
+
+
+def main(args=None):
+    return run("hold_controller", lambda node: Hold(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+'''
+
+
+def plugin_env(tmp_path, entry_points_txt):
+    """A package installed as pip would: the module, its dist-info with entry points, its script."""
+    site, bin_dir = tmp_path / "site", tmp_path / "bin"
+    info = site / "hold_controller-0.1.dist-info"
+    info.mkdir(parents=True)
+    bin_dir.mkdir()
+    (site / "hold_controller.py").write_text(PLUGIN)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hold_controller\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(textwrap.dedent(entry_points_txt))
+    script = bin_dir / "hold_controller"
+    script.write_text(f"#!{sys.executable}\nimport sys\nfrom hold_controller import main\nsys.exit(main())\n")
+    script.chmod(0o755)
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]),
+                PATH=os.pathsep.join([str(bin_dir), os.environ["PATH"]]))
+
+
+def test_a_controller_added_in_one_file_and_one_entry_point_runs_in_the_loop(tmp_path):
+    env = plugin_env(tmp_path, """
+        [finger.controllers]
+        hold = hold_controller:ENTRY
+        """)
+    done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller", "hold",
+                           "--plant", "linear", "--steps", "20", "--bags", str(tmp_path / "bags"),
+                           "--out", str(tmp_path / "out"), "--timeout", "120"],
+                          capture_output=True, text=True, timeout=240, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    run = read_run(tmp_path / "bags" / "hold_test")
+    assert len(run.t) == 21 and np.all(run.pressure[1:] == 1000.0)
+
+
+def test_a_broken_entry_point_is_one_line(tmp_path):
+    env = plugin_env(tmp_path, """
+        [finger.controllers]
+        hold = hold_controller:NO_SUCH_NAME
+        """)
+    done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--help"],
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "finger: controller entry point 'hold' (hold_controller:NO_SUCH_NAME) cannot be loaded: "
+        "AttributeError: module 'hold_controller' has no attribute 'NO_SUCH_NAME'"]
+
+
+def test_an_entry_point_that_is_not_an_entry_is_refused(monkeypatch):
+    class Point:
+        name, value = "x", "pkg:thing"
+
+        def load(self):
+            return "not an entry"
+
+    monkeypatch.setattr("finger_bringup.controllers.entry_points", lambda group: [Point()])
+    with pytest.raises(RegistryError, match="is a str, not a finger_bringup.controllers.ControllerEntry"):
+        registry()
+    same = ControllerEntry("pi", "elsewhere", "pi", "pi")
+    monkeypatch.setattr(Point, "load", lambda self: same)
+    with pytest.raises(RegistryError, match="controller 'pi' of entry point pkg:thing is already registered"):
+        registry()

@@ -1,0 +1,1 @@
+"""The paper's plain RL controllers as files and controller cores (``policy``) and as a node (``node``)."""
