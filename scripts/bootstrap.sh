@@ -20,6 +20,16 @@ done
 # A regular (not editable) install: editable installs skip data_files, and `ros2 run` needs the
 # lib/<package>/<executable> shims and the share/ files. Run the bootstrap again after editing src/.
 "${pip[@]}" install -c constraints.txt --no-deps --force-reinstall "${packages[@]}"
+# `source .venv/bin/activate` then is all `ros2 run` / `ros2 launch` need to find these packages
+if ! grep -q 'finger: AMENT_PREFIX_PATH' .venv/bin/activate; then
+  cat >> .venv/bin/activate <<'EOF'
+# finger: AMENT_PREFIX_PATH, so that ROS 2 tools (ros2 run, ros2 launch) find this environment's packages
+case ":${AMENT_PREFIX_PATH:-}:" in
+  *":$VIRTUAL_ENV:"*) ;;
+  *) export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;;
+esac
+EOF
+fi
 # compile the numba kernels once now rather than in the user's first run
 .venv/bin/python -c 'import finger_sim; finger_sim.FingerSim(finger_sim.linear_finger(mesh_nodes=100)).step(1.0); finger_sim.FingerSim().step(1.0)'
 echo "bootstrap: ready (.venv)"

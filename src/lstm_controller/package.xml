@@ -12,8 +12,6 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- torch (CPU build) comes from PyPI (pip install torch); there is no rosdep key for the pip wheel. -->
-  <!-- the simulator the training (lstm_controller.train) collects its samples from -->
-  <exec_depend>finger_sim</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -97,13 +97,11 @@ def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, 
 
 
 def job_lstm(folder: Path, samples: int, epochs: int, seed: int, plant: str = "physical") -> dict:
-    from lstm_controller.train import main as lstm_main
+    from trainer.lstm import LstmSettings, train
 
-    code = lstm_main(["--samples", str(samples), "--epochs", str(epochs), "--seed", str(seed), "--plant", plant,
-                      "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
-    if code != 0:
-        raise RuntimeError(f"LSTM training failed (exit {code})")
-    prov = json.loads((folder / "model" / "model.json").read_text())["provenance"]
+    settings = LstmSettings(samples=samples, epochs=epochs, seed=seed, plant=plant, evaluate=False)
+    prov = train(settings, folder / "model", folder / "samples_bag",
+                 command=f"trainer lstm --samples {samples} --epochs {epochs} --seed {seed} --plant {plant} --no-evaluate")
     training = dict(samples=prov["samples"], episodes=prov["episodes"], wall_time_s=prov["wall_time_s"]["total"],
                     algorithm="LSTM inverse model, Adam, early stopping",
                     note=f"{prov['epochs']} epochs, best {prov['best_epoch']}; its samples recorded as a bag")

@@ -72,6 +72,61 @@ def describe_run(*, spec_file: Path | None = None, controller: str = "pi", contr
         spec = spec.with_overrides(name=name)
     if namespace:
         spec = spec.with_overrides(namespace=namespace)
+    return with_simulator_plant(spec)
+
+
+def simulator_plant(spec: RunSpec) -> tuple[float, float] | None:
+    """(solver.dt, limits.p_max) of the run's simulator from its parameters (files, then inline), or
+    None when they do not make a valid plant (the simulator itself then says why, at start-up)."""
+    import yaml
+
+    from finger_sim.config import ConfigError, FingerConfig, setting_table
+
+    known = {name for name, _, _ in setting_table()}
+    flat: dict = {}
+
+    def walk(node, prefix=""):
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(value, f"{prefix}{key}.")
+            elif f"{prefix}{key}" in known:
+                flat[f"{prefix}{key}"] = value
+
+    for item in spec.node(spec.ends_with).parameters:
+        if isinstance(item, Path):
+            for section in _ros_parameter_sections(yaml.safe_load(item.read_text())):
+                walk(section)
+        else:
+            walk(item)
+    try:
+        config = FingerConfig().replace(**flat)
+    except (ConfigError, TypeError, ValueError):
+        return None
+    return config.solver.dt, config.limits.p_max
+
+
+def _ros_parameter_sections(data) -> list[dict]:
+    if not isinstance(data, dict):
+        return []
+    found = []
+    for key, value in data.items():
+        if key == "ros__parameters" and isinstance(value, dict):
+            found.append(value)
+        elif isinstance(value, dict):
+            found += _ros_parameter_sections(value)
+    return found
+
+
+def with_simulator_plant(spec: RunSpec) -> RunSpec:
+    """Every controller node told the simulator's dt and p_max (finger_common.plant_check refuses a
+    controller file made for others; the PI takes them as its own)."""
+    plant = simulator_plant(spec)
+    if plant is None:
+        return spec
+    controllers = {e.node for e in registry().values()}
+    for node in spec.node_names:
+        if node in controllers:
+            spec = spec.with_parameters(node, {"simulator_dt": float(plant[0]), "simulator_p_max": float(plant[1])})
     return spec
 
 

@@ -40,7 +40,8 @@ def test_the_run_description_puts_the_chosen_controller_in_place_of_the_pi(tmp_p
     spec = describe_run(controller="fmc", controller_file=weights, steps=50, namespace="/f2", mode="realtime")
     assert spec.node_names == ["finger_sim", "reference_publisher", "fmc_controller"]
     assert spec.namespace == "/f2"
-    assert spec.node("fmc_controller").parameters[-1] == {"weights_file": str(weights.resolve())}
+    assert {"weights_file": str(weights.resolve())} in spec.node("fmc_controller").parameters
+    assert spec.node("fmc_controller").parameters[-1] == {"simulator_dt": 0.05, "simulator_p_max": 10e3}
     sim_params = {k: v for p in spec.node("finger_sim").parameters if isinstance(p, dict) for k, v in p.items()}
     assert sim_params["max_steps"] == 50 and sim_params["mode"] == "realtime"
 
@@ -131,3 +132,29 @@ def test_an_entry_point_that_is_not_an_entry_is_refused(monkeypatch):
     monkeypatch.setattr(Point, "load", lambda self: same)
     with pytest.raises(RegistryError, match="controller 'pi' of entry point pkg:thing is already registered"):
         registry()
+
+
+def test_every_controller_is_told_the_simulators_dt_and_p_max():
+    spec = describe_run(controller="pi", plant="linear")
+    assert spec.node("pi_controller").parameters[-1] == {"simulator_dt": 0.05, "simulator_p_max": 25e3}
+
+
+def test_a_controller_file_made_for_another_plant_is_refused_with_one_line(tmp_path):
+    """The shipped FMC was trained on the physical finger (p_max 10 kPa); the linear model has 25 kPa."""
+    done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller", "fmc",
+                           "--plant", "linear", "--steps", "5", "--bags", str(tmp_path / "bags"),
+                           "--out", str(tmp_path / "out"), "--timeout", "60"],
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode != 0
+    assert ("default.yaml: p_max 10000 Pa differs from the simulator's limits.p_max 25000 Pa; "
+            "use a controller made for this plant") in done.stderr, done.stderr[-3000:]
+
+
+def test_the_plant_check_names_the_file_the_setting_and_both_values():
+    from finger_common.plant_check import mismatch
+
+    assert mismatch("w.yaml", 0.05, 10e3, 0.05, 10e3) is None
+    assert mismatch("w.yaml", 0.05, 10e3, 0.0, 0.0) is None, "0: a node started alone, nothing to check"
+    assert mismatch("w.yaml", None, 10e3, 0.02, 10e3) is None, "a controller that does not know its dt"
+    assert mismatch("w.yaml", 0.05, 10e3, 0.02, 10e3) == (
+        "w.yaml: dt 0.05 s differs from the simulator's solver.dt 0.02 s; use a controller made for this plant")

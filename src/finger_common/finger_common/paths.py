@@ -6,13 +6,26 @@ import sys
 from pathlib import Path
 
 
+def installed_share(package: str, relative: str, marker: str, module_file: str, source: Path | None = None) -> Path:
+    """share/<package>/<relative> holding ``marker``, under this interpreter's prefix, any
+    AMENT_PREFIX_PATH prefix (a colcon workspace, /opt/ros) or the prefix the calling module
+    (``module_file``, its ``__file__``) is installed in; else ``source`` (default: the source tree's,
+    beside the module's package)."""
+    here = Path(module_file).resolve()
+    prefixes = [Path(sys.prefix)] + [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if len(here.parents) > 4 and here.parents[2].name == "site-packages":  # <prefix>/lib/pythonX.Y/site-packages
+        prefixes.append(here.parents[4])
+    for prefix in dict.fromkeys(prefixes):
+        candidate = prefix / "share" / package / relative
+        if (candidate / marker).is_file():
+            return candidate
+    return source if source is not None else here.parents[1] / relative
+
+
 def config_dir() -> Path:
     """The installed share/finger_bringup/config, or the source tree's when run from it."""
-    for base in [Path(sys.prefix) / "share" / "finger_bringup"] + [
-            Path(p) / "share" / "finger_bringup" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(":") if p]:
-        if (base / "config" / "run_pi.yaml").is_file():
-            return base / "config"
-    return Path(__file__).resolve().parents[2] / "finger_bringup" / "config"
+    return installed_share("finger_bringup", "config", "run_pi.yaml", __file__,
+                           Path(__file__).resolve().parents[2] / "finger_bringup" / "config")
 
 
 def child_env() -> dict[str, str]:

@@ -7,13 +7,14 @@ from pathlib import Path
 from rcl_interfaces.msg import ParameterDescriptor
 
 from finger_common.controller_node import run
+from finger_common.paths import installed_share
+from finger_common.plant_check import check
 
 from .weights import load_weights
 
 
 def default_weights() -> Path:
-    installed = Path(sys.prefix) / "share" / "fmc_controller" / "weights" / "default.yaml"
-    return installed if installed.is_file() else Path(__file__).resolve().parents[1] / "weights" / "default.yaml"
+    return installed_share("fmc_controller", "weights", "default.yaml", __file__) / "default.yaml"
 
 
 def build(node):
@@ -21,6 +22,7 @@ def build(node):
         description="FMC weights file (YAML or JSON, schema fmc_weights/1)"))
     path = node.get_parameter("weights_file").value
     controller, data = load_weights(path)  # WeightsFileError is a ValueError: one line, exit 2
+    check(node, path, data["dt"], controller.p_max)
     how = data["provenance"].get("algorithm", "?")
     size = (f"{len(controller.increments)} increments" if controller.activation == "argmax"
             else f"scale {controller.scale:g} Pa")

@@ -7,13 +7,14 @@ node at start-up with one line naming it (exit status 2).
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from finger_common.controller_node import run
+from finger_common.paths import installed_share
+from finger_common.plant_check import check, simulator_plant
 
 from .model import MODES
 
@@ -21,17 +22,8 @@ PACKAGE = "lstm_controller"
 
 
 def default_model_path() -> Path:
-    """The installed default model: share/lstm_controller/models/default under sys.prefix, then under
-    each AMENT_PREFIX_PATH prefix and the prefix this module is installed in; else the source tree's."""
-    here = Path(__file__).resolve()
-    prefixes = [Path(sys.prefix)] + [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if len(here.parents) > 4 and here.parents[2].name == "site-packages":  # <prefix>/lib/pythonX.Y/site-packages
-        prefixes.append(here.parents[4])
-    for prefix in dict.fromkeys(prefixes):
-        installed = prefix / "share" / PACKAGE / "models" / "default"
-        if (installed / "model.json").is_file():
-            return installed
-    return here.parents[1] / "models" / "default"
+    """The installed default model (share/lstm_controller/models/default), else the source tree's."""
+    return installed_share(PACKAGE, "models/default", "model.json", __file__)
 
 
 def build(node):
@@ -40,7 +32,7 @@ def build(node):
     node.declare_parameter("mode", "closed_loop", ParameterDescriptor(
         description="open_loop: feed (theta_r(t), theta_r(t+dt)); closed_loop: feed (theta(t) measured, theta_r(t+dt))"))
     node.declare_parameter("p_max", 10000.0, ParameterDescriptor(
-        description="pressure limit [Pa] the output is clipped to; must match the simulator's limits.p_max",
+        description="pressure limit [Pa] the output is clipped to when run alone; beside the launcher's simulator, its limits.p_max",
         floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1e7, step=0.0)]))
     path = node.get_parameter("model").value
     mode = node.get_parameter("mode").value
@@ -57,6 +49,8 @@ def build(node):
 
     torch.set_num_threads(1)  # one small LSTM step per control period: threads only add overhead
     model = load_model(Path(path).expanduser())  # ModelFileError is a ValueError: one line, exit 2
+    check(node, model.metadata["path"], model.metadata["dt"], model.metadata["p_max"])
+    p_max = simulator_plant(node)[1] or p_max
     controller = LstmController(model, mode, p_max)
     prov = model.metadata.get("provenance", {})
     node.get_logger().info(f"{controller.describe()}, model {model.metadata['path']} "

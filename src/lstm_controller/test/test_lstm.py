@@ -1,5 +1,5 @@
 """The LSTM inverse-model controller: state carrying, the two modes' inputs, model files, the
-trainer, and the shipped default model tracking a slow sine on the simulator core (no ROS)."""
+shipped default model, the node's settings (its training and tracking: trainer/test/test_lstm_training.py)."""
 import json
 import math
 from pathlib import Path
@@ -204,36 +204,7 @@ def test_every_bad_file_fails_with_one_line_naming_it(tmp_path, case):
     assert "\n" not in msg and name in msg and problem in msg, msg
 
 
-# ----------------------------------------------------------------------------- training
-
-def test_collect_is_seeded_and_in_range():
-    from lstm_controller.train import collect
-    a = collect(120, seed=3, episode_steps=50)
-    b = collect(120, seed=3, episode_steps=50)
-    assert [len(u) for u in a.u] == [50, 50, 20] and [len(t) for t in a.theta] == [51, 51, 21]
-    assert all(np.array_equal(x, y) for x, y in zip(a.u, b.u)) and a.n_samples == 120
-    assert all(np.all((u >= 0) & (u <= 25e3)) for u in a.u) and all(t[0] == 0.0 for t in a.theta)
-
-
-def test_a_tiny_training_run_gives_a_model_that_loads(tmp_path):
-    from lstm_controller.train import collect, fit
-    data = collect(600, seed=1)
-    model, hist = fit(data, hidden=8, layers=1, epochs=2, seed=0, log=None)
-    assert hist["epochs_run"] == 2 and len(hist["val"]) == 2 and math.isfinite(hist["best_val"])
-    assert hist["train_episodes"] == 1 and hist["val_episodes"] == 1
-    folder = save_model(model, tmp_path / "tiny", provenance={"validation_loss": hist["best_val"]})
-    c = LstmController(load_model(folder), "closed_loop")
-    u, _ = c.act(c.initial_state(), 0.2, [0.2, 0.25])
-    assert 0.0 <= u <= 25e3
-
-
 # ----------------------------------------------------------------------------- the shipped model
-
-@pytest.fixture(scope="module")
-def sim():
-    from finger_sim import FingerConfig, FingerSim
-    return FingerSim(FingerConfig())  # the plant the shipped model was trained on
-
 
 def test_shipped_default_model_is_documented():
     model = load_model(DEFAULT_MODEL)
@@ -242,23 +213,6 @@ def test_shipped_default_model_is_documented():
         assert key in prov, key
     assert prov["samples"] == 20000 and math.isfinite(prov["validation_loss"])
     assert (DEFAULT_MODEL / "model.pt").stat().st_size < 200_000
-
-
-def test_shipped_model_tracks_a_slow_sine_closed_loop_better_than_open_loop(sim):
-    """Measured with the shipped model (200 steps from rest, sine 0.6 ± 0.2 rad at 0.1 Hz): closed
-    loop 0.86 deg mean |e| over all steps (the start from rest at 0.6 rad dominates), 0.009 deg
-    after 1 s; open loop 1.42 and 0.086 deg. The bounds leave a margin of about 2x and 5x."""
-    from finger_sim.reference import sine
-    from lstm_controller.train import track
-    ref = sine(amplitude=0.2, offset=0.6, frequency=0.1, duration=10.0)
-    res = {mode: track(LstmController(load_model(DEFAULT_MODEL), mode), ref, 200, sim)
-           for mode in ("open_loop", "closed_loop")}
-    closed, open_ = res["closed_loop"], res["open_loop"]
-    assert closed["mean_abs_deg"] < 1.5
-    assert closed["mean_abs_after_1s_deg"] < 0.05
-    assert np.all((closed["pressure"] >= 0) & (closed["pressure"] <= sim.model.config.limits.p_max))
-    assert open_["mean_abs_deg"] > closed["mean_abs_deg"]
-    assert open_["mean_abs_after_1s_deg"] > closed["mean_abs_after_1s_deg"]
 
 
 # ----------------------------------------------------------------------------- the node's build()
@@ -271,6 +225,9 @@ class FakeNode:
 
     def declare_parameter(self, name, default, descriptor=None):
         self.values[name] = self.overrides.get(name, default)
+
+    def has_parameter(self, name):
+        return name in self.values
 
     def get_parameter(self, name):
         return type("P", (), {"value": self.values[name]})()
@@ -292,3 +249,6 @@ def test_node_build_loads_the_default_and_refuses_bad_settings(tmp_path):
     with pytest.raises(ModelFileError, match="file not found") as info:
         build(FakeNode(model=str(tmp_path / "none")))
     assert "\n" not in str(info.value)
+    assert build(FakeNode(simulator_dt=0.05, simulator_p_max=10e3)).p_max == 10e3, "the simulator's p_max"
+    with pytest.raises(ValueError, match=r"default: dt 0.05 s differs from the simulator's solver.dt 0.02 s"):
+        build(FakeNode(simulator_dt=0.02, simulator_p_max=10e3))

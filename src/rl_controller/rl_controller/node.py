@@ -5,21 +5,18 @@ A bad folder stops the node at start-up with one line naming it (exit status 2).
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
 
 from finger_common.controller_node import run
+from finger_common.paths import installed_share
+from finger_common.plant_check import check
 
 
 def default_policy(algorithm: str = "ddpg") -> Path:
-    for prefix in [Path(sys.prefix)] + [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]:
-        installed = prefix / "share" / "rl_controller" / "policies" / algorithm
-        if (installed / "policy.json").is_file():
-            return installed
-    return Path(__file__).resolve().parents[1] / "policies" / algorithm
+    return installed_share("rl_controller", f"policies/{algorithm}", "policy.json", __file__)
 
 
 def build(node):
@@ -34,6 +31,7 @@ def build(node):
 
     torch.set_num_threads(1)
     controller = load_policy(Path(path).expanduser())  # PolicyFileError is a ValueError: one line, exit 2
+    check(node, path, controller.dt, controller.p_max)
     node.get_logger().info(f"RL policy from {path}: {controller.action['kind']} action, "
                            f"made by {controller.provenance.get('algorithm', '?')}")
     return controller

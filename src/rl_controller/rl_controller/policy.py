@@ -42,6 +42,8 @@ class PolicyController:
     action: dict
     p_max: float
     provenance: dict = field(default_factory=dict)
+    dt: float | None = None
+    """[s] the control period it was trained at (None: not known, e.g. straight from training)."""
 
     @classmethod
     def from_model(cls, model, env) -> "PolicyController":
@@ -135,4 +137,4 @@ def load_policy(folder) -> PolicyController:
     expected = (3,)
     if tuple(model.observation_space.shape) != expected:
         raise PolicyFileError(f"{zip_path}: the model observes {model.observation_space.shape}, expected {expected}")
-    return PolicyController(model, action, float(meta["p_max"]), meta.get("provenance", {}))
+    return PolicyController(model, action, float(meta["p_max"]), meta.get("provenance", {}), float(meta["dt"]))

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
+
+from finger_common.settings import add_arguments, from_arguments
 
 
 def _hyperparameters(pairs) -> dict:
@@ -38,9 +41,7 @@ def cmd_rl(args, kind: str) -> int:
     from .rl import Settings, train
 
     try:
-        settings = Settings(kind=kind, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed,
-                            selection=args.selection, hyperparameters=_hyperparameters(args.set),
-                            mesh_nodes=args.mesh_nodes, plant=args.plant)
+        settings = from_arguments(Settings, args, kind=kind, hyperparameters=_hyperparameters(args.set))
     except ValueError as exc:
         print(f"trainer: {exc}", file=sys.stderr)
         return 2
@@ -105,37 +106,34 @@ def cmd_direct(args) -> int:
     return 0
 
 
-def cmd_lstm(args) -> int:
-    from lstm_controller.train import main as lstm_main
+def cmd_lstm(args, argv) -> int:
+    from .lstm import LstmSettings, train
 
-    folder = args.out / (args.name or "lstm")
-    if args.samples < 2 * 400:
-        print(f"trainer lstm: --samples {args.samples}: need at least 2 episodes of 400 (one for validation), "
-              f"i.e. 800 samples", file=sys.stderr)
+    try:
+        settings = from_arguments(LstmSettings, args)
+    except ValueError as exc:
+        print(f"trainer lstm: {exc}", file=sys.stderr)
         return 2
-    return lstm_main(["--samples", str(args.samples), "--epochs", str(args.epochs), "--seed", str(args.seed),
-                      "--out", str(folder / "model"), "--bag", str(folder / "samples_bag"), "--no-eval"])
+    folder = args.out / (args.name or "lstm")
+    train(settings, folder / "model", folder / "samples_bag", command="trainer " + shlex.join(argv))
+    return 0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="trainer", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
+    from .lstm import LstmSettings
+    from .rl import Settings
+
     for kind, help_ in (("fmc", "a finite memory controller (the paper's Algorithms 1-3)"),
                         ("baseline", "one of the paper's plain RL controllers (three-layer networks)")):
         p = sub.add_parser(kind, help=help_)
-        p.add_argument("--algorithm", choices=["ddpg", "dqn", "sac"], default="ddpg")
-        p.add_argument("--episodes", type=int, default=60, help="training episodes of 400 steps")
-        p.add_argument("--seed", type=int, default=0)
+        add_arguments(p, Settings, skip=("kind", "hyperparameters"))  # every setting of a training
         p.add_argument("--name", help="run name: runs/<name>/ (default <kind>_<algorithm>)")
         p.add_argument("--out", type=Path, default=Path("runs"))
-        p.add_argument("--selection", choices=["validation", "episode"], default="validation",
-                       help="keep the best validation error (default) or the paper's best mean episode reward")
         p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="override an SB3 argument, e.g. gamma=0.95")
         p.add_argument("--backend", choices=["inprocess", "topics"], default="inprocess")
         p.add_argument("--namespaces", nargs="*", help="--backend topics: namespaces of running finger_sim nodes")
-        p.add_argument("--mesh-nodes", type=int, default=0, help="in-process finger mesh (0: the plant's own)")
-        p.add_argument("--plant", choices=("physical", "linear"), default="physical",
-                       help="in-process finger: the physical default, or the 8x faster linear model (not its physics)")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.set_defaults(func=lambda a, k=("fmc" if kind == "fmc" else "rl"): cmd_rl(a, k))
     p = sub.add_parser("pi", help="tune the PI gains on the training family")
@@ -152,12 +150,11 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_direct)
     p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
-    p.add_argument("--samples", type=int, default=20000)
-    p.add_argument("--epochs", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--name")
+    add_arguments(p, LstmSettings)
+    p.add_argument("--name", help="run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
     p.add_argument("--out", type=Path, default=Path("runs"))
-    p.set_defaults(func=cmd_lstm)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p.set_defaults(func=lambda a: cmd_lstm(a, argv))
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from finger_common.settings import check_ranges
 from finger_sim import FingerConfig
 from finger_sim.config import PLANTS, plant_config
 from .envs import FingerTrackingEnv
@@ -59,54 +60,51 @@ SELECTIONS = ("validation", "episode")
 class Settings:
     """One training. Hyperparameters not set here take the per-algorithm defaults of DEFAULTS."""
 
-    kind: str = "fmc"
-    algorithm: str = "ddpg"
-    episodes: int = 60
-    seed: int = 0
-    memory_units: int = 4
-    action_bound: float = 8000.0
+    kind: str = field(default="fmc", metadata=dict(choices=KINDS))
+    """fmc: a finite memory controller; rl: one of the paper's plain RL controllers."""
+    algorithm: str = field(default="ddpg", metadata=dict(choices=ALGORITHMS))
+    """the SB3 algorithm."""
+    episodes: int = field(default=60, metadata=dict(range=(1, 10**6), unit="episodes of 400 steps"))
+    """training episodes."""
+    seed: int = field(default=0, metadata=dict(range=(0, 2**32 - 1)))
+    """the seed of the agent, the references and the noise."""
+    memory_units: int = field(default=4, metadata=dict(range=(0, 100)))
+    """k, the FMC's past errors (k + 1 taps with the current one)."""
+    action_bound: float = field(default=8000.0, metadata=dict(range=(1.0, 1e7), unit="Pa"))
     """[Pa] the pressure increment of a unit action (continuous actions), 0.8 p_max. Measured on
     the earlier 25 kPa plant: below ~0.8 p_max the tanh caps the increments the tuned PI uses at
     fast steps (the PI written as a tanh FMC lost 11 % of its accuracy at 0.2 p_max, 3 % at 0.4,
     0.5 % at 0.8)."""
-    increments: tuple[float, ...] = (-3200.0, -1200.0, -400.0, -120.0, -40.0, 0.0, 40.0, 120.0, 400.0, 1200.0,
-                                     3200.0)
+    increments: tuple[float, ...] = field(default=(-3200.0, -1200.0, -400.0, -120.0, -40.0, 0.0, 40.0, 120.0, 400.0,
+                                                   1200.0, 3200.0), metadata=dict(range=(-1e7, 1e7), unit="Pa"))
     """[Pa] the paper's F for DQN: about a factor 3 apart, up to 0.32 p_max. Measured on FMC-DQN on
     the earlier 25 kPa plant (the same fractions of its p_max; test trajectory, in process, 16 000 /
     20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart, 0.54 / 0.51."""
-    reward_floor: float | None = -1.0
+    reward_floor: float | None = field(default=-1.0, metadata=dict(range=(-1e9, 0.0)))
     """The agent's per-step reward is clipped here (|e| > 1.8 deg); curves keep the paper's reward.
     Measured on FMC-DDPG (test trajectory, in process): no clip 1.3-1.4 deg and erratic, -10: 1.0-1.4,
     -3: 1.18, -1: 0.82-0.84, -0.3: 0.83; the tuned PI 0.70."""
-    reward: str = "squared"
+    reward: str = field(default="squared", metadata=dict(choices=("squared", "absolute")))
     """What the agent learns from: the paper's squared error, or "absolute" (envs.py; measured worse
     for FMC-DDPG: 1.33-1.37 deg on the test trajectory)."""
-    selection: str = "validation"
-    validation_seeds: tuple[int, ...] = VALIDATION_SEEDS
-    validate_every: int = 4
+    selection: str = field(default="validation", metadata=dict(choices=SELECTIONS))
+    """keep the best validation error (objective.py), or the paper's best mean episode reward."""
+    validation_seeds: tuple[int, ...] = field(default=VALIDATION_SEEDS, metadata=dict(range=(0, 2**32 - 1)))
+    """the training-family references the validation runs (never the test trajectory)."""
+    validate_every: int = field(default=4, metadata=dict(range=(1, 10**6), unit="episodes"))
     """Episodes between validations (also after the first and the last, and at every checkpoint):
     validation runs 6 references of 400 steps, six times an episode's simulation."""
     hyperparameters: dict = field(default_factory=dict)
     """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
-    mesh_nodes: int = 0
+    mesh_nodes: int = field(default=0, metadata=dict(range=(0, 200_000)))
     """0: the plant's own mesh."""
-    plant: str = "physical"
+    plant: str = field(default="physical", metadata=dict(choices=PLANTS))
     """'physical' (the default finger) or 'linear' (finger_sim.linear_finger(): 8 times faster, not
     the finger's physics; for quick experiments and tests)."""
 
     def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
-        if self.plant not in PLANTS:
-            raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
-        if self.selection not in SELECTIONS:
-            raise ValueError(f"selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        if self.validate_every < 1:
-            raise ValueError(f"validate_every must be >= 1 episode, got {self.validate_every}")
+        check_ranges(self)
+        self.config()  # the plant's own checks (ConfigError, a ValueError: e.g. mesh_nodes in [50, 200000])
 
     @property
     def label(self) -> str:

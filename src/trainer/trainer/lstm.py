@@ -1,6 +1,6 @@
 """Data collection on the simulator core and training of the LSTM inverse model (no ROS).
 
-    python -m lstm_controller.train --samples 20000 --out src/lstm_controller/models/default
+    trainer lstm --samples 20000 --out runs --name lstm     # runs/lstm/model, runs/lstm/samples_bag
 
 ``collect`` drives ``finger_sim.FingerSim`` (default ``FingerConfig``) in process with pressure
 sequences built in *pressure* space from random segments (steps, ramps, random walks, chirps),
@@ -19,25 +19,65 @@ feasible segments (measured: 0.06 -> 0.02 deg on the slow sine) and does not hur
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import datetime as _dt
 import math
 import platform
-import shlex
-import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from .model import InverseModel, LstmController
+from finger_common.settings import check_ranges
+from finger_sim.config import PLANTS
+from lstm_controller.model import InverseModel, LstmController
 
 DT = 0.05
 P_MAX = 10e3
 SEGMENT_KINDS = ("steps", "ramps", "random_walk", "chirp")
+
+
+@dataclass(frozen=True)
+class LstmSettings:
+    """One LSTM training: the data it collects and how it fits (the paper's section 3.1)."""
+
+    samples: int = field(default=20000, metadata=dict(range=(800, 10**8)))
+    """(theta_t, theta_t+1, u_t) samples to collect (at least two episodes: one for validation)."""
+    episode_steps: int = field(default=400, metadata=dict(range=(2, 10**6), unit="steps"))
+    """steps per episode, each from the finger at rest."""
+    seed: int = field(default=0, metadata=dict(range=(0, 2**32 - 1)))
+    """the seed of the pressure sequences, the split and the weights."""
+    hidden: int = field(default=32, metadata=dict(range=(1, 4096)))
+    """LSTM units per layer."""
+    layers: int = field(default=2, metadata=dict(range=(1, 16)))
+    """stacked LSTM layers."""
+    epochs: int = field(default=1000, metadata=dict(range=(1, 10**6)))
+    """maximum epochs (early stopping may end sooner)."""
+    patience: int = field(default=100, metadata=dict(range=(1, 10**6), unit="epochs"))
+    """early stopping: epochs without a better validation loss."""
+    window: int = field(default=50, metadata=dict(range=(1, 10**6), unit="steps"))
+    """truncated-BPTT window."""
+    batch: int = field(default=8, metadata=dict(range=(1, 10**6), unit="episodes"))
+    """episodes per minibatch."""
+    lr: float = field(default=3e-3, metadata=dict(range=(1e-8, 1.0)))
+    """Adam's learning rate (cosine decay to a twentieth)."""
+    val_fraction: float = field(default=0.2, metadata=dict(range=(0.01, 0.9)))
+    """share of the episodes held out for validation."""
+    history_noise: float = field(default=0.02, metadata=dict(range=(0.0, 1.0), unit="rad"))
+    """closed-loop augmentation: std of the noise on theta_t+1 at the perturbed steps (0: off)."""
+    noise_fraction: float = field(default=0.5, metadata=dict(range=(0.0, 1.0)))
+    """share of the steps perturbed (and left out of the loss)."""
+    threads: int = field(default=1, metadata=dict(range=(1, 256)))
+    """torch threads."""
+    evaluate: bool = True
+    """track the test trajectory in process after training, for the provenance (never for selection)."""
+    plant: str = field(default="physical", metadata=dict(choices=PLANTS))
+    """the simulator core the samples come from (linear: 8x faster, not the finger's physics)."""
+
+    def __post_init__(self):
+        check_ranges(self)
 
 DATA_DESCRIPTION = (
     "finger_sim.FingerSim with the default FingerConfig (dt 0.05 s, pressure 0..p_max), in process. "
@@ -217,9 +257,7 @@ class FitResult:
         return iter((self.model, self.history))
 
 
-def fit(data: Dataset, hidden: int = 32, layers: int = 2, epochs: int = 1000, seed: int = 0,
-        val_fraction: float = 0.2, patience: int = 100, window: int = 50, batch: int = 8, lr: float = 3e-3,
-        history_noise: float = 0.02, noise_fraction: float = 0.5, log=print, log_every: int = 20) -> FitResult:
+def fit(data: Dataset, settings: LstmSettings = LstmSettings(), log=print, log_every: int = 20) -> FitResult:
     """Train an inverse model; returns the model of the best validation epoch and the history
     (per-epoch train/validation MSE on normalised u, best epoch, wall time); ``model, history = fit(...)``.
 
@@ -229,6 +267,9 @@ def fit(data: Dataset, hidden: int = 32, layers: int = 2, epochs: int = 1000, se
     per chunk. ``history_noise`` > 0 [rad] is the closed-loop augmentation (see ``_perturb``).
     Validation runs each held-out episode whole from a zero state, unperturbed; training stops
     after ``patience`` epochs without improvement and the best epoch's weights are returned."""
+    s = settings
+    hidden, layers, epochs, seed, val_fraction, patience = s.hidden, s.layers, s.epochs, s.seed, s.val_fraction, s.patience
+    window, batch, lr, history_noise, noise_fraction = s.window, s.batch, s.lr, s.history_noise, s.noise_fraction
     E = len(data.u)
     if E < 2:
         raise ValueError(f"fit: need at least 2 episodes (one for validation), got {E}")
@@ -343,47 +384,26 @@ def evaluate(model: InverseModel, steps: int = 400, sim=None) -> dict:
     return out
 
 
-# ----------------------------------------------------------------------------- CLI
+# ----------------------------------------------------------------------------- one training
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lstm_controller.train", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--samples", type=int, default=20000, help="(theta_t, theta_t+1, u_t) samples to collect")
-    ap.add_argument("--episode-steps", type=int, default=400)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--hidden", type=int, default=32)
-    ap.add_argument("--layers", type=int, default=2)
-    ap.add_argument("--epochs", type=int, default=1000, help="maximum epochs (early stopping may end sooner)")
-    ap.add_argument("--patience", type=int, default=100, help="early stopping: epochs without a better validation loss")
-    ap.add_argument("--window", type=int, default=50, help="truncated-BPTT window [steps]")
-    ap.add_argument("--batch", type=int, default=8, help="episodes per minibatch")
-    ap.add_argument("--lr", type=float, default=3e-3)
-    ap.add_argument("--val-fraction", type=float, default=0.2, help="share of the episodes held out for validation")
-    ap.add_argument("--history-noise", type=float, default=0.02,
-                    help="closed-loop augmentation: std [rad] of the noise on theta_t+1 at the perturbed steps (0: off)")
-    ap.add_argument("--noise-fraction", type=float, default=0.5, help="share of the steps perturbed (and left out of the loss)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument("--no-eval", action="store_true", help="skip the test-trajectory figures in the provenance")
-    ap.add_argument("--plant", choices=("physical", "linear"), default="physical",
-                    help="the simulator core the samples come from (linear: 8x faster, not the finger's physics)")
-    ap.add_argument("--out", required=True, help="model folder to write (model.pt, model.json)")
-    ap.add_argument("--bag", help="also record the collected samples as a rosbag2 MCAP bag in this folder")
-    a = ap.parse_args(argv)
-    torch.set_num_threads(a.threads)
-
+def train(settings: LstmSettings, model_folder: Path, bag: Path | None = None, command: str = "") -> dict:
+    """Collect, fit and save (``model_folder``: model.pt, model.json with the provenance); the
+    samples also as a bag when ``bag`` is given. Returns the provenance."""
     from finger_sim import FingerSim
     from finger_sim.config import plant_config
-    from .io import save_model
+    from lstm_controller.io import save_model
+
+    a = settings
+    torch.set_num_threads(a.threads)
     t_start = time.perf_counter()
     sim = FingerSim(plant_config(a.plant))
     data = collect(a.samples, a.seed, a.episode_steps, sim, log=print)
     t_collect = time.perf_counter() - t_start
-    if a.bag:
-        print(f"recorded the samples to {record_dataset(data, a.bag)}")
-    config = {k: getattr(a, k) for k in ("hidden", "layers", "epochs", "patience", "window", "batch", "lr",
-                                         "val_fraction", "history_noise", "noise_fraction", "episode_steps", "threads")}
+    if bag:
+        print(f"recorded the samples to {record_dataset(data, bag)}")
+    config = {k: v for k, v in asdict(a).items() if k not in ("samples", "seed", "evaluate", "plant")}
     print(f"fit: {config}")
-    model, hist = fit(data, a.hidden, a.layers, a.epochs, a.seed, a.val_fraction, a.patience, a.window,
-                      a.batch, a.lr, a.history_noise, a.noise_fraction)
+    model, hist = fit(data, a)
     t_total = time.perf_counter() - t_start
     cfg = sim.model.config
     prov = {
@@ -394,7 +414,7 @@ def main(argv=None) -> int:
                       "added to the theta_t+1 input and those steps left out of the loss, so that the model takes "
                       "theta_t from its own input rather than from its memory), cosine learning-rate decay, gradient-norm clip 1, validation split by episode, early "
                       "stopping, the best validation epoch kept"),
-        "command": "python -m lstm_controller.train " + shlex.join(sys.argv[1:] if argv is None else argv),
+        "command": command,
         "seed": a.seed,
         "samples": data.n_samples,
         "episodes": len(data.u),
@@ -412,22 +432,18 @@ def main(argv=None) -> int:
                    f"numpy {np.__version__}, python {platform.python_version()}",
         "data": data.description,
         "data_stats": data.stats(),
-        "data_bag": a.bag,
+        "data_bag": str(bag) if bag else None,
         "simulator": {"model_id": sim.model.id, "dt": cfg.solver.dt, "p_max": cfg.limits.p_max,
                       "mesh_nodes": cfg.mesh_nodes, "law": cfg.material.law},
         "config": config,
     }
-    if not a.no_eval:
+    if a.evaluate:
         t = time.perf_counter()
         prov["evaluation"] = {"note": "in-process tracking of finger_sim.reference.test_trajectory(), 400 steps, "
                                       "not used for training or model selection",
                               **evaluate(model, 400, sim)}
         print(f"test trajectory: {prov['evaluation']} ({time.perf_counter() - t:.1f} s)")
-    out = save_model(model, a.out, prov, cfg.solver.dt, cfg.limits.p_max)
+    out = save_model(model, model_folder, prov, cfg.solver.dt, cfg.limits.p_max)
     print(f"saved {out} (validation loss {hist['best_val']:.4g} at epoch {hist['best_epoch']}, "
           f"{t_total:.0f} s in all)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return prov
