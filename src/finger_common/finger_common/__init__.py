@@ -2,6 +2,7 @@
 
     ros_interface    topics, QoS, message helpers, the nodes' main()
     controller_node  the one thin node every controller runs in
+    lockstep         the lockstep protocol without ROS (simulator side, answerer side) and the pressure limit
     contract         the controller contract (a typing.Protocol)
     memory           allocator settings for long-lived nodes
     bag              MCAP bags as rosbag2 writes them: types, QoS, writer, repair

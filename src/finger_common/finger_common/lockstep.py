@@ -1,0 +1,197 @@
+"""The lockstep protocol without ROS: the simulator's side, the answerer's side, the pressure limit.
+
+The simulator publishes the state stamped t_k and steps only on a ``pressure_cmd`` stamped t_k;
+while it waits it republishes that state every ``republish_period``, and after
+``lockstep_timeout`` (``startup_timeout`` before its first step) it holds the last pressure or
+fails. An answerer answers each stamp once, when it holds the state and the reference of that
+stamp; a republished state gets the same answer again. Time is passed in (wall seconds), so both
+sides are tested with a fake clock; the nodes only move messages.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+REFUSED = "refused"
+"""Verdict of `limit_pressure` for a command that is no pressure (NaN, +-inf)."""
+STEP_FAILED = "step_failed"
+"""Diagnostics key of a step the simulator could not make (the state kept); its value is the reason."""
+STEP_FAILED_MESSAGE = "step failed, state kept: "
+REFERENCES_KEPT = 200
+"""References an answerer keeps while it waits for their states (older ones are dropped)."""
+
+# what `SimulatorSide` asks its node to do
+WAIT, CLOCK, PUBLISH, REPUBLISH, HOLD, FAIL = "wait", "clock", "publish", "republish", "hold", "fail"
+STEP, REFUSE, STALE, LATEST = "step", "refuse", "stale", "latest"
+
+
+def limit_pressure(command: float, previous: float, p_max: float, max_rate: float = 0.0,
+                   dt: float = 0.0) -> tuple[float, str]:
+    """The pressure the finger gets for ``command`` after ``previous``, and the verdict: '' (as asked),
+    'rate', 'min' or 'max' (the limit that clamped it last) or `REFUSED` (NaN or +-inf: apply nothing).
+
+    A refused command still gets its clamped value, so +-inf asks for the bounds of the next step.
+    """
+    p, why = command, ""
+    if max_rate > 0:
+        dp = max_rate * dt
+        if p > previous + dp or p < previous - dp:
+            p, why = min(max(p, previous - dp), previous + dp), "rate"
+    if p < 0.0:
+        p, why = 0.0, "min"
+    elif p > p_max:
+        p, why = p_max, "max"
+    return p, (why if math.isfinite(command) else REFUSED)
+
+
+def step_failure(values: Mapping[str, str]) -> str | None:
+    """The reason of a failed step in a simulator's diagnostics values, None if the step did not fail."""
+    return values.get(STEP_FAILED)
+
+
+@dataclass(frozen=True)
+class Action:
+    """One thing the simulator's node must do now (``kind``), with what it needs for it."""
+
+    kind: str
+    pressure: float = math.nan
+    message: str = ""
+    latency: float = math.nan  # wall s from the state's publication to its command (STEP)
+
+
+class SimulatorSide:
+    """The simulator's rules: when to publish, step, hold or fail, and which commands to take.
+
+    ``settings(name)`` reads lockstep_timeout, startup_timeout, timeout_policy, republish_period and
+    start_after_subscribers at each decision, so a node's live parameters act at once. The node
+    reports what it did (`published`, `stepped`, `step_failed`, `reset`); stamps are ns, k * dt_ns.
+    """
+
+    def __init__(self, settings: Callable[[str], Any], dt_ns: int, now: float, realtime: bool = False):
+        self.settings, self.dt_ns, self.created, self.realtime = settings, dt_ns, now, realtime
+        self.k = 0
+        self.last_pressure = 0.0
+        self.counts = dict(refused=0, clamped=0, timeouts=0, stale=0, failures=0)
+        self.started = False  # a step was made
+        self.done = False
+        self.published_at: float | None = None  # first publication of the current state
+        self.republished_at = 0.0
+
+    @property
+    def stamp(self) -> int:
+        return self.k * self.dt_ns
+
+    # ---- decisions ---------------------------------------------------------------------
+    def watch(self, now: float, subscribers: Callable[[], int] = lambda: 0) -> Action:
+        """What the lockstep loop does at ``now``; ``subscribers()`` counts the state's subscribers."""
+        if self.done:
+            return Action(WAIT)
+        s = self.settings
+        if self.published_at is None:
+            if subscribers() >= s("start_after_subscribers"):
+                return Action(PUBLISH)
+            if now - self.created > s("startup_timeout"):
+                return self._fail(f"no {s('start_after_subscribers')} subscribers on state within startup_timeout")
+            if now - self.republished_at > s("republish_period"):
+                self.republished_at = now
+                return Action(CLOCK)  # references flow meanwhile
+            return Action(WAIT)
+        limit = s("lockstep_timeout") if self.started else s("startup_timeout")
+        if now - self.published_at > limit:
+            self.counts["timeouts"] += 1
+            what = f"lockstep timeout: no pressure_cmd for t = {self.stamp * 1e-9:.3f} s within {limit:g} s"
+            if s("timeout_policy") == "stop" or not self.started:
+                return self._fail(what)
+            return Action(HOLD, self.last_pressure, f"{what}; holding {self.last_pressure:g} Pa")
+        if now - self.republished_at > s("republish_period"):
+            return Action(REPUBLISH)
+        return Action(WAIT)
+
+    def on_command(self, stamp: int, value: float, now: float) -> Action:
+        """What a ``pressure_cmd`` stamped ``stamp`` [ns] asking ``value`` [Pa] does."""
+        if not math.isfinite(value) or value < 0.0:
+            self.counts["refused"] += 1
+            return Action(REFUSE, value, f"refused pressure command {value!r} Pa (stamp {stamp * 1e-9:.3f} s): "
+                                         "must be finite and >= 0; state unchanged")
+        if self.realtime:
+            return Action(LATEST, value)
+        if stamp != self.stamp or self.done:
+            self.counts["stale"] += 1
+            return Action(STALE, value)
+        waited = math.nan if self.published_at is None else now - self.published_at  # nan: a command before any state
+        return Action(STEP, value, latency=waited)
+
+    def _fail(self, message: str) -> Action:
+        self.done = True
+        return Action(FAIL, message=message)
+
+    # ---- what the node did -------------------------------------------------------------
+    def published(self, now: float, fresh: bool) -> None:
+        if fresh:
+            self.published_at = now
+        self.republished_at = now
+
+    def stepped(self, applied: float, clamped: bool) -> None:
+        self.started = True
+        self.k += 1
+        self.last_pressure = applied
+        if clamped:
+            self.counts["clamped"] += 1
+
+    def step_failed(self, reason: str) -> tuple[str, dict[str, str]]:
+        """(message, diagnostics values) of a step that failed: the state is kept, and published again."""
+        self.counts["failures"] += 1
+        return STEP_FAILED_MESSAGE + reason, {STEP_FAILED: reason}
+
+    def reset(self) -> None:
+        """The finger is back at rest; time never goes back, so the rest state gets the next stamp."""
+        self.last_pressure = 0.0
+        self.k += 1
+
+
+class Answerer:
+    """The controller's rules: answer each state stamp once, with that stamp, once its reference is in.
+
+    ``decide(theta, preview) -> pressure`` is called once per answered stamp (it moves the
+    controller's memory); a republished state that was answered gets the same answer again without
+    it, and states older than the last answer are ignored. Each method returns the (stamp,
+    pressure) to publish, or None.
+    """
+
+    def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT):
+        self.decide, self.keep = decide, keep
+        self.references: OrderedDict[int, list[float]] = OrderedDict()
+        self.pending: tuple[int, float] | None = None
+        self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
+
+    def on_state(self, stamp: int, theta: float) -> tuple[int, float] | None:
+        if self.answered is not None and stamp == self.answered[0]:
+            return self.answered
+        if self.answered is not None and stamp < self.answered[0]:
+            return None  # a late duplicate of an older state
+        self.pending = (stamp, theta)
+        return self._answer()
+
+    def on_reference(self, stamp: int, preview: list[float]) -> tuple[int, float] | None:
+        self.references[stamp] = preview
+        while len(self.references) > self.keep:
+            self.references.popitem(last=False)
+        return self._answer()
+
+    def forget_pending(self) -> None:
+        """Drop the state waiting for its reference (the controller's memory was cleared)."""
+        self.pending = None
+
+    def _answer(self) -> tuple[int, float] | None:
+        if self.pending is None:
+            return None
+        stamp, theta = self.pending
+        preview = self.references.get(stamp)
+        if preview is None:
+            return None
+        pressure = self.decide(theta, preview)
+        self.pending = None
+        self.answered = (stamp, pressure)
+        return self.answered
