@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import qdldl
+from finger_common.lockstep import REFUSED, limit_pressure
 
 from . import assembly, contact, pressure
 from .config import FingerConfig
@@ -294,16 +295,7 @@ class FingerModel:
     def limit(self, command: float, previous: float) -> tuple[float, str]:
         """The pressure the finger gets for a command, and which limit changed it ('' for none)."""
         lim = self.config.limits
-        p, why = command, ""
-        if lim.max_rate > 0:
-            dp = lim.max_rate * self.config.solver.dt
-            if p > previous + dp or p < previous - dp:
-                p, why = min(max(p, previous - dp), previous + dp), "rate"
-        if p < 0.0:
-            p, why = 0.0, "min"
-        elif p > lim.p_max:
-            p, why = lim.p_max, "max"
-        return p, why
+        return limit_pressure(command, previous, lim.p_max, lim.max_rate, self.config.solver.dt)
 
     def accept(self, state: FingerState, command) -> tuple[float, float, str]:
         """(command as a float, pressure applied, limit that acted) or InvalidCommandError; checks the state."""
@@ -311,10 +303,11 @@ class FingerModel:
             requested = float(command)
         except (TypeError, ValueError):
             raise InvalidCommandError(f"pressure command must be a number, got {command!r}") from None
-        if not math.isfinite(requested):
+        p, why = self.limit(requested, state.pressure)
+        if why == REFUSED:
             raise InvalidCommandError(f"pressure command is {requested}: refused, state unchanged")
         self.check_state(state)
-        return (requested, *self.limit(requested, state.pressure))
+        return requested, p, why
 
     def step(self, state: FingerState, command: float) -> StepResult:
         """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
