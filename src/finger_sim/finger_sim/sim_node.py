@@ -4,7 +4,8 @@ Lockstep (default): the state stamped t_k is published, and the finger steps onl
 ``pressure_cmd`` stamped t_k arrives, or when ``lockstep_timeout`` wall seconds pass; then
 ``timeout_policy`` applies: ``hold`` steps with the last applied pressure, ``stop`` ends the node
 with an error. While it waits, the node republishes the same state every ``republish_period``
-(controllers answer a stamp once), so late or restarted controllers find the loop.
+(controllers answer a stamp once), so late or restarted controllers find the loop. The rules
+are finger_common.lockstep's `SimulatorSide` (tested there without ROS); this node moves messages.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from rclpy.node import Node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 
+from finger_common import lockstep
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
 from geometry_msgs.msg import Point, PointStamped
@@ -77,15 +79,10 @@ class FingerSimNode(Node):
             raise SettingError(str(exc)) from None
         cfg = self.sim.model.config
         self.dt_ns = int(round(cfg.solver.dt * 1e9))
-        self.k = 0
-        self.last_pressure = 0.0
-        self.counts = dict(refused=0, clamped=0, timeouts=0, stale=0, failures=0)
-        self.started = False
-        self.done = False
-        self.exit_code = 0
-        self.published_at = 0.0  # wall time of the current state's first publication
-        self.republished_at = 0.0
         self.created = time.monotonic()
+        self.side = lockstep.SimulatorSide(self.p, self.dt_ns, self.created, realtime=self.p("mode") == "realtime")
+        self.counts = self.side.counts
+        self.exit_code = 0
         self.newest_cmd = None  # realtime mode: latest accepted command
         self.step_wall = 0.0
         # wall s from a state's publication to its command, over the last LATENCY_WINDOW steps: a
@@ -152,10 +149,18 @@ class FingerSimNode(Node):
                 return SetParametersResult(successful=False, reason=f"'{prm.name}' must be one of {', '.join(bounds)}")
         return SetParametersResult(successful=True)
 
-    # ---- loop --------------------------------------------------------------------------
+    # ---- loop: the rules are lockstep.SimulatorSide's -------------------------------------
     @property
     def t_ns(self) -> int:
-        return self.k * self.dt_ns
+        return self.side.stamp
+
+    @property
+    def k(self) -> int:
+        return self.side.k
+
+    @property
+    def done(self) -> bool:
+        return self.side.done
 
     def _publish_state(self, fresh: bool):
         now = time.monotonic()
@@ -170,46 +175,35 @@ class FingerSimNode(Node):
         self.pub_tip.publish(tip)
         self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
         self.pub_state.publish(ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure))
-        if fresh:
-            self.published_at = now
-        self.republished_at = now
+        self.side.published(now, fresh)
 
     def _on_command(self, msg: FluidPressure):
-        ns = ri.stamp_ns(msg.header.stamp)
-        value = msg.fluid_pressure
-        if not math.isfinite(value) or value < 0.0:
-            self.counts["refused"] += 1
-            self._diagnose(ri.WARN, f"refused pressure command {value!r} Pa (stamp {ns * 1e-9:.3f} s): "
-                                    "must be finite and >= 0; state unchanged")
-            self.get_logger().warning(f"refused pressure command {value!r} Pa", throttle_duration_sec=1.0)
-            return
-        if self.p("mode") == "realtime":
-            self.newest_cmd = value
-            return
-        if ns != self.t_ns or self.done:
-            self.counts["stale"] += 1
-            return
-        self.latencies.append(time.monotonic() - self.published_at)
-        if self.first_command_at is None:
-            self.first_command_at = time.monotonic()
-        self._advance(value)
+        action = self.side.on_command(ri.stamp_ns(msg.header.stamp), msg.fluid_pressure, time.monotonic())
+        if action.kind == lockstep.REFUSE:
+            self._diagnose(ri.WARN, action.message)
+            self.get_logger().warning(f"refused pressure command {action.pressure!r} Pa", throttle_duration_sec=1.0)
+        elif action.kind == lockstep.LATEST:
+            self.newest_cmd = action.pressure
+        elif action.kind == lockstep.STEP:
+            if math.isfinite(action.latency):
+                self.latencies.append(action.latency)
+            if self.first_command_at is None:
+                self.first_command_at = time.monotonic()
+            self._advance(action.pressure)
 
     def _advance(self, pressure: float):
         t0 = time.perf_counter()
         try:
             r = self.sim.step(pressure)
         except StepFailedError as exc:
-            self.counts["failures"] += 1
-            self._diagnose(ri.ERROR, f"step failed, state kept: {exc}")
-            self.get_logger().error(f"step failed, state kept: {exc}")
+            message, values = self.side.step_failed(str(exc))
+            self._diagnose(ri.ERROR, message, extra=values)
+            self.get_logger().error(message)
             self._publish_state(fresh=True)
             return
         self.step_wall += time.perf_counter() - t0
-        self.started = True
-        self.k += 1
-        self.last_pressure = r.pressure_applied
+        self.side.stepped(r.pressure_applied, bool(r.clamped))
         if r.clamped:
-            self.counts["clamped"] += 1
             self._diagnose(ri.WARN, f"command {r.pressure_requested:g} Pa clamped to {r.pressure_applied:g} Pa "
                                     f"({r.clamped} limit)")
         if self.k % self.p("diagnostics_every") == 0:
@@ -218,48 +212,33 @@ class FingerSimNode(Node):
         if max_steps and self.k >= max_steps:
             self._publish_state(fresh=True)
             self._diagnose(ri.OK, f"done after {self.k} steps", r)
-            self.done = True
+            self.side.done = True
             return
         self._publish_state(fresh=True)
 
     def _lockstep_watch(self):
-        if self.done:
-            return
-        now = time.monotonic()
-        if not self.started and self.published_at == 0.0:
-            if self.pub_state.get_subscription_count() < self.p("start_after_subscribers"):
-                if now - self.created > self.p("startup_timeout"):
-                    self._fail(f"no {self.p('start_after_subscribers')} subscribers on state within startup_timeout")
-                elif now - self.republished_at > self.p("republish_period"):
-                    self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))  # references flow meanwhile
-                    self.republished_at = now
-                return
-            self._publish_state(fresh=True)
-            return
-        waited = now - self.published_at
-        limit = self.p("lockstep_timeout") if self.started else self.p("startup_timeout")
-        if waited > limit:
-            self.counts["timeouts"] += 1
-            what = f"no pressure_cmd for t = {self.t_ns * 1e-9:.3f} s within {limit:g} s"
-            if self.p("timeout_policy") == "stop" or not self.started:
-                self._fail(f"lockstep timeout: {what}")
-                return
-            self._diagnose(ri.WARN, f"lockstep timeout: {what}; holding {self.last_pressure:g} Pa")
-            self.get_logger().warning(f"lockstep timeout: {what}; holding {self.last_pressure:g} Pa")
-            self._advance(self.last_pressure)
-        elif now - self.republished_at > self.p("republish_period"):
-            self._publish_state(fresh=False)
+        action = self.side.watch(time.monotonic(), self.pub_state.get_subscription_count)
+        if action.kind == lockstep.CLOCK:
+            self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
+        elif action.kind in (lockstep.PUBLISH, lockstep.REPUBLISH):
+            self._publish_state(fresh=action.kind == lockstep.PUBLISH)
+        elif action.kind == lockstep.FAIL:
+            self._fail(action.message)
+        elif action.kind == lockstep.HOLD:
+            self._diagnose(ri.WARN, action.message)
+            self.get_logger().warning(action.message)
+            self._advance(action.pressure)
 
     def _realtime_tick(self):
         if self.done:
             return
-        self._advance(self.last_pressure if self.newest_cmd is None else self.newest_cmd)
+        self._advance(self.side.last_pressure if self.newest_cmd is None else self.newest_cmd)
 
     def _fail(self, message):
         self._diagnose(ri.ERROR, message)
         self.get_logger().error(message)
         self.exit_code = 1
-        self.done = True
+        self.side.done = True
 
     def flush(self, timeout: float = 1.0):
         """Wait until the subscribers hold the last messages (they are lost if the process ends first)."""
@@ -270,15 +249,14 @@ class FingerSimNode(Node):
 
     def _on_reset(self, _request, response):
         self.sim.reset()
-        self.last_pressure = 0.0
-        self.k += 1  # time never goes back: the rest state gets the next stamp
+        self.side.reset()
         self._publish_state(fresh=True)
         response.success = True
         response.message = f"finger at rest, t = {self.t_ns * 1e-9:.3f} s"
         return response
 
     # ---- outputs -----------------------------------------------------------------------
-    def _diagnose(self, level, message, result=None):
+    def _diagnose(self, level, message, result=None, extra=None):
         values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts)
         wall = time.monotonic() - self.created
         values["real_time_factor"] = f"{self.t_ns * 1e-9 / wall:.2f}" if wall > 0 else "0"
@@ -294,6 +272,7 @@ class FingerSimNode(Node):
             values.update(newton_iterations=result.newton_iterations, min_J=f"{result.min_J:.4f}",
                           pressure=f"{result.pressure_applied:.1f}", contact_force_N=f"{o.contact_force:.4g}",
                           contact_pressure_Pa=f"{o.contact_pressure:.4g}", min_gap_m=f"{o.min_gap:.4g}")
+        values.update(extra or {})
         self.pub_diag.publish(ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message, values))
 
     def _mesh_marker(self) -> Marker:
