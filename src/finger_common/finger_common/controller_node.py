@@ -6,11 +6,11 @@ the PI's integrator, the LSTM's hidden state) and
 ``~/reset`` clears the memory of a running controller. The node answers
 each state stamp once, with the stamp of that state, as soon as it holds both the state and
 the reference for that stamp; a state it has already answered (the simulator republishes while
-it waits) gets the same answer again without touching the controller's memory.
+it waits) gets the same answer again without touching the controller's memory (the rules are
+`lockstep.Answerer`'s).
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 from typing import Callable
 
 from rclpy.node import Node
@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
+from .lockstep import Answerer
 
 
 class ControllerNode(Node):
@@ -27,9 +28,7 @@ class ControllerNode(Node):
         super().__init__(name)
         self.controller = build(self)
         self.memory = self.controller.initial_state()
-        self.references: OrderedDict[int, list[float]] = OrderedDict()
-        self.pending: tuple[int, float] | None = None
-        self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
+        self.answerer = Answerer(self._decide)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
@@ -38,7 +37,7 @@ class ControllerNode(Node):
     def _on_reset(self, _request, response):
         """Clear the controller's memory (errors, integrator, hidden state), as at start."""
         self.memory = self.controller.initial_state()
-        self.pending = None
+        self.answerer.forget_pending()
         response.success, response.message = True, "controller memory cleared"
         return response
 
@@ -48,13 +47,7 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f"ignored state: {exc}", throttle_duration_sec=5.0)
             return
-        if self.answered is not None and ns == self.answered[0]:
-            self.pub.publish(ri.pressure_msg(ns, self.answered[1]))
-            return
-        if self.answered is not None and ns < self.answered[0]:
-            return  # a late duplicate of an older state
-        self.pending = (ns, theta)
-        self._answer()
+        self._publish(self.answerer.on_state(ns, theta))
 
     def _on_reference(self, msg: JointTrajectory):
         try:
@@ -62,22 +55,15 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f"ignored reference: {exc}", throttle_duration_sec=5.0)
             return
-        self.references[ns] = preview
-        while len(self.references) > 200:
-            self.references.popitem(last=False)
-        self._answer()
+        self._publish(self.answerer.on_reference(ns, preview))
 
-    def _answer(self):
-        if self.pending is None:
-            return
-        ns, theta = self.pending
-        preview = self.references.get(ns)
-        if preview is None:
-            return
+    def _decide(self, theta: float, preview: list[float]) -> float:
         pressure, self.memory = self.controller.act(self.memory, theta, preview)
-        self.pending = None
-        self.answered = (ns, pressure)
-        self.pub.publish(ri.pressure_msg(ns, pressure))
+        return pressure
+
+    def _publish(self, answer: tuple[int, float] | None):
+        if answer is not None:
+            self.pub.publish(ri.pressure_msg(*answer))
 
 
 def run(name: str, build: Callable[[Node], object], args=None) -> int:
