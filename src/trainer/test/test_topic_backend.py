@@ -144,8 +144,9 @@ def test_a_refused_step_raises_step_failed_and_a_simulator_that_left_is_named(si
     try:
         rest = backend.reset()
         backend.send(20e3)
-        with pytest.raises(StepFailedError, match="finger_sim in /tb_fail: .*"):
+        with pytest.raises(StepFailedError, match="finger_sim in /tb_fail: .*did not converge"):
             backend.receive()
+        assert "did not converge" in backend.diagnostics["step_failed"]  # the reason as a key, not parsed prose
         env = FingerTrackingEnv(episode_steps=STEPS, backend=backend)
         env.reset(seed=0)
         _, reward, terminated, _, info = env.step(np.ones(1, np.float32))

@@ -30,6 +30,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.signals import SignalHandlerOptions
 
 from finger_common import ros_interface as ri
+from finger_common.lockstep import REFUSED, limit_pressure, step_failure
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import FluidPressure, JointState
@@ -249,7 +250,7 @@ class TopicBackend:
         if self._sent is not None:
             raise RuntimeError(f"{self!r}: send() twice without receive()")
         p = float(pressure)
-        if not math.isfinite(p):  # as the simulator core: refused, state unchanged
+        if self._limit(p)[1] == REFUSED:  # as the simulator core: refused, state unchanged
             raise InvalidCommandError(f"pressure command is {p}: refused, state unchanged")
         p = max(p, 0.0)  # the node refuses a negative command; the core clamps it to 0 (same step)
         self._failures.pop(self._stamp, None)
@@ -268,7 +269,7 @@ class TopicBackend:
         failure = self._failures.pop(asked, None)
         if failure is not None and not (answer in self._states and answer in self._tips):
             raise StepFailedError(f"finger_sim in {self.namespace}: {failure}", None, sent)
-        expected = self._applied_pressure(sent)
+        expected = self._limit(sent)[0]
         got = self._states[answer][1]
         if got != expected:
             self._arrive(max(s for s in self._states if s in self._tips))  # the next command answers the newest
@@ -314,14 +315,9 @@ class TopicBackend:
             self._sent_at = time.monotonic()
             self._pub.publish(ri.pressure_msg(self._stamp, self._sent))
 
-    def _applied_pressure(self, command: float) -> float:
-        """The pressure the node applies for ``command`` (FingerModel.limit, the same operations)."""
-        p = command
-        if self.max_rate > 0:
-            dp = self.max_rate * self.dt
-            if p > self._applied + dp or p < self._applied - dp:
-                p = min(max(p, self._applied - dp), self._applied + dp)
-        return min(max(p, 0.0), self.p_max)
+    def _limit(self, command: float) -> tuple[float, str]:
+        """(pressure the node applies for ``command``, verdict): the function FingerModel.limit is."""
+        return limit_pressure(command, self._applied, self.p_max, self.max_rate, self.dt)
 
     def _arrive(self, stamp: int) -> Sample:
         """The finger is now in the state stamped ``stamp``: forget everything older."""
@@ -350,9 +346,9 @@ class TopicBackend:
 
     def _on_diagnostic(self, stamp: int, status):
         self.diagnostics = {kv.key: kv.value for kv in status.values}
-        prefix = "step failed, state kept: "
-        if status.level == ri.ERROR and status.message.startswith(prefix):
-            self._failures[stamp] = status.message[len(prefix):]
+        failure = step_failure(self.diagnostics)
+        if failure is not None:
+            self._failures[stamp] = failure
 
 
 # ---- vectorised ------------------------------------------------------------------------
