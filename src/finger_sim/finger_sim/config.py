@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from finger_common.settings import field_docs
+
 from .errors import ConfigError
 from .geometry import FingerGeometry
 from .materials import LAWS
@@ -262,7 +264,7 @@ def setting_table(config: FingerConfig | None = None) -> list[tuple[str, Any, st
     rows = []
 
     def walk(obj, prefix):
-        docs = _field_docs(type(obj))
+        docs = field_docs(type(obj))
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)
             if dataclasses.is_dataclass(value):
@@ -272,25 +274,6 @@ def setting_table(config: FingerConfig | None = None) -> list[tuple[str, Any, st
 
     walk(config, "")
     return rows
-
-
-def _field_docs(cls) -> dict[str, str]:
-    """The string literal under each annotated field of a dataclass (its attribute docstring)."""
-    import ast
-    import inspect
-    import textwrap
-
-    try:
-        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    except (OSError, TypeError):
-        return {}
-    body = tree.body[0].body
-    docs = {}
-    for node, nxt in zip(body, body[1:]):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
-                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
-            docs[node.target.id] = " ".join(nxt.value.value.split())
-    return docs
 
 
 LINEAR = {"mesh_order": 1, "mesh_nodes": 500, "contact.enabled": False, "solver.scheme": "euler",
