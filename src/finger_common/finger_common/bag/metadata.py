@@ -1,9 +1,7 @@
 """The bag's metadata (``metadata.yaml`` and the ``rosbag2`` MCAP record), keys in rosbag2's order."""
 from __future__ import annotations
 
-import json
 import os
-import re
 from typing import Any, Mapping
 
 import yaml
@@ -16,69 +14,29 @@ METADATA_FILENAME = 'metadata.yaml'
 _NO_MESSAGE_START = 2**63 - 1
 
 
-_PLAIN = re.compile(r'[A-Za-z0-9_/.][A-Za-z0-9_/.+-]*')
+class _Dumper(yaml.SafeDumper):
+    """PyYAML's safe dumper, writing null as ``~`` like yaml-cpp (what rosbag2's files show), and
+    a text with line breaks double-quoted, so that every value stays on one line."""
+
+    def represent_str(self, data: str) -> yaml.ScalarNode:
+        if '\n' in data or '\r' in data:
+            return self.represent_scalar('tag:yaml.org,2002:str', data, style='"')
+        return super().represent_str(data)
 
 
-def _yaml_scalar(value: Any) -> str:
-    if value is None:
-        return '~'
-    if value is True:
-        return 'true'
-    if value is False:
-        return 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    if _PLAIN.fullmatch(text):
-        try:
-            if yaml.safe_load(text) == text:
-                return text
-        except yaml.YAMLError:
-            pass
-    return json.dumps(text, ensure_ascii=False)  # a valid YAML double-quoted scalar
-
-
-def _yaml_lines(node: Any, indent: int, out: list[str]) -> None:
-    pad = ' ' * indent
-    if isinstance(node, Mapping):
-        for key, value in node.items():
-            key_text = _yaml_scalar(key)
-            if isinstance(value, Mapping) and value:
-                out.append(f'{pad}{key_text}:')
-                _yaml_lines(value, indent + 2, out)
-            elif isinstance(value, (list, tuple)):
-                out.append(f'{pad}{key_text}:')
-                if value:
-                    _yaml_lines(value, indent + 2, out)
-                else:
-                    out.append(f'{pad}  []')
-            else:
-                out.append(f'{pad}{key_text}: {_yaml_scalar(None if value == {} else value)}')
-    elif isinstance(node, (list, tuple)):
-        for item in node:
-            if (isinstance(item, Mapping) or isinstance(item, (list, tuple))) and item:
-                sub: list[str] = []
-                _yaml_lines(item, indent + 2, sub)
-                sub[0] = pad + '- ' + sub[0][indent + 2:]
-                out.extend(sub)
-            elif isinstance(item, (list, tuple)):
-                out.append(f'{pad}- []')
-            else:
-                out.append(f'{pad}- {_yaml_scalar(None if item == {} else item)}')
-    else:
-        out.append(pad + _yaml_scalar(node))
+_Dumper.add_representer(str, _Dumper.represent_str)
+_Dumper.add_representer(type(None), lambda dumper, _: dumper.represent_scalar('tag:yaml.org,2002:null', '~'))
 
 
 def dump_yaml(node: Any) -> str:
-    if isinstance(node, (list, tuple)) and not node:
-        return '[]'
-    if isinstance(node, Mapping) and not node:
-        return '~'
-    lines: list[str] = []
-    _yaml_lines(node, 0, lines)
-    return '\n'.join(lines)
+    """Block-style YAML, keys in the order given, lines never folded, no final newline.
+
+    rosbag2 reads it with yaml-cpp, which takes any YAML; only yaml-cpp's missing final newline
+    is kept, so that ``serialized_metadata`` equals ``metadata.yaml`` indented under its key.
+    """
+    text = yaml.dump(node, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+                     allow_unicode=True, width=float('inf'))
+    return text[:-1] if text.endswith('\n') else text
 
 
 def _bag_metadata(*, file_name: str, topics: list[dict[str, Any]], start: int | None,
