@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import EvaluationError, _mcap_file, read_run
+from .evaluate import EvaluationError, open_bag, read_run, topics_by_type
 
 MARKER_TYPE = "visualization_msgs/msg/Marker"
 TIP_TYPE = "geometry_msgs/msg/PointStamped"
@@ -49,46 +49,34 @@ class MeshSeries:
 
 def read_meshes(bag: Path, namespace: str | None = None) -> MeshSeries:
     """The ``mesh`` Markers (TRIANGLE_LIST) and the ``tip`` points of one bag, found by type."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
     bag = Path(bag)
-    path = _mcap_file(bag)
+    reader = open_bag(bag)
     t, tris, color, frame = [], [], (0.9, 0.45, 0.2, 1.0), ""
     tip_t, tip_xy = [], []
     try:
-        with open(path, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            summary = reader.get_summary()
-            if summary is None:
-                raise AnimationError(f"{bag}: the MCAP file has no summary (truncated?); "
-                                     f"repair it with `finger bag repair {bag}`")
-            by_type: dict[str, list[str]] = {}
-            for c in summary.channels.values():
-                by_type.setdefault(summary.schemas[c.schema_id].name, []).append(c.topic)
-            mesh_topic = _one_topic(bag, by_type.get(MARKER_TYPE, []), "mesh", namespace)
-            if mesh_topic is None:
-                raise AnimationError(f"{bag}: no mesh topic (of type {MARKER_TYPE})"
-                                     f"{' in ' + namespace if namespace else ''}: was mesh_every 0, "
-                                     f"or the mesh not recorded?")
-            tip_topic = _one_topic(bag, by_type.get(TIP_TYPE, []), "tip", namespace)
-            topics = [mesh_topic] + ([tip_topic] if tip_topic else [])
-            for _schema, channel, _message, msg in reader.iter_decoded_messages(topics=topics):
-                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                if channel.topic == mesh_topic:
-                    if msg.type != TRIANGLE_LIST or msg.action != 0 or len(msg.points) % 3:
-                        continue  # not a mesh (another marker on the topic, or a DELETE)
-                    tris.append(np.array([(p.x, p.y) for p in msg.points], float).reshape(-1, 3, 2))
-                    t.append(stamp)
-                    color = (msg.color.r, msg.color.g, msg.color.b, msg.color.a or 1.0)
-                    frame = msg.header.frame_id
-                else:
-                    tip_t.append(stamp)
-                    tip_xy.append((msg.point.x, msg.point.y))
+        by_type = topics_by_type(reader)
+        mesh_topic = _one_topic(bag, by_type.get(MARKER_TYPE, []), "mesh", namespace)
+        if mesh_topic is None:
+            raise AnimationError(f"{bag}: no mesh topic (of type {MARKER_TYPE})"
+                                 f"{' in ' + namespace if namespace else ''}: was mesh_every 0, "
+                                 f"or the mesh not recorded?")
+        tip_topic = _one_topic(bag, by_type.get(TIP_TYPE, []), "tip", namespace)
+        for item in reader.messages([mesh_topic] + ([tip_topic] if tip_topic else []), decode=True):
+            msg = item.message
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if item.topic == mesh_topic:
+                if msg.type != TRIANGLE_LIST or msg.action != 0 or len(msg.points) % 3:
+                    continue  # not a mesh (another marker on the topic, or a DELETE)
+                tris.append(np.array([(p.x, p.y) for p in msg.points], float).reshape(-1, 3, 2))
+                t.append(stamp)
+                color = (msg.color.r, msg.color.g, msg.color.b, msg.color.a or 1.0)
+                frame = msg.header.frame_id
+            else:
+                tip_t.append(stamp)
+                tip_xy.append((msg.point.x, msg.point.y))
     except (AnimationError, EvaluationError):
         raise
-    except (McapError, EOFError, OSError, ValueError, KeyError, IndexError) as exc:
+    except (OSError, ValueError, KeyError, IndexError) as exc:  # a BagError is a ValueError
         raise AnimationError(f"{bag}: cannot read the bag ({type(exc).__name__}: {exc})") from None
     if not tris:
         raise AnimationError(f"{bag}: {mesh_topic} holds no TRIANGLE_LIST marker")

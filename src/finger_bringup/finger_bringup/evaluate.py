@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from finger_common.bag import BagError, BagReader
+
 from .metrics import COLUMNS, markdown_table, tracking_metrics
 
 STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -36,56 +38,53 @@ class RunData:
     config: dict = field(default_factory=dict)
 
 
+def open_bag(bag: Path) -> BagReader:
+    """The bag's reader; a missing bag or a folder without .mcap files is an EvaluationError."""
+    try:
+        return BagReader(bag)
+    except BagError as exc:
+        raise EvaluationError(str(exc)) from None
+
+
 def _mcap_file(bag: Path) -> Path:
-    if not bag.exists():
-        raise EvaluationError(f"{bag}: no such bag")
-    if bag.is_file():
-        return bag
-    files = sorted(bag.glob("*.mcap"))
-    if not files:
-        raise EvaluationError(f"{bag}: not a bag (no .mcap file in the folder)")
-    return files[0]
+    """The bag's first .mcap file (the one the report lists with its sha256)."""
+    return open_bag(Path(bag)).files[0]
+
+
+def topics_by_type(reader: BagReader) -> dict[str, list[str]]:
+    """Message type -> the bag's topics of that type."""
+    by_type: dict[str, list[str]] = {}
+    for topic, type_name in reader.topics().items():
+        by_type.setdefault(type_name, []).append(topic)
+    return by_type
 
 
 def read_run(bag: Path, namespace: str | None = None) -> RunData:
     """The tracking series of one bag; the state and reference topics are found by type."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
     bag = Path(bag)
-    path = _mcap_file(bag)
+    reader = open_bag(bag)
     if bag.is_dir() and not (bag / "metadata.yaml").is_file():
         raise EvaluationError(f"{bag}: no metadata.yaml: the recording did not close (killed?); "
                               f"repair it with `finger bag repair {bag}`")
     states, refs = {}, {}
     config = {}
     try:
-        with open(path, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            summary = reader.get_summary()
-            if summary is None:
-                raise EvaluationError(f"{bag}: the MCAP file has no summary (truncated?); "
-                                      f"repair it with `finger bag repair {bag}`")
-            channels = {c.id: c for c in summary.channels.values()}
-            schemas = summary.schemas
-            by_type = {}
-            for c in channels.values():
-                by_type.setdefault(schemas[c.schema_id].name, []).append(c.topic)
-            state_topic = _pick(bag, by_type.get(STATE_TYPE, []), "state", namespace)
-            ref_topic = _pick(bag, by_type.get(REFERENCE_TYPE, []), "reference", namespace)
-            for rec in reader.iter_metadata():
-                if rec.name == "finger_run":
-                    config = yaml.safe_load(rec.metadata.get("config", "{}")) or {}
-            for _schema, channel, _message, msg in reader.iter_decoded_messages(topics=[state_topic, ref_topic]):
-                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                if channel.topic == state_topic:
-                    states[stamp] = (float(msg.position[0]), float(msg.effort[0]) if len(msg.effort) else np.nan)
-                else:
-                    refs[stamp] = float(msg.points[0].positions[0])
+        by_type = topics_by_type(reader)
+        state_topic = _pick(bag, by_type.get(STATE_TYPE, []), "state", namespace)
+        ref_topic = _pick(bag, by_type.get(REFERENCE_TYPE, []), "reference", namespace)
+        for name, data in reader.metadata():
+            if name == "finger_run":
+                config = yaml.safe_load(data.get("config", "{}")) or {}
+        for item in reader.messages([state_topic, ref_topic], decode=True):
+            msg = item.message
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if item.topic == state_topic:
+                states[stamp] = (float(msg.position[0]), float(msg.effort[0]) if len(msg.effort) else np.nan)
+            else:
+                refs[stamp] = float(msg.points[0].positions[0])
     except EvaluationError:
         raise
-    except (McapError, EOFError, OSError, ValueError, KeyError, IndexError) as exc:
+    except (OSError, ValueError, KeyError, IndexError) as exc:  # a BagError is a ValueError
         raise EvaluationError(f"{bag}: cannot read the bag ({type(exc).__name__}: {exc}); if the recorder was "
                               f"killed, repair it with `finger bag repair {bag}`") from None
     stamps = sorted(s for s in states if s in refs)

@@ -121,18 +121,12 @@ class StampTracker:
 def has_recorded(mcap_path: Path, topic: str) -> bool:
     """Whether the MCAP file being written already holds a message of `topic` in a complete record, i.e.
     whether killing its recorder now leaves something to repair and read. Reads only as far as needed."""
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message
+    from finger_common.bag import BagError, BagReader
 
-    channel_ids = set()
     try:
-        with open(mcap_path, "rb") as f:
-            for record in StreamReader(f).records:
-                if isinstance(record, Channel) and record.topic == topic:
-                    channel_ids.add(record.id)
-                elif isinstance(record, Message) and record.channel_id in channel_ids:
-                    return True
-    except Exception:  # the file ends inside a record (it is being written) or is not there yet
+        for _message in BagReader(mcap_path).messages([topic], log_time_order=False):
+            return True
+    except BagError:  # the file ends inside a record (it is being written) or is not there yet
         return False
     return False
 

@@ -10,6 +10,7 @@ Foxglove and the ``mcap`` tools read it. The modules:
 * :mod:`.fileio`: writes that survive a crash or a full disk (``_os_write`` is the seam tests
   replace, here on the package);
 * :mod:`.writer`: :class:`BagWriter`;
+* :mod:`.reader`: :class:`BagReader`, the one reader of the stack's bags;
 * :mod:`.repair`: :func:`repair`, for the bag of a recorder that was killed.
 """
 from __future__ import annotations
@@ -19,13 +20,17 @@ from .errors import BagError
 from . import fileio
 from .metadata import METADATA_FILENAME, METADATA_VERSION, MESSAGE_ENCODING, STORAGE_IDENTIFIER
 from .qos import INFINITE_DURATION, qos_dict, qos_profiles_yaml
+from .reader import BagMessage, BagReader, mcap_files
 from .repair import MCAP_MAGIC, repair
 from .writer import LIBRARY, MCAP_PROFILE, SCHEMA_ENCODING, BagWriter
 
 __all__ = [
     'BagError',
+    'BagMessage',
+    'BagReader',
     'BagWriter',
     'INFINITE_DURATION',
+    'mcap_files',
     'message_definition',
     'normalize_type',
     'qos_dict',

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import io
 import os
-import re
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ from .errors import BagError
 from .fileio import _Sink, _fsync_dir, _os_reason, _write_file_atomic
 from .metadata import METADATA_FILENAME, _NO_MESSAGE_START, _bag_metadata, _default_distro, dump_yaml
 from .qos import _parse_qos_text
+from .reader import mcap_files
 from .writer import LIBRARY
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -136,13 +136,6 @@ def _parse_record(opcode: int, body: bytes, scan: _Scan, in_summary: bool) -> li
     return []  # message indexes, data end, unknown records
 
 
-def _mcap_files(folder: Path) -> list[Path]:
-    def index(p: Path) -> tuple[int, str]:
-        match = re.search(r'_(\d+)\.mcap$', p.name)
-        return (int(match.group(1)) if match else -1, p.name)
-    return sorted((p for p in folder.glob('*.mcap') if p.is_file()), key=index)
-
-
 def _free_name(path: Path) -> Path:
     if not path.exists():
         return path
@@ -243,7 +236,7 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
     if path.is_file():
         folder, files = path.parent, [path]
     elif path.is_dir():
-        folder, files = path, _mcap_files(path)
+        folder, files = path, mcap_files(path)
         if not files:
             others = sorted(p.name for p in path.iterdir())
             raise BagError(f'{path}: no .mcap file in this folder (found: '
