@@ -696,3 +696,87 @@ def test_repair_errors(tmp_path):
     (stub / 'stub_0.mcap').write_bytes(b'\x89MCAP0\r\n\x01\x20')
     with pytest.raises(BagError, match='header'):
         bag.repair(stub)
+
+
+# ------------------------------------------------------------------------------------------
+# reading (the one reader of the stack)
+# ------------------------------------------------------------------------------------------
+
+def _split_bag(tmp_path: Path, suffixes, n: int = 2):
+    """One folder holding the files of len(suffixes) recordings, one after the other in time,
+    named split_<suffix>.mcap, without metadata.yaml; returns the folder and each file's messages."""
+    folder = tmp_path / 'split'
+    folder.mkdir()
+    parts = []
+    for k, suffix in enumerate(suffixes):
+        part = tmp_path / f'part{k}'
+        _, written = _record(part, n=n, t0=1_700_000_000_000_000_000 + k * 10**9)
+        (part / f'part{k}_0.mcap').rename(folder / f'split_{suffix}.mcap')
+        parts.append(written)
+    return folder, parts
+
+
+def test_reader_reads_every_file_of_a_bag_in_split_order(tmp_path):
+    folder, parts = _split_bag(tmp_path, ['0', '10', '2'])
+    reader = bag.BagReader(folder)
+    assert [p.name for p in reader.files] == ['split_0.mcap', 'split_2.mcap', 'split_10.mcap']
+    assert reader.topics() == TYPES
+    expected = parts[0] + parts[2] + parts[1]
+    got = list(reader.messages())
+    assert [(m.topic, m.log_time_ns, m.publish_time_ns, bytes(m.data)) for m in got] == \
+        [(topic, log, pub, data) for topic, log, pub, data, _ in expected]
+    assert all(m.message is None and m.type == TYPES[m.topic] for m in got)
+    # metadata.yaml's relative_file_paths, where present, give the order
+    order = ['split_10.mcap', 'split_0.mcap', 'split_2.mcap']
+    (folder / 'metadata.yaml').write_text(yaml.safe_dump(
+        {'rosbag2_bagfile_information': {'relative_file_paths': order}}))
+    assert [p.name for p in bag.BagReader(folder).files] == order
+    (folder / 'split_2.mcap').unlink()
+    with pytest.raises(BagError, match=r'metadata\.yaml lists split_2\.mcap'):
+        bag.BagReader(folder)
+
+
+def test_reader_filters_topics_and_decodes(tmp_path):
+    path = tmp_path / 'one'
+    _, written = _record(path, n=3)
+    wanted = ['/finger/state', '/clock']
+    for source in (path, path / 'one_0.mcap'):  # the folder or its file
+        got = list(bag.BagReader(source).messages(wanted, decode=True))
+        expected = [w for w in written if w[0] in wanted]
+        assert [(m.topic, m.log_time_ns, bytes(m.data)) for m in got] == \
+            [(topic, log, data) for topic, log, _, data, _ in expected]
+        assert [_plain(m.message) for m in got] == [_plain(w[4]) for w in expected]
+        assert {m.schema.name for m in got} == {TYPES[t] for t in wanted}
+    assert list(bag.BagReader(path).messages(['/nobody'])) == []
+    names = [name for name, _ in bag.BagReader(path).metadata()]
+    assert names == ['rosbag2']
+
+
+def test_reader_names_a_cut_file_in_one_line(tmp_path):
+    path = tmp_path / 'cut'
+    _record(path, n=40, chunk_size=1500)
+    mcap_path = path / 'cut_0.mcap'
+    mcap_path.write_bytes(mcap_path.read_bytes()[: mcap_path.stat().st_size // 2])
+    reader = bag.BagReader(path)
+    for read in (reader.topics, lambda: list(reader.messages())):
+        with pytest.raises(BagError) as err:
+            read()
+        assert str(mcap_path) in str(err.value) and '\n' not in str(err.value)
+    # front to back, without the summary: the complete chunks first, then the error at the cut
+    got = []
+    with pytest.raises(BagError, match='cut or damaged'):
+        for m in reader.messages(log_time_order=False):
+            got.append(m)
+    assert 0 < len(got) < 40 * len(TYPES)
+
+
+def test_reader_refuses_what_is_not_a_bag(tmp_path):
+    with pytest.raises(BagError, match='no such bag'):
+        bag.BagReader(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(BagError, match=r'no \.mcap file'):
+        bag.BagReader(tmp_path / 'empty')
+    (tmp_path / 'fake.mcap').write_bytes(b'SQLite format 3\0' + bytes(100))
+    with pytest.raises(BagError) as err:
+        list(bag.BagReader(tmp_path / 'fake.mcap').messages())
+    assert 'fake.mcap' in str(err.value) and '\n' not in str(err.value)

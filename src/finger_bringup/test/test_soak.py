@@ -73,6 +73,22 @@ def test_the_net_rate_leaves_out_the_outages():
     assert rows[1]["gross"] == pytest.approx(60.4, rel=0.03) and rows[1]["net"] == pytest.approx(100, rel=0.03)
 
 
+def test_has_recorded_sees_only_messages_in_complete_records(tmp_path):
+    from finger_bringup.soak_checks import has_recorded
+    from finger_common.bag import BagWriter
+
+    w = BagWriter(tmp_path / "live", chunk_size=1 << 20)
+    w.add_topic("/f/state", "rosgraph_msgs/msg/Clock")
+    w.add_topic("/f/other", "rosgraph_msgs/msg/Clock")
+    mcap = tmp_path / "live" / "live_0.mcap"
+    w.write("/f/state", bytes(12), 1)
+    assert not has_recorded(mcap, "/f/state")  # still in the chunk being written
+    w.flush()
+    assert has_recorded(mcap, "/f/state") and not has_recorded(mcap, "/f/other")
+    w.abort()
+    assert not has_recorded(tmp_path / "nothing_0.mcap", "/f/state")
+
+
 @pytest.mark.skipif(not SOAK.is_file(), reason="scripts/soak.py is not in this checkout")
 def test_a_short_soak_with_faults_passes_every_check(tmp_path):
     pytest.importorskip("rclpy")
