@@ -131,9 +131,7 @@ def with_recorder(spec, bag: Path, compression: str):
 
 
 def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import ANGLE, PRESSURE, Curve, tracking_plot
 
     m = tracking_metrics(t, theta, ref, u)
     table = markdown_table({spec.name: m})
@@ -143,20 +141,8 @@ def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
     (out / "tracking.md").write_text(f"# Tracking\n\n{head}\n\n{table}\n")
     np.savetxt(out / "tracking.csv", np.column_stack([t, theta, ref, u]), delimiter=",",
                header="time_s,theta_rad,theta_ref_rad,pressure_pa", comments="")
-    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    a.plot(t, np.degrees(ref), "k--", lw=1, label="reference θʳ")
-    a.plot(t, np.degrees(theta), lw=1.2, label="tip angle θ")
-    a.set_ylabel("angle [deg]")
-    a.legend(fontsize=8)
-    a.set_title(f"{spec.name}: average |θ − θʳ| = {m['mean_abs_deg']:.4f}°, max {m['max_abs_deg']:.3f}°", fontsize=9)
-    b.plot(t, u / 1e3, "C1", lw=1)
-    b.set_ylabel("pressure [kPa]")
-    b.set_xlabel("time [s]")
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "tracking.png", dpi=120)
-    plt.close(fig)
+    tracking_plot(out / "tracking.png", [Curve(spec.name, t, theta, ref, u)], (ANGLE, PRESSURE), height_per_row=2.45,
+                  title=f"{spec.name}: average |θ − θʳ| = {m['mean_abs_deg']:.4f}°, max {m['max_abs_deg']:.3f}°")
     print(head)
     print(table)
     print(f"wrote {out / 'tracking.png'}, {out / 'tracking.md'}, {out / 'tracking.csv'}")

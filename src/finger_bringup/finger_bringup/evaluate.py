@@ -19,6 +19,7 @@ import yaml
 from finger_common.bag import BagError, BagReader
 
 from .metrics import COLUMNS, markdown_table, tracking_metrics
+from .plots import Curve, tracking_plot
 
 STATE_TYPE = "sensor_msgs/msg/JointState"
 REFERENCE_TYPE = "trajectory_msgs/msg/JointTrajectory"
@@ -135,24 +136,5 @@ def _unique(names):
 
 
 def plot(runs, names, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-    a, b, c = axes
-    a.plot(runs[0].t, np.degrees(runs[0].theta_ref), "k--", lw=1, label="reference θʳ")
-    for r, n in zip(runs, names):
-        a.plot(r.t, np.degrees(r.theta), lw=1.1, label=f"θ, {n}")
-        b.plot(r.t, np.degrees(r.theta - r.theta_ref), lw=1, label=n)
-        c.plot(r.t, r.pressure / 1e3, lw=1, label=n)
-    a.set_ylabel("tip angle [deg]")
-    b.set_ylabel("error θ − θʳ [deg]")
-    c.set_ylabel("pressure [kPa]")
-    c.set_xlabel("time [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    """θ and θʳ, the error and the pressure of every run, overlaid."""
+    tracking_plot(path, [Curve.of(r, n) for r, n in zip(runs, names)])

@@ -27,6 +27,7 @@ import yaml
 
 from .evaluate import EvaluationError, RunData, _mcap_file, read_run
 from .metrics import tracking_metrics
+from .plots import ANGLE, ERROR, Curve, new_figure, save, tracking_plot
 
 TITLE = "Reproduction of “Memory-based Controllers for Efficient Data-driven Control of Soft Robots”"
 
@@ -369,20 +370,6 @@ def _skipped_markdown(file: str, number: str, why: str) -> str:
 
 # ------------------------------------------------------------------------------------ figures
 
-def _new_figure(rows: int = 1, height_per_row: float = 3.4):
-    """A figure without pyplot: no global backend state, so callers' own plotting is untouched."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 0.6 + height_per_row * rows))
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    return fig, list(axes)
-
-
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120, format="png")
-
-
 def _tracking_figure(out_dir: Path, spec: TrackingFigure, by_key: dict[str, Evaluated]) -> str:
     present = [by_key[k] for k in spec.keys if k in by_key]
     missing = [k for k in spec.keys if k not in by_key]
@@ -391,27 +378,13 @@ def _tracking_figure(out_dir: Path, spec: TrackingFigure, by_key: dict[str, Eval
         return _skipped_markdown(spec.file, number, f"no {', '.join(f'`{k}`' for k in missing)} controller "
                                  "in this report")
     if spec.shows == "tracking":
-        fig, axes = _new_figure(len(present), 3.0 if len(present) > 1 else 3.8)
-        for ax, e in zip(axes, present):
-            t = e.run.t - e.run.t[0]
-            ax.plot(t, np.degrees(e.run.theta_ref), "k--", lw=1.2, label="reference θʳ", zorder=3)
-            ax.plot(t, np.degrees(e.run.theta), color=COLOURS.get(e.key), lw=1.3, label=f"θ, {e.label}")
-            ax.set_ylabel("tip angle [deg]")
+        curves = [Curve.of(e.run, e.label, COLOURS.get(e.key)) for e in present]
+        tracking_plot(out_dir / spec.file, curves, (ANGLE,), angle_per_curve=True, from_zero=True,
+                      height_per_row=3.0 if len(present) > 1 else 3.8)
     else:
-        fig, axes = _new_figure(1, 3.8)
-        ax = axes[0]
-        for e in present:
-            t = e.run.t - e.run.t[0]
-            summary = f"max |e| {e.metrics['max_abs_deg']:.3g}°, mean {e.metrics['mean_abs_deg']:.3g}°"
-            ax.plot(t, np.degrees(e.run.theta - e.run.theta_ref), color=COLOURS.get(e.key), lw=1.1,
-                    label=f"{e.label} ({summary})")
-        ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_ylabel("tracking error θ − θʳ [deg]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    _save(fig, out_dir / spec.file)
+        curves = [Curve.of(e.run, e.label, COLOURS.get(e.key), f"max |e| {e.metrics['max_abs_deg']:.3g}°, "
+                           f"mean {e.metrics['mean_abs_deg']:.3g}°") for e in present]
+        tracking_plot(out_dir / spec.file, curves, (ERROR,), from_zero=True, height_per_row=3.8)
     caption = f"{spec.caption}; corresponds to the paper's {spec.paper}"
     if missing:
         caption += f" (partial: no {', '.join(f'`{k}`' for k in missing)} controller in this report)"
@@ -452,7 +425,7 @@ def _algorithm_colour(label: str) -> str | None:
 
 
 def _reward_figure(path: Path, curves: dict[str, np.ndarray], dash_plain_rl: bool) -> str:
-    fig, (ax,) = _new_figure(1, 4.2)
+    fig, (ax,) = new_figure(1, 4.2)
     scale = _reward_scale(curves)
     for label, values in curves.items():
         episodes = np.arange(1, len(values) + 1)
@@ -469,7 +442,7 @@ def _reward_figure(path: Path, curves: dict[str, np.ndarray], dash_plain_rl: boo
     ax.set_xlabel("training episode")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="best")
-    _save(fig, path)
+    save(fig, path)
     if scale == "log":
         return ("y axis: the mean reward on a logarithmic scale of its magnitude (ticks at −10^k, up is better), "
                 "because the rewards span more than two decades")
