@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,7 +159,7 @@ def test_trainer_lstm_with_too_few_samples_says_so(capsys):
     from trainer.cli import main
 
     assert main(["lstm", "--samples", "400", "--epochs", "1", "--out", "/tmp/never-written"]) == 2
-    assert "need at least 2 episodes" in capsys.readouterr().err
+    assert "trainer lstm: samples must be in [800, 1e+08], got 400" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("kind, algorithm", [("fmc", "dqn"), ("rl", "sac")])
@@ -173,6 +172,7 @@ def test_the_controller_nodes_load_the_exported_files_and_close_the_loop(tmp_pat
                       {"algorithm": "untrained, for the test"})
     done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller",
                            "fmc" if kind == "fmc" else "rl", "--controller-file", str(artifact), "--steps", "20",
+                           "--plant", "linear",  # the plant the files were made on (its p_max)
                            "--no-record", "--name", f"t_{kind}", "--out", str(tmp_path / "out"), "--timeout", "120"],
                           capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr[-3000:]
