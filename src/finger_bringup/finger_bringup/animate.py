@@ -141,7 +141,7 @@ def animate(bag, out_path, fps: float = 20, speed: float = 1.0, start: float | N
     else:
         raise AnimationError(f"{out_path}: write a .gif or an .mp4 (got {suffix or 'no suffix'})")
 
-    run = read_run(bag, namespace)
+    run = read_run(bag, namespace, allow_partial=True)
     meshes = read_meshes(bag, namespace)
     t0 = run.t[0] if start is None else float(start)
     t1 = run.t[-1] if end is None else float(end)

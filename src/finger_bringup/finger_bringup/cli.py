@@ -81,8 +81,11 @@ def cmd_run(args) -> int:
                 raise LaunchError("the monitor received no state with its reference: nothing to evaluate")
             report(spec, t, theta, ref, u, out, wall, "the live monitor (no bag: --no-record)")
         else:
-            from .evaluate import read_run
-            r = read_run(bag, spec.namespace)
+            from .evaluate import EvaluationError, read_run
+            try:
+                r = read_run(bag, spec.namespace)
+            except EvaluationError as exc:
+                raise LaunchError(str(exc)) from None
             report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag}")
         return 0
     except LaunchError as exc:
@@ -106,7 +109,7 @@ def cmd_evaluate(args) -> int:
         print("finger evaluate: name one or more bags, or --live", file=sys.stderr)
         return 2
     try:
-        rows = evaluate(args.bags, args.out, args.namespace)
+        rows = evaluate(args.bags, args.out, args.namespace, args.allow_partial)
     except EvaluationError as exc:
         print(f"finger evaluate: {exc}", file=sys.stderr)
         return 2
@@ -206,6 +209,8 @@ def main(argv=None) -> int:
     ev.add_argument("bags", nargs="*", type=Path)
     ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")
     ev.add_argument("--namespace", help="the finger's namespace when a bag holds several")
+    ev.add_argument("--allow-partial", action="store_true",
+                    help="evaluate a bag that misses samples of its run (its row marked PARTIAL) instead of refusing it")
     ev.add_argument("--live", action="store_true", help="listen to a running graph instead of reading bags")
     ev.add_argument("--every", type=float, default=2.0, help="--live: seconds between reports")
     ev.add_argument("--duration", type=float, default=0.0, help="--live: stop after this many seconds (0: Ctrl-C)")

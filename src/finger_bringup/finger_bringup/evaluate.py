@@ -23,10 +23,37 @@ from .plots import Curve, tracking_plot
 
 STATE_TYPE = "sensor_msgs/msg/JointState"
 REFERENCE_TYPE = "trajectory_msgs/msg/JointTrajectory"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 
 class EvaluationError(ValueError):
     """A bag that cannot be evaluated; the message names the bag and what is wrong."""
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How much of the run a bag holds: a Table 5.1 figure from part of a run is another figure."""
+
+    paired: int
+    """samples with both a state and a reference."""
+    expected: int
+    """the states the simulator published, t_0 ... t_N: N from its last diagnostics when the bag has
+    them ("done after N steps"), else from the last state's stamp."""
+    first_s: float
+    last_s: float
+    missing: tuple[tuple[float, float], ...] = ()
+    """spans [s] of the expected stamps without a paired sample."""
+    end_known: bool = False
+    """whether the simulator's own step count bounds ``expected`` (else a bag cut at its end looks whole)."""
+
+    @property
+    def complete(self) -> bool:
+        return self.paired == self.expected
+
+    def describe(self) -> str:
+        spans = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in self.missing[:4]) + (" ..." if len(self.missing) > 4 else "")
+        return (f"{self.paired} of {self.expected} samples ({self.first_s:.2f}-{self.last_s:.2f} s"
+                + (f"; missing {spans}" if spans else "") + ")")
 
 
 @dataclass
@@ -37,6 +64,34 @@ class RunData:
     theta_ref: np.ndarray
     pressure: np.ndarray
     config: dict = field(default_factory=dict)
+    coverage: Coverage | None = None
+
+
+def coverage(stamps_ns, state_stamps_ns, sim_steps: int | None) -> Coverage:
+    """Paired stamps against the stamps t_k = k dt the simulator made (dt: the commonest spacing)."""
+    stamps = np.asarray(sorted(stamps_ns), np.int64)
+    states = np.asarray(sorted(state_stamps_ns), np.int64)
+    spacing = np.diff(states)
+    spacing = spacing[spacing > 0]
+    if len(spacing) == 0:
+        return Coverage(len(stamps), len(stamps), stamps[0] * 1e-9, stamps[-1] * 1e-9, (), sim_steps is not None)
+    values, counts = np.unique(spacing, return_counts=True)
+    dt = int(values[np.argmax(counts)])
+    last_k = int(round(states[-1] / dt))
+    if sim_steps is not None:
+        last_k = max(last_k, sim_steps)
+    have = set(int(round(s / dt)) for s in stamps if s % dt == 0 or abs(s / dt - round(s / dt)) < 1e-6)
+    missing, start = [], None
+    for k in range(last_k + 1):
+        if k not in have and start is None:
+            start = k
+        if k in have and start is not None:
+            missing.append((start * dt * 1e-9, (k - 1) * dt * 1e-9))
+            start = None
+    if start is not None:
+        missing.append((start * dt * 1e-9, last_k * dt * 1e-9))
+    return Coverage(len(stamps), last_k + 1, stamps[0] * 1e-9, stamps[-1] * 1e-9, tuple(missing),
+                    sim_steps is not None)
 
 
 def open_bag(bag: Path) -> BagReader:
@@ -60,15 +115,17 @@ def topics_by_type(reader: BagReader) -> dict[str, list[str]]:
     return by_type
 
 
-def read_run(bag: Path, namespace: str | None = None) -> RunData:
-    """The tracking series of one bag; the state and reference topics are found by type."""
+def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = False) -> RunData:
+    """The tracking series of one bag; the state and reference topics are found by type. A bag that
+    misses samples of its run is refused (EvaluationError) unless ``allow_partial``; its
+    ``coverage`` says how much it holds."""
     bag = Path(bag)
     reader = open_bag(bag)
     if bag.is_dir() and not (bag / "metadata.yaml").is_file():
         raise EvaluationError(f"{bag}: no metadata.yaml: the recording did not close (killed?); "
                               f"repair it with `finger bag repair {bag}`")
     states, refs = {}, {}
-    config = {}
+    config, sim_steps = {}, None
     try:
         by_type = topics_by_type(reader)
         state_topic = _pick(bag, by_type.get(STATE_TYPE, []), "state", namespace)
@@ -76,8 +133,14 @@ def read_run(bag: Path, namespace: str | None = None) -> RunData:
         for name, data in reader.metadata():
             if name == "finger_run":
                 config = yaml.safe_load(data.get("config", "{}")) or {}
-        for item in reader.messages([state_topic, ref_topic], decode=True):
+        diagnostics = list(by_type.get(DIAGNOSTICS_TYPE, []))
+        for item in reader.messages([state_topic, ref_topic] + diagnostics, decode=True):
             msg = item.message
+            if item.topic in diagnostics:
+                found = _sim_steps_of(msg, state_topic)
+                if found is not None:
+                    sim_steps = found if sim_steps is None else max(sim_steps, found)
+                continue
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if item.topic == state_topic:
                 states[stamp] = (float(msg.position[0]), float(msg.effort[0]) if len(msg.effort) else np.nan)
@@ -91,10 +154,30 @@ def read_run(bag: Path, namespace: str | None = None) -> RunData:
     stamps = sorted(s for s in states if s in refs)
     if not stamps:
         raise EvaluationError(f"{bag}: {len(states)} states and {len(refs)} references, none with a common stamp")
+    covered = coverage(stamps, states, sim_steps)
+    if not covered.complete and not allow_partial:
+        raise EvaluationError(f"{bag}: a partial run: {covered.describe()}; its Table 5.1 figure would not be the "
+                              f"run's (--allow-partial evaluates it anyway, marked PARTIAL)")
     applied = np.array([states[s][1] for s in stamps])
-    return RunData(name=bag.name if bag.is_dir() else bag.stem, t=np.array(stamps, float) * 1e-9,
+    name = bag.name if bag.is_dir() else bag.stem
+    if not covered.complete:
+        name += f" (PARTIAL: {covered.paired}/{covered.expected} samples)"
+    return RunData(name=name, t=np.array(stamps, float) * 1e-9,
                    theta=np.array([states[s][0] for s in stamps]), theta_ref=np.array([refs[s] for s in stamps]),
-                   pressure=np.append(applied[1:], applied[-1]), config=config)
+                   pressure=np.append(applied[1:], applied[-1]), config=config, coverage=covered)
+
+
+def _sim_steps_of(msg, state_topic: str) -> int | None:
+    """The step count in a diagnostics array from the simulator of ``state_topic``'s namespace."""
+    namespace = state_topic.rsplit("/", 1)[0]
+    for status in msg.status:
+        values = {kv.key: kv.value for kv in status.values}
+        if "step" in values and "sim_time" in values and status.name.rsplit("/", 1)[0] == namespace:
+            try:
+                return int(values["step"])
+            except ValueError:
+                return None
+    return None
 
 
 def _pick(bag, topics, what, namespace):
@@ -108,9 +191,10 @@ def _pick(bag, topics, what, namespace):
     return topics[0]
 
 
-def evaluate(bags, out: Path | None = None, namespace: str | None = None) -> dict[str, dict]:
-    """Metrics of each bag; with ``out``, also evaluation.md, evaluation.csv and the plots."""
-    runs = [read_run(Path(b), namespace) for b in bags]
+def evaluate(bags, out: Path | None = None, namespace: str | None = None, allow_partial: bool = False) -> dict[str, dict]:
+    """Metrics of each bag; with ``out``, also evaluation.md, evaluation.csv and the plots. A partial
+    bag is refused unless ``allow_partial`` (then its row is marked PARTIAL in every output)."""
+    runs = [read_run(Path(b), namespace, allow_partial) for b in bags]
     names = _unique([r.name for r in runs])
     rows = {n: tracking_metrics(r.t, r.theta, r.theta_ref, r.pressure) for n, r in zip(names, runs)}
     if out is not None:

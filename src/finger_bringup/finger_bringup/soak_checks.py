@@ -183,7 +183,7 @@ def read_bag(path: Path, namespace: str, dt_ns: int, killed: bool = False) -> Ba
         check.errors.append(f"rosbags: {type(exc).__name__}: {exc}")
     check.states = tracker
     try:
-        check.read_run_samples = len(read_run(path, namespace).t)
+        check.read_run_samples = len(read_run(path, namespace, allow_partial=True).t)
     except EvaluationError as exc:
         check.errors.append(f"read_run: {exc}")
     return check
