@@ -1,0 +1,288 @@
+"""The reduced model's numba kernels: the cubature's forces and tangent, the barrier on the
+reconstructed wall nodes, and Newton on one stage's incremental potential, all in q."""
+import math
+
+import numba as nb
+import numpy as np
+
+from . import contact
+from .materials import energy_density, stress_and_tangent
+
+
+@nb.njit(cache=True)
+def _point_F(q, G, p, F):
+    for i in range(4):
+        s = 0.0
+        for j in range(q.shape[0]):
+            s += G[p, i, j] * q[j]
+        F[i] = s
+    F[0] += 1.0
+    F[3] += 1.0
+
+
+@nb.njit(cache=True)
+def reduced_energy(law, q, G, w, mu, lam):
+    F = np.empty(4)
+    W = 0.0
+    for p in range(G.shape[0]):
+        _point_F(q, G, p, F)
+        W += w[p] * energy_density(law, F, mu[p], lam[p])
+    return W
+
+
+@nb.njit(cache=True)
+def reduced_force_and_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_tangent):
+    """force += sum_p w_p G_p^T P(F_p), tangent += sum_p w_p G_p^T C_p G_p; returns the smallest J.
+
+    GT is G reshaped to (4 m, r) and transposed: both sums are one BLAS product over the points,
+    which is what makes a fresh tangent cheap enough to take at every Newton iteration."""
+    m, r = G.shape[0], q.shape[0]
+    F = np.empty(4)
+    P = np.empty(4)
+    C = np.empty((4, 4))
+    WP = np.empty(4 * m)
+    CG = np.empty((4 * m if with_tangent else 0, r))
+    min_J = np.inf
+    for p in range(m):
+        _point_F(q, G, p, F)
+        J = stress_and_tangent(law, F, mu[p], lam[p], P, C)
+        if J < min_J:
+            min_J = J
+            if J <= 0.0 and law == 1:
+                return J
+        wp = w[p]
+        for a in range(4):
+            WP[4 * p + a] = wp * P[a]
+        if with_tangent:
+            for a in range(4):
+                c0, c1, c2, c3 = wp * C[a, 0], wp * C[a, 1], wp * C[a, 2], wp * C[a, 3]
+                for j in range(r):
+                    CG[4 * p + a, j] = c0 * G[p, 0, j] + c1 * G[p, 1, j] + c2 * G[p, 2, j] + c3 * G[p, 3, j]
+    force += GT @ WP
+    if with_tangent:
+        tangent += GT @ CG
+    return min_J
+
+
+@nb.njit(cache=True)
+def contact_positions(q, X_c, phi_c, out):
+    """out (n_c, 2) = the wall nodes' positions X_c + Phi_c q."""
+    for c in range(X_c.shape[0]):
+        for k in range(2):
+            t = X_c[c, k]
+            for j in range(q.shape[0]):
+                t += phi_c[c, k, j] * q[j]
+            out[c, k] = t
+
+
+@nb.njit(cache=True)
+def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
+    """The barrier over every candidate pair at the wall positions xc: returns its energy [J] and
+    adds its reduced gradient (r,) and, with_hessian, its exact reduced Hessian Phi^T H Phi (r, r).
+    Only active pairs (d < dhat) cost more than a distance; inf as soon as one pair touches."""
+    r = phi_c.shape[2]
+    g = np.empty(6)
+    H = np.empty((6, 6))
+    Hp = np.empty((6, 6))
+    B = np.empty((6, r))
+    HB = np.empty((6, r))
+    total = 0.0
+    for k in range(pairs.shape[0]):
+        i, a, b = pairs[k, 0], pairs[k, 1], pairs[k, 2]
+        d = contact._distance(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1])
+        if d >= dhat:
+            continue
+        if d <= 0.0:
+            return np.inf
+        d = contact._distance_derivs(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1], g, H)
+        b0, b1, b2 = contact.barrier_derivatives(d, dhat)
+        total += b0
+        for n in range(3):
+            node = pairs[k, n]
+            for c in range(2):
+                for j in range(r):
+                    B[2 * n + c, j] = phi_c[node, c, j]
+        k1 = kappa * b1
+        for j in range(r):
+            t = 0.0
+            for e in range(6):
+                t += B[e, j] * g[e]
+            grad[j] += k1 * t
+        if not with_hessian:
+            continue
+        k2 = kappa * b2
+        for e in range(6):
+            for f in range(6):
+                Hp[e, f] = k2 * g[e] * g[f] + k1 * H[e, f]
+        for e in range(6):
+            for j in range(r):
+                t = 0.0
+                for f in range(6):
+                    t += Hp[e, f] * B[f, j]
+                HB[e, j] = t
+        for i2 in range(r):
+            for j in range(i2, r):
+                t = 0.0
+                for e in range(6):
+                    t += B[e, i2] * HB[e, j]
+                hess[i2, j] += t
+                if j != i2:
+                    hess[j, i2] += t
+    return kappa * total
+
+
+@nb.njit(cache=True)
+def point_force_columns(law, Q, G, w, mu, lam, out):
+    """out[s r + j, p] = w_p (G_p^T P(F_p(q_s)))_j: the columns the cubature is fitted on."""
+    r = Q.shape[1]
+    F = np.empty(4)
+    P = np.empty(4)
+    C = np.empty((4, 4))
+    for s in range(Q.shape[0]):
+        for p in range(G.shape[0]):
+            _point_F(Q[s], G, p, F)
+            stress_and_tangent(law, F, mu[p], lam[p], P, C)
+            for j in range(r):
+                out[s * r + j, p] = w[p] * (G[p, 0, j] * P[0] + G[p, 1, j] * P[1] + G[p, 2, j] * P[2]
+                                            + G[p, 3, j] * P[3])
+
+
+@nb.njit(cache=True)
+def _near_pairs(xc, pairs, limit):
+    """The candidate pairs closer than ``limit`` [m] at the wall positions xc (rows of pairs)."""
+    keep = np.empty(pairs.shape[0], np.int64)
+    n = 0
+    for k in range(pairs.shape[0]):
+        i, a, b = pairs[k, 0], pairs[k, 1], pairs[k, 2]
+        if contact._distance(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1]) < limit:
+            keep[n] = k
+            n += 1
+    return pairs[keep[:n]].copy()
+
+
+@nb.njit(cache=True)
+def _moved(xc, anchor, dxc):
+    """The farthest any wall node is from ``anchor`` along xc + t dxc, t in [0, 1] (a bound)."""
+    far = 0.0
+    for c in range(xc.shape[0]):
+        d = math.hypot(xc[c, 0] - anchor[c, 0], xc[c, 1] - anchor[c, 1]) + math.hypot(dxc[c, 0], dxc[c, 1])
+        if d > far:
+            far = d
+    return far
+
+
+NEAR_MARGIN = 1e-3
+"""[m] a stage works on the pairs closer than dhat + this at an anchor position: while no wall
+node is farther than half of it from the anchor, no other pair can come within dhat (a pair's
+distance falls by at most the motion of its node plus that of its segment's faster end)."""
+
+
+@nb.njit(cache=True)
+def _stage_potential(law, q, q_n, G, w, mu, lam, X_c, phi_c, pair_node, pair_seg, dhat, kappa, xc,
+                     diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv):
+    """The stage's incremental potential in q (see ReducedFinger._stage); inf where it is undefined."""
+    W = reduced_energy(law, q, G, w, mu, lam)
+    if not np.isfinite(W):
+        return np.inf
+    dq = q - q_n
+    E = 0.5 * diag * (dq @ dq) - dq @ rhs + W - pA * (area0 + area_grad @ q + 0.5 * (q @ (area_hess @ q)))
+    if bcv != 0.0:
+        E += 0.5 * bcv * (dq @ (K_n @ dq))
+    if pair_node.shape[0]:
+        contact_positions(q, X_c, phi_c, xc)
+        E += contact.energy(xc, pair_node, pair_seg, dhat, kappa)
+    return E
+
+
+NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TOUCH = 0, 1, 2, 3, 4
+
+
+@nb.njit(cache=True)
+def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg, dhat, kappa,
+                 area0, area_grad, area_hess, q_n, x0, f, K, min_J, diag, rhs, pA, K_n, bcv,
+                 atol, rtol, max_iterations, energy_resolution):
+    """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
+    iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
+    where the step does not descend, a continuous collision test before an Armijo line search.
+    f, K, min_J: the internal force, tangent and smallest J at x0, overwritten with those at the
+    result. Returns (status, x, iterations, residual norm); status is one of NEWTON_*."""
+    r = q_n.shape[0]
+    n_pairs = pairs.shape[0]
+    x = x0.copy()
+    xc = np.empty((X_c.shape[0], 2))
+    xt = np.empty((X_c.shape[0], 2))
+    dxc = np.empty((X_c.shape[0], 2))
+    zero_c = np.zeros((X_c.shape[0], 2))
+    gc = np.empty(r)
+    Hc = np.empty((r, r))
+    eye = np.eye(r)
+    ref = -1.0
+    rnorm = np.inf
+    E_x = np.nan
+    half = 0.5 * NEAR_MARGIN
+    anchor = np.full((X_c.shape[0], 2), np.inf)  # no near list yet
+    near = pairs[:0].copy()
+    for it in range(1, max_iterations + 1):
+        if it > 1:
+            f[:] = 0.0
+            K[:, :] = 0.0
+            min_J[0] = reduced_force_and_tangent(law, x, G, GT, w, mu, lam, f, K, True)
+        gc[:] = 0.0
+        Hc[:, :] = 0.0
+        if n_pairs:
+            contact_positions(x, X_c, phi_c, xc)
+            if _moved(xc, anchor, zero_c) > half:
+                anchor[:, :] = xc
+                near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
+            if not np.isfinite(reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)):
+                return NEWTON_TOUCH, x, it - 1, rnorm
+        dq = x - q_n
+        load = pA * (area_grad + area_hess @ x)
+        res = diag * dq - rhs + f + gc - load
+        if bcv != 0.0:
+            res += bcv * (K_n @ dq)
+        if ref < 0.0:
+            ref = max(np.linalg.norm(load), np.linalg.norm(rhs), atol)
+        rnorm = np.linalg.norm(res)
+        if not np.isfinite(rnorm):
+            return NEWTON_NONFINITE, x, it - 1, rnorm
+        if rnorm <= atol or rnorm <= rtol * ref:
+            return NEWTON_OK, x, it - 1, rnorm
+        A = K + Hc + diag * eye - pA * area_hess
+        if bcv != 0.0:
+            A += bcv * K_n
+        step = np.linalg.solve(A, -res)
+        if not res @ step < 0.0:  # indefinite: shift the diagonal until the step descends
+            big = np.abs(np.diag(A)).max()
+            for shift in (1e-2, 1e-1, 1.0, 10.0, 100.0):
+                step = np.linalg.solve(A + shift * big * eye, -res)
+                if res @ step < 0.0:
+                    break
+        t = 1.0
+        covered = True  # the whole step stays where the near list holds every pair that matters
+        if n_pairs:
+            contact_positions(step, zero_c, phi_c, dxc)
+            covered = _moved(xc, anchor, dxc) <= half
+            use = near if covered else pairs
+            t = contact.max_step(xc, dxc, use[:, 0].copy(), use[:, 1:].copy())
+        use = near if covered else pairs
+        node_use, seg_use = use[:, 0].copy(), use[:, 1:].copy()
+        if np.isnan(E_x):
+            E_x = _stage_potential(law, x, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
+                                   diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+        slope = res @ step
+        accepted = False
+        trial = x
+        E1 = np.inf
+        for _ in range(30):
+            trial = x + t * step
+            E1 = _stage_potential(law, trial, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
+                                  diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+            if E1 <= E_x + 1e-4 * t * slope or (-slope <= energy_resolution and np.isfinite(E1)):
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return NEWTON_NO_DESCENT, x, it - 1, rnorm
+        x, E_x = trial, E1  # the true energy either way: pairs off the near list add 0 where it covers
+    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm
