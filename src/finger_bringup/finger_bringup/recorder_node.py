@@ -113,20 +113,22 @@ class Recorder(Node):
         return time.monotonic() - self.created > self.get_parameter("match_timeout").value
 
     def _subscribe(self, name, type_name):
-        infos = self.get_publishers_info_by_topic(name)
+        stored = self.resolve_topic_name(name)  # the name after remapping: the topic the bag really holds
+        infos = self.get_publishers_info_by_topic(stored)
         offered = [_qos_of(i) for i in infos] or [qos_dict(depth=ri.CONTROL_QOS.depth)]
-        self.writer.add_topic(name, type_name, qos_profiles=offered)
+        self.writer.add_topic(stored, type_name, qos_profiles=offered)
         qos = QoSProfile(depth=ri.CONTROL_QOS.depth, reliability=ReliabilityPolicy.RELIABLE)
         if infos and any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self.subs[name] = self.create_subscription(
-            message_class(type_name), name, lambda data, info, n=name: self._on_message(n, data, info), qos, raw=True)
+            message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
+            qos, raw=True)
 
-    def _on_message(self, name, data: bytes, info):
+    def _on_message(self, name, stored, data: bytes, info):
         self.heard.add(name)
         received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
         source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
-        self.writer.write(name, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)
+        self.writer.write(stored, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)
 
     def close(self):
         self.writer.close()

@@ -40,9 +40,10 @@ def ros():
     rclpy.try_shutdown()
 
 
-def start_recorder(namespace, bag, **params):
+def start_recorder(namespace, bag, remaps=(), **params):
     args = [str(find_executable("finger_bringup", "recorder")), "--ros-args", "-r", f"__ns:={namespace}",
-            "-p", f"bag:={bag}"] + [x for k, v in params.items() for x in ("-p", f"{k}:={v}")]
+            "-p", f"bag:={bag}"] + [x for k, v in params.items() for x in ("-p", f"{k}:={v}")] + [
+            x for r in remaps for x in ("-r", r)]
     env = {**__import__("os").environ, **child_env()}
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -74,9 +75,9 @@ TYPES = {ri.CLOCK: Clock, ri.STATE: JointState, ri.TIP: PointStamped, ri.REFEREN
          ri.PRESSURE_CMD: FluidPressure, ri.MESH: Marker, ri.DIAGNOSTICS: DiagnosticArray}
 
 
-def publish_all(namespace, recorder, messages):
+def publish_all(namespace, recorder, messages, names=None):
     node = rclpy.create_node("publisher", namespace=namespace)
-    pubs = {t: node.create_publisher(TYPES[t], t, ri.CONTROL_QOS) for t in TYPES}
+    pubs = {t: node.create_publisher(TYPES[t], (names or {}).get(t, t), ri.CONTROL_QOS) for t in TYPES}
     # wait until the recorder matched every topic (it subscribes state last)
     end = time.monotonic() + 20
     while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs.values()):
@@ -271,3 +272,18 @@ def test_sigterm_closes_the_bag_properly(tmp_path):
     assert rec.returncode == 0
     with Reader(bag) as reader:  # metadata.yaml and summary written: a complete bag
         assert reader.message_count == 70
+
+
+def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
+    """`-r pressure_cmd:=lstm/pressure_cmd` records /swap/lstm/pressure_cmd, not /swap/pressure_cmd."""
+    bag = tmp_path / "swap"
+    rec = start_recorder("/swap", bag, remaps=["pressure_cmd:=lstm/pressure_cmd"])
+    try:
+        publish_all("/swap", rec, sample_messages()[:14], names={ri.PRESSURE_CMD: "lstm/pressure_cmd"})
+        time.sleep(0.3)
+    finally:
+        rec.send_signal(signal.SIGINT)
+        rec.communicate(timeout=20)
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+    assert "/swap/lstm/pressure_cmd" in topics and "/swap/pressure_cmd" not in topics
