@@ -11,16 +11,19 @@ it waits) gets the same answer again without touching the controller's memory (t
 """
 from __future__ import annotations
 
+import math
 from typing import Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
-from .lockstep import Answerer
+from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
 
 
 class ControllerNode(Node):
@@ -31,8 +34,14 @@ class ControllerNode(Node):
         self.answerer = Answerer(self._decide)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
-        self.create_subscription(JointTrajectory, ri.REFERENCE, self._on_reference, ri.CONTROL_QOS)
+        # raw: a message's size is checked before any work is spent turning it into Python objects
+        self.create_subscription(JointState, ri.STATE, lambda data: self._bounded(
+            "state", data, JointState, self._on_state), ri.CONTROL_QOS, raw=True)
+        self.create_subscription(JointTrajectory, ri.REFERENCE, lambda data: self._bounded(
+            "reference", data, JointTrajectory, self._on_reference), ri.CONTROL_QOS, raw=True)
+        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
+        self.reported: dict[str, int] = {}
+        self.create_timer(1.0, self._report_refusals)  # at most one report a second, however many arrive
 
     def _on_reset(self, _request, response):
         """Clear the controller's memory (errors, integrator, hidden state), as at start."""
@@ -40,6 +49,12 @@ class ControllerNode(Node):
         self.answerer.forget_pending()
         response.success, response.message = True, "controller memory cleared"
         return response
+
+    def _bounded(self, what: str, data: bytes, kind, handle):
+        if len(data) > MESSAGE_BYTES_LIMIT:
+            self.answerer.refuse(what, f"{len(data)} bytes (at most {MESSAGE_BYTES_LIMIT})")
+            return
+        handle(deserialize_message(data, kind))
 
     def _on_state(self, msg: JointState):
         try:
@@ -58,8 +73,22 @@ class ControllerNode(Node):
         self._publish(self.answerer.on_reference(ns, preview))
 
     def _decide(self, theta: float, preview: list[float]) -> float:
-        pressure, self.memory = self.controller.act(self.memory, theta, preview)
+        pressure, memory = self.controller.act(self.memory, theta, preview)
+        if math.isfinite(pressure):  # an answer that is no pressure leaves the memory as it was
+            self.memory = memory
         return pressure
+
+    def _report_refusals(self):
+        """Refused inputs on /diagnostics (WARN, the counts and the last reason) when they change."""
+        refused = self.answerer.refused
+        if refused == self.reported:
+            return
+        self.reported = dict(refused)
+        message = self.answerer.last_refusal
+        self.get_logger().warning(f"{message} ({', '.join(f'{k}: {v}' for k, v in refused.items())} refused so far)")
+        stamp = self.answerer.answered[0] if self.answerer.answered else 0
+        self.pub_diag.publish(ri.diagnostics_msg(stamp, self.get_fully_qualified_name(), ri.WARN, message,
+                                                 {f"refused_{k}": v for k, v in refused.items()}))
 
     def _publish(self, answer: tuple[int, float] | None):
         if answer is not None:

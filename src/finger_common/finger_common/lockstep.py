@@ -151,13 +151,28 @@ class SimulatorSide:
         self.k += 1
 
 
+ANGLE_LIMIT = 2 * math.pi
+"""[rad] the largest tip angle or reference an answerer believes: a finger does not turn round."""
+PREVIEW_LIMIT = 1_000
+"""Reference points an answerer reads at most (a bound on the work one message can cause)."""
+MESSAGE_BYTES_LIMIT = 65_536
+"""Serialized size [bytes] above which a controller node refuses a state or reference unread: a
+real one is a few hundred bytes, and turning 10^5 points into Python objects would stall the loop."""
+HORIZON_NS = 10_000_000_000
+"""A state stamped more than this [ns] ahead of the last answer is from the future (refused, not
+adopted: it would make every real state look old); one this far behind it is a restarted
+simulator (answered: the loop resynchronises). Closer behind, it is a late duplicate (ignored)."""
+
+
 class Answerer:
     """The controller's rules: answer each state stamp once, with that stamp, once its reference is in.
 
     ``decide(theta, preview) -> pressure`` is called once per answered stamp (it moves the
     controller's memory); a republished state that was answered gets the same answer again without
-    it, and states older than the last answer are ignored. Each method returns the (stamp,
-    pressure) to publish, or None.
+    it, and states just older than the last answer are ignored. What no finger sends (NaN, inf,
+    beyond `ANGLE_LIMIT`, stamps from the future, references far from the states, an answer that is
+    no pressure) is refused and counted in ``refused``: it never reaches the controller's memory.
+    Each method returns the (stamp, pressure) to publish, or None.
     """
 
     def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT):
@@ -165,16 +180,44 @@ class Answerer:
         self.references: OrderedDict[int, list[float]] = OrderedDict()
         self.pending: tuple[int, float] | None = None
         self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
+        self.latest_state: int | None = None
+        self.refused: dict[str, int] = {}
+        self.last_refusal = ""
+
+    def refuse(self, what: str, why: str) -> None:
+        """Count a refused input (also one its node refused before reading it)."""
+        self.refused[what] = self.refused.get(what, 0) + 1
+        self.last_refusal = f"{what} refused: {why}"
 
     def on_state(self, stamp: int, theta: float) -> tuple[int, float] | None:
-        if self.answered is not None and stamp == self.answered[0]:
-            return self.answered
-        if self.answered is not None and stamp < self.answered[0]:
-            return None  # a late duplicate of an older state
+        if not (math.isfinite(theta) and abs(theta) <= ANGLE_LIMIT) or stamp < 0:
+            self.refuse("state", f"tip angle {theta!r} rad at stamp {stamp} (no finger's)")
+            return None
+        if self.answered is not None:
+            ahead = stamp - self.answered[0]
+            if ahead == 0:
+                return self.answered
+            if ahead > HORIZON_NS:
+                self.refuse("state", f"stamp {stamp * 1e-9:.3f} s is {ahead * 1e-9:.0f} s ahead of the loop")
+                return None
+            if -HORIZON_NS <= ahead < 0:
+                return None  # a late duplicate of an older state
+        self.latest_state = stamp
         self.pending = (stamp, theta)
         return self._answer()
 
     def on_reference(self, stamp: int, preview: list[float]) -> tuple[int, float] | None:
+        if len(preview) > PREVIEW_LIMIT:
+            self.refuse("reference", f"{len(preview)} points (at most {PREVIEW_LIMIT})")
+            return None
+        if not preview or not all(math.isfinite(v) and abs(v) <= ANGLE_LIMIT for v in preview) or stamp < 0:
+            self.refuse("reference", f"values beyond a finger's angles (|theta_r| <= {ANGLE_LIMIT:.3f} rad) "
+                                      f"or not numbers at stamp {stamp}")
+            return None
+        if self.latest_state is not None and abs(stamp - self.latest_state) > HORIZON_NS:
+            self.refuse("reference", f"stamp {stamp * 1e-9:.3f} s is far from the loop's "
+                                      f"{self.latest_state * 1e-9:.3f} s")
+            return None
         self.references[stamp] = preview
         while len(self.references) > self.keep:
             self.references.popitem(last=False)
@@ -193,5 +236,8 @@ class Answerer:
             return None
         pressure = self.decide(theta, preview)
         self.pending = None
+        if not math.isfinite(pressure):
+            self.refuse("answer", f"the controller's pressure {pressure!r} Pa for stamp {stamp}")
+            return None
         self.answered = (stamp, pressure)
         return self.answered

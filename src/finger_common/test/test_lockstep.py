@@ -240,3 +240,53 @@ def test_forgetting_the_pending_state_after_a_memory_reset():
     a.on_state(0, 0.0)
     a.forget_pending()
     assert a.on_reference(0, [0.1]) is None and c.calls == []
+
+
+@pytest.mark.parametrize("theta", [float("nan"), float("inf"), -float("inf"), 7.0, -1e300])
+def test_a_state_no_finger_sends_is_refused_and_never_reaches_the_controller(theta):
+    c = Controller()
+    a = ls.Answerer(c)
+    a.on_reference(0, [0.1])
+    assert a.on_state(0, theta) is None
+    assert a.refused == {"state": 1} and c.calls == []
+    assert a.on_state(0, 0.2) == (0, 1e3), "the real state is still answered"
+
+
+@pytest.mark.parametrize("preview", [[float("nan"), 0.1], [1e300], [0.1, float("inf")], [], [0.1] * 1001])
+def test_a_reference_no_finger_follows_is_refused_and_the_real_one_kept(preview):
+    c = Controller()
+    a = ls.Answerer(c)
+    a.on_reference(0, [0.1, 0.2])
+    assert a.on_reference(0, preview) is None
+    assert a.refused == {"reference": 1}
+    assert a.on_state(0, 0.0) == (0, 1e3) and c.calls == [(0.0, [0.1, 0.2])]
+
+
+def test_a_state_from_the_future_is_refused_not_adopted():
+    """Adopted, it would make every real state look old and stall the loop for good."""
+    c = Controller()
+    a = ls.Answerer(c)
+    for k in range(3):
+        a.on_reference(k * DT_NS, [0.1])
+    assert a.on_state(0, 0.0) == (0, 1e3)
+    assert a.on_state(50_000 * 10**9, 0.3) is None and a.refused == {"state": 1}
+    assert a.on_state(DT_NS, 0.0) == (DT_NS, 2e3)
+    assert a.on_reference(50_000 * 10**9, [0.1]) is None and a.refused == {"state": 1, "reference": 1}
+
+
+def test_a_restarted_simulator_is_followed_but_a_late_duplicate_is_not():
+    c = Controller()
+    a = ls.Answerer(c)
+    a.on_reference(30 * 10**9, [0.1])
+    a.on_reference(30 * 10**9 - DT_NS, [0.1])
+    a.on_reference(0, [0.2])
+    assert a.on_state(30 * 10**9, 0.0) == (30 * 10**9, 1e3)
+    assert a.on_state(30 * 10**9 - DT_NS, 0.0) is None, "a late duplicate"
+    assert a.on_state(0, 0.0) == (0, 2e3), "30 s back: the simulator was reset"
+
+
+def test_an_answer_that_is_no_pressure_is_not_published():
+    a = ls.Answerer(lambda theta, preview: float("nan"))
+    a.on_reference(0, [0.1])
+    assert a.on_state(0, 0.0) is None and a.refused == {"answer": 1}
+    assert "the controller's pressure nan Pa" in a.last_refusal

@@ -1,0 +1,131 @@
+"""Hostile messages into a live lockstep loop: the run ends as it would have without them, to the bit."""
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from finger_common import ros_interface as ri  # noqa: E402
+from finger_common.launcher import Launcher  # noqa: E402
+from finger_common.paths import child_env, config_dir  # noqa: E402
+from finger_common.run_spec import parse_run_spec  # noqa: E402
+from finger_sim.config import LINEAR  # noqa: E402
+
+DT = 50_000_000
+STEPS = 80
+FUTURE = 50_000 * 1_000_000_000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def spec(namespace):
+    nodes = [dict(name="finger_sim", package="finger_sim", executable="finger_sim",
+                  parameters=["finger_sim.yaml", {**LINEAR, "mesh_every": 0, "max_steps": STEPS,
+                                                  "start_after_subscribers": 2}]),
+             dict(name="reference_publisher", package="finger_sim", executable="reference_publisher",
+                  parameters=["reference_publisher.yaml"]),
+             dict(name="pi_controller", package="fmc_controller", executable="pi_controller",
+                  parameters=["pi_controller.yaml", {"simulator_dt": 0.05, "simulator_p_max": 25e3}])]
+    return parse_run_spec(dict(run=dict(name="hostile", namespace=namespace, ends_with="finger_sim"), nodes=nodes),
+                          config_dir())
+
+
+class Attacker:
+    """Listens to the loop (states, commands, diagnostics; its own node and thread, so a slow
+    publication cannot make it miss a command) and, if hostile, at each step from the 20th sends
+    NaN, inf and absurd references and states, a 10^5-point preview, and a /clock and a state
+    50 000 s ahead, at the stamp of the loop's next state, where they would hurt most."""
+
+    def __init__(self, namespace, hostile):
+        self.listener = rclpy.create_node("listener", namespace=namespace)
+        self.node = rclpy.create_node("attacker", namespace=namespace)
+        self.hostile, self.sent, self.latest = hostile, 0, -1
+        self.commands, self.diagnostics = {}, []
+        self.ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        self.state = self.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
+        self.clock = self.node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS)
+        self.listener.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
+                                          ri.LATEST_QOS)
+        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
+        self.listener.create_subscription(FluidPressure, ri.PRESSURE_CMD, lambda m: self.commands.setdefault(
+            ri.stamp_ns(m.header.stamp), m.fluid_pressure), ri.CONTROL_QOS)
+
+    def _on_state(self, m):
+        stamp = ri.stamp_ns(m.header.stamp)
+        if stamp < FUTURE:
+            self.latest = max(self.latest, stamp)
+
+    def listen(self, stop):
+        while not stop.is_set():
+            rclpy.spin_once(self.listener, timeout_sec=0.005)
+
+    def attack(self, stop):
+        attacked = -1
+        while not stop.is_set():
+            time.sleep(0.002)
+            k = self.latest // DT
+            if self.hostile and 20 <= k <= STEPS - 10 and k != attacked:  # one volley per step of the loop
+                self._send((k + 1) * DT)
+                attacked = k
+
+    def _send(self, now):
+        self.ref.publish(ri.reference_msg(now, 0.05, [float("nan"), 0.3]))
+        self.ref.publish(ri.reference_msg(now, 0.05, [1e300, 0.3]))
+        if now // DT == STEPS - 9:  # 3.2 MB: its publication holds this node over a second, so last
+            self.ref.publish(ri.reference_msg(now, 0.05, [0.2] * 100_000))
+        self.ref.publish(ri.reference_msg(now + FUTURE, 0.05, [0.2, 0.2]))
+        self.state.publish(ri.state_msg(now, float("nan"), 0.0, 0.0))
+        self.state.publish(ri.state_msg(now, float("inf"), 0.0, 0.0))
+        self.clock.publish(Clock(clock=ri.time_msg(now + FUTURE)))
+        self.state.publish(ri.state_msg(now + FUTURE, 0.5, 0.0, 0.0))
+        self.sent += 1
+
+    def close(self):
+        self.node.destroy_node()
+        self.listener.destroy_node()
+
+
+def run(namespace, hostile):
+    attacker, stop = Attacker(namespace, hostile), threading.Event()
+    threads = [threading.Thread(target=attacker.listen, args=(stop,)), threading.Thread(target=attacker.attack, args=(stop,))]
+    for t in threads:
+        t.start()
+    try:
+        with Launcher(spec(namespace), env=child_env()) as launcher:
+            t0 = time.monotonic()
+            launcher.run(timeout=120)
+            wall = time.monotonic() - t0
+        time.sleep(0.3)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+        attacker.close()
+    return attacker, wall
+
+
+def test_nan_absurd_future_and_oversized_messages_change_nothing():
+    """The commands are the whole of what the controller does: equal at every stamp, the run is
+    the same run (the simulator is deterministic in lockstep)."""
+    calm, calm_wall = run("/calm", hostile=False)
+    hostile, wall = run("/hostile", hostile=True)
+    assert hostile.sent >= 10, f"the attack ran {hostile.sent} times"
+    assert sorted(calm.commands) == [k * DT for k in range(STEPS + 1)]  # the last state is answered too
+    real = {s: u for s, u in hostile.commands.items() if s < FUTURE}
+    assert real == calm.commands, "the attack changed the controller's answers"
+    refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
+    assert refusals and refusals[-1].name.endswith("pi_controller")
+    assert wall < 3 * calm_wall + 5, (wall, calm_wall)
