@@ -1,0 +1,1 @@
+"""The pieces of scripts/soak.py: its processes, observer, faults, run loop, checks and report."""
