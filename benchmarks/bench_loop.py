@@ -19,7 +19,7 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
 from finger_common import ros_interface as ri  # noqa: E402
-from finger_bringup.cli import child_env, config_dir  # noqa: E402
+from finger_common.paths import child_env, config_dir  # noqa: E402
 from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.run_spec import load_run_spec  # noqa: E402
 

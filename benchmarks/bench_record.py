@@ -28,7 +28,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
 from finger_common import ros_interface as ri  # noqa: E402
-from finger_bringup.cli import child_env  # noqa: E402
+from finger_common.paths import child_env  # noqa: E402
 from finger_common.launcher import find_executable  # noqa: E402
 
 

@@ -22,7 +22,9 @@ from pathlib import Path
 from finger_sim import FingerConfig
 from finger_sim.reference import test_trajectory
 from fmc_controller import load_weights, pi_controller
-from trainer.rl import Settings, mean_abs_error_deg, train
+from trainer.direct import shipped_pi_gains
+from trainer.objective import errors_deg
+from trainer.rl import Settings, train
 
 
 def main(argv=None) -> int:
@@ -39,8 +41,8 @@ def main(argv=None) -> int:
         fmc, _ = load_weights(s["artifact"])
     cfg = FingerConfig()
     test = [test_trajectory()]
-    e_fmc = mean_abs_error_deg(fmc, test, cfg, steps=401)
-    e_pi = mean_abs_error_deg(pi_controller(1e4, 3.2e6, cfg.solver.dt, cfg.limits.p_max), test, cfg, steps=401)
+    e_fmc = errors_deg(fmc, test, cfg, steps=401)[0]
+    e_pi = errors_deg(pi_controller(*shipped_pi_gains(), cfg.solver.dt, cfg.limits.p_max), test, cfg, steps=401)[0]
     t, best = s["timing"], s["best"]
     print(f"FMC-DDPG, {a.episodes} episodes of 400 steps, seed {a.seed}; {platform.machine()}, {os.cpu_count()} cores, "
           f"load average {load:.2f} at the start\n")

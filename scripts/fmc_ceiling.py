@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -32,7 +31,8 @@ from finger_sim import FingerConfig, FingerSim
 from finger_sim.reference import random_training, test_trajectory
 from fmc_controller import FiniteMemoryController, load_weights, pi_controller
 from fmc_controller.fmc import pid_controller
-from trainer.rl import Settings, errors_deg, geometric_mean
+from trainer.objective import errors_deg, geometric_mean
+from trainer.rl import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
 PI_FILE = ROOT / "src/finger_bringup/config/pi_controller.yaml"
