@@ -14,6 +14,7 @@ from finger_common.launcher import find_executable
 EXECUTABLES = [("finger_sim", "finger_sim"), ("finger_sim", "reference_publisher"), ("finger_sim", "oracle_controller"),
                ("fmc_controller", "pi_controller"), ("rl_controller", "rl_controller"), ("finger_bringup", "finger")]
 LAUNCH = Path(__file__).resolve().parents[1] / "launch" / "finger.launch.py"
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.parametrize("package, executable", EXECUTABLES)
@@ -96,3 +97,15 @@ def test_the_launch_ends_with_the_simulator_and_fails_when_a_node_dies(monkeypat
     assert module._on_exit("pi_controller", "finger_sim")(exited(-2), stopping) is None
     with pytest.raises(ValueError, match="max_steps:='many': expected a whole number"):
         module._steps("many")
+
+
+SCRIPTS = sorted(str(p.relative_to(ROOT)) for folder in ("benchmarks", "scripts") for p in (ROOT / folder).glob("*.py"))
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_benchmark_and_script_still_imports_what_it_uses(script):
+    """They run outside the test suite; a module that moved must not leave them broken unseen."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, str(ROOT / script), "--help"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
