@@ -15,7 +15,6 @@ from __future__ import annotations
 import importlib
 import json
 import re
-import signal
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
@@ -136,19 +134,14 @@ class Recorder(Node):
         print(f"bag closed: {self.bag_path} ({counts})", file=sys.stderr)  # rclpy may be shut down by now
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt  # SIGTERM closes the bag as Ctrl-C does
-
-
 def main(args=None) -> int:
     fix_mmap_threshold()  # long-lived: keep its memory flat
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)  # SIGTERM is ours
-    signal.signal(signal.SIGTERM, _terminate)
+    stop = ri.init_ros(args)  # SIGINT and SIGTERM close the bag alike, however often they come
     node = None
     code = 0
     try:
         node = Recorder()
-        rclpy.spin(node)
+        ri.spin(node, stop)
     except (BagError, ValueError) as exc:
         print(f"recorder: {exc}", file=sys.stderr)
         code = 2

@@ -96,8 +96,54 @@ def diagnostics_msg(ns: int, node_name: str, level, message: str, values: dict) 
     return a
 
 
+class StopSignal:
+    """SIGINT and SIGTERM, once or many times, only set this flag: raised as KeyboardInterrupt, a
+    signal landing inside a numba kernel or rclpy's take_message surfaced as a SystemError or a
+    RuntimeError instead (2 of 6 Ctrl-Cs of `ros2 launch`); the node stops between callbacks."""
+
+    def __init__(self):
+        import signal
+
+        self.received: int | None = None
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum, _frame):
+        self.received = signum
+
+    def __bool__(self) -> bool:
+        return self.received is not None
+
+
+def init_ros(args=None) -> StopSignal:
+    """rclpy.init without its signal handlers (they interrupt C calls), and ours instead."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopSignal()
+
+
+def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05) -> None:
+    """Serve ``node`` until a signal, ``done()`` or shutdown; one executor for the node's whole life
+    (rclpy.spin_once(node) builds and tears one down at every call)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context) and not stop and not done():
+            executor.spin_once(timeout_sec=period)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0)
+
+
 def run_node(name: str, make_node, args=None) -> int:
-    """The Jazzy main(): init, build the node, spin until Ctrl-C or shutdown, clean up.
+    """The Jazzy main(): init, build the node, serve it until a signal or shutdown, clean up.
 
     A ValueError while building is a user's bad setting or file: one line, exit code 2.
     """
@@ -109,11 +155,11 @@ def run_node(name: str, make_node, args=None) -> int:
     from .memory import fix_mmap_threshold
 
     fix_mmap_threshold()  # long-lived: keep its memory flat
-    rclpy.init(args=args)
+    stop = init_ros(args)
     node = None
     try:
         node = make_node()
-        rclpy.spin(node)
+        spin(node, stop)
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2

@@ -290,13 +290,12 @@ class FingerSimNode(Node):
 
 def main(args=None) -> int:
     fix_mmap_threshold()  # a step's large numpy temporaries would otherwise fragment the heap
-    rclpy.init(args=args)
+    stop = ri.init_ros(args)
     node = None
     code = 0
     try:
         node = FingerSimNode()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        ri.spin(node, stop, done=lambda: node.done)
         code = node.exit_code
         node.flush()
     except SettingError as exc:
