@@ -21,6 +21,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -144,6 +145,9 @@ def main(args=None) -> int:
         ri.spin(node, stop)
     except (BagError, ValueError) as exc:
         print(f"recorder: {exc}", file=sys.stderr)
+        code = 2
+    except ParameterException as exc:
+        print(f"recorder: {ri.parameter_problem(exc)}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -142,6 +142,14 @@ def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05) -> No
         executor.shutdown(timeout_sec=0)
 
 
+def parameter_problem(exc: Exception) -> str:
+    """rclpy's refusal of a parameter (a wrong type, out of its range) as one line for the user."""
+    text = " ".join(str(exc).split())
+    if "of type 'INTEGER', expecting type 'DOUBLE'" in text:
+        text += " (write it with a decimal point, e.g. 5.0)"
+    return f"bad parameter: {text}"
+
+
 def run_node(name: str, make_node, args=None) -> int:
     """The Jazzy main(): init, build the node, serve it until a signal or shutdown, clean up.
 
@@ -150,6 +158,7 @@ def run_node(name: str, make_node, args=None) -> int:
     import sys
 
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     from .memory import fix_mmap_threshold
@@ -162,6 +171,9 @@ def run_node(name: str, make_node, args=None) -> int:
         spin(node, stop)
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    except ParameterException as exc:
+        print(f"{name}: {parameter_problem(exc)}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

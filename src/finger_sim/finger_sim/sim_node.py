@@ -301,6 +301,9 @@ def main(args=None) -> int:
     except SettingError as exc:
         print(f"finger_sim: bad parameter: {exc}", file=sys.stderr)
         code = 2
+    except ParameterException as exc:  # rclpy's own refusal (use_sim_time:=maybe)
+        print(f"finger_sim: {ri.parameter_problem(exc)}", file=sys.stderr)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
