@@ -108,6 +108,10 @@ def cmd_evaluate(args) -> int:
     if not args.bags:
         print("finger evaluate: name one or more bags, or --live", file=sys.stderr)
         return 2
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        print(f"finger evaluate: --out {args.out} is a file; it names a folder for evaluation.{{md,csv,png}}",
+              file=sys.stderr)
+        return 2
     try:
         rows = evaluate(args.bags, args.out, args.namespace, args.allow_partial)
     except EvaluationError as exc:
@@ -150,6 +154,10 @@ def cmd_play(args) -> int:
 
     import rclpy
 
+    bad = [r for r in args.remap if ":=" not in r or not all(r.split(":=", 1))]
+    if bad:
+        print(f"finger play: --remap {bad[0]!r}: expected FROM:=TO, e.g. /finger:=/replay", file=sys.stderr)
+        return 2
     remaps = dict(r.split(":=", 1) for r in args.remap)
     rclpy.init()
     try:
@@ -165,6 +173,45 @@ def cmd_play(args) -> int:
         rclpy.try_shutdown()
 
 
+def bag_info(path: Path) -> tuple[str, bool]:
+    """What the bag's files hold (read to their end), beside what its metadata.yaml claims; and
+    whether the two agree and every file read whole."""
+    import yaml
+
+    from finger_common.bag import BagError, BagReader
+
+    reader = BagReader(path)
+    counts: dict[str, int] = {}
+    times, damage = [], None
+    try:
+        for m in reader.messages(log_time_order=False):
+            counts[m.topic] = counts.get(m.topic, 0) + 1
+            times.append(m.log_time_ns)
+    except BagError as exc:
+        damage = str(exc)
+    claimed, note = {}, ""
+    try:
+        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        claimed = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+    except FileNotFoundError:
+        note = "no metadata.yaml (the recording did not close: `finger bag repair`)"
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
+        note = f"metadata.yaml unreadable ({type(exc).__name__}): `finger bag repair` rewrites it"
+    span = f"{(max(times) - min(times)) * 1e-9:.2f} s" if times else "empty"
+    lines = [f"bag {path}: {len(reader.files)} file(s) ({', '.join(f.name for f in reader.files)}), {sum(counts.values())} "
+             f"messages over {span}"]
+    ok = damage is None and not note
+    for topic in sorted(set(counts) | set(claimed)):
+        mark = "" if claimed.get(topic) == counts.get(topic) or not claimed else f"  (metadata.yaml says {claimed.get(topic, 0)})"
+        ok = ok and not mark
+        lines.append(f"  {topic}: {counts.get(topic, 0)}{mark}")
+    if damage:
+        lines.append(f"  damaged: {damage}; the counts above are what reads before it (`finger bag repair`)")
+    if note:
+        lines.append(f"  {note}")
+    return "\n".join(lines), ok
+
+
 def cmd_bag(args) -> int:
     from finger_common.bag import BagError, repair
 
@@ -172,12 +219,24 @@ def cmd_bag(args) -> int:
         if args.action == "repair":
             summary = repair(args.path)
             print(f"repaired {args.path}: {summary}")
-        else:
-            print((Path(args.path) / "metadata.yaml").read_text())
-        return 0
+            return 0
+        text, ok = bag_info(args.path)
+        print(text)
+        return 0 if ok else 1
     except (BagError, OSError) as exc:
         print(f"finger bag {args.action}: {exc}", file=sys.stderr)
         return 2
+
+
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds > 0 (argparse turns the error into one line)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds > 0")
+    return value
 
 
 def main(argv=None) -> int:
@@ -204,7 +263,7 @@ def main(argv=None) -> int:
     run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
     run.add_argument("--compression", choices=["", "zstd", "lz4"], default="zstd", help="bag chunk compression")
-    run.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
+    run.add_argument("--timeout", type=positive_seconds, default=600.0, help="wall seconds before the run is abandoned")
     ev = sub.add_parser("evaluate", help="tracking errors, tables and plots from bags (or --live)")
     ev.add_argument("bags", nargs="*", type=Path)
     ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")

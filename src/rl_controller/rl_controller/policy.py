@@ -123,6 +123,8 @@ def load_policy(folder) -> PolicyController:
         [action.get("bound")] if action["kind"] == "continuous" else list(action.get("increments") or [None]))
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in numbers):
         raise PolicyFileError(f"{meta_path}: p_max, dt and the action's bound or increments must be finite numbers")
+    if not (meta["p_max"] > 0 and meta["dt"] > 0):
+        raise PolicyFileError(f"{meta_path}: p_max and dt must be > 0, got p_max {meta['p_max']!r}, dt {meta['dt']!r}")
     if meta.get("observation") != OBSERVATION:
         raise PolicyFileError(f"{meta_path}: observation must be {OBSERVATION}, got {meta.get('observation')!r}")
     if not zip_path.is_file():

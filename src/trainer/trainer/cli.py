@@ -21,7 +21,16 @@ import shlex
 import sys
 from pathlib import Path
 
+from finger_common.run_spec import RUN_NAME_RE
 from finger_common.settings import add_arguments, from_arguments
+
+
+def run_name(text: str) -> str:
+    """An argparse type: a name that stays a folder inside --out (no '/', no '..')."""
+    if not RUN_NAME_RE.match(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a run name (letters, digits, '_', '.', '-'; it names "
+                                         f"a folder under --out)")
+    return text
 
 
 def _hyperparameters(pairs) -> dict:
@@ -129,7 +138,7 @@ def main(argv=None) -> int:
                         ("baseline", "one of the paper's plain RL controllers (three-layer networks)")):
         p = sub.add_parser(kind, help=help_)
         add_arguments(p, Settings, skip=("kind", "hyperparameters"))  # every setting of a training
-        p.add_argument("--name", help="run name: runs/<name>/ (default <kind>_<algorithm>)")
+        p.add_argument("--name", type=run_name, help="run name: runs/<name>/ (default <kind>_<algorithm>)")
         p.add_argument("--out", type=Path, default=Path("runs"))
         p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="override an SB3 argument, e.g. gamma=0.95")
         p.add_argument("--backend", choices=["inprocess", "topics"], default="inprocess")
@@ -137,7 +146,7 @@ def main(argv=None) -> int:
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.set_defaults(func=lambda a, k=("fmc" if kind == "fmc" else "rl"): cmd_rl(a, k))
     p = sub.add_parser("pi", help="tune the PI gains on the training family")
-    p.add_argument("--name")
+    p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_pi)
     p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class for the validation objective, by CMA-ES")
@@ -146,12 +155,12 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--kp", type=float, help="the start PI's kp [Pa/rad] (default: the shipped PI's)")
     p.add_argument("--ki", type=float, help="the start PI's ki [Pa/(rad s)] (default: the shipped PI's)")
-    p.add_argument("--name")
+    p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_direct)
     p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
     add_arguments(p, LstmSettings)
-    p.add_argument("--name", help="run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
+    p.add_argument("--name", type=run_name, help="run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
     p.add_argument("--out", type=Path, default=Path("runs"))
     argv = sys.argv[1:] if argv is None else list(argv)
     p.set_defaults(func=lambda a: cmd_lstm(a, argv))

@@ -105,6 +105,22 @@ class Settings:
     def __post_init__(self):
         check_ranges(self)
         self.config()  # the plant's own checks (ConfigError, a ValueError: e.g. mesh_nodes in [50, 200000])
+        if self.hyperparameters:
+            self._check_hyperparameters()
+
+    def _check_hyperparameters(self):
+        """Only what the SB3 constructor takes (and this project's ``noise``): a typo is one line, not
+        a TypeError from inside SB3 after the environment was built."""
+        import inspect
+
+        import stable_baselines3
+
+        cls = getattr(stable_baselines3, self.algorithm.upper())
+        known = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"} | {"noise"}
+        unknown = sorted(set(self.hyperparameters) - known)
+        if unknown:
+            raise ValueError(f"--set {unknown[0]}: not an argument of SB3's {cls.__name__} (it takes "
+                             f"{', '.join(sorted(known))})")
 
     @property
     def label(self) -> str:
