@@ -71,3 +71,42 @@ def test_a_policy_with_no_pressure_range_is_refused(tmp_path, p_max):
     (folder / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(PolicyFileError, match=r"policy.json: p_max and dt must be > 0, got p_max"):
         load_policy(folder)
+
+
+def flip(path: Path, at: int, count: int = 64) -> None:
+    data = bytearray(path.read_bytes())
+    for i in range(at, min(at + count, len(data))):
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def test_a_model_pt_with_flipped_bytes_is_refused_by_its_checksum(tmp_path):
+    """64 flipped bytes once loaded as another model (0.625 deg instead of 0.385)."""
+    from lstm_controller import ModelFileError, load_model
+
+    folder = tmp_path / "m"
+    shutil.copytree(Path(__file__).resolve().parents[2] / "lstm_controller" / "models" / "default", folder)
+    flip(folder / "model.pt", 2000)
+    with pytest.raises(ModelFileError, match=r"model.pt': sha256 .* differs from the .* that model.json records"):
+        load_model(folder)
+
+
+def test_a_policy_zip_with_flipped_bytes_is_refused_by_its_checksum(tmp_path):
+    from rl_controller.policy import PolicyFileError, load_policy
+
+    folder = tmp_path / "p"
+    shutil.copytree(POLICY, folder)
+    flip(folder / "policy.zip", 3000)
+    with pytest.raises(PolicyFileError, match=r"policy.zip: sha256 .* differs from the .* that policy.json records"):
+        load_policy(folder)
+
+
+def test_the_shipped_files_record_their_checksums():
+    import json
+
+    from finger_common.checksum import sha256_of
+
+    lstm = Path(__file__).resolve().parents[2] / "lstm_controller" / "models" / "default"
+    assert json.loads((lstm / "model.json").read_text())["weights_sha256"] == sha256_of(lstm / "model.pt")
+    for folder in POLICY.parent.iterdir():
+        assert json.loads((folder / "policy.json").read_text())["policy_sha256"] == sha256_of(folder / "policy.zip")

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import torch
 
+from finger_common.checksum import mismatch as checksum_mismatch, sha256_of
+
 from .model import InverseModel
 
 SCHEMA = "lstm_inverse_model/1"
@@ -102,9 +104,11 @@ def save_model(model: InverseModel, folder, provenance: dict | None = None, dt: 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     meta = metadata_of(model, provenance, dt, p_max)
-    text = json.dumps(meta, indent=2, allow_nan=False) + "\n"  # refuses NaN rather than writing it
+    json.dumps(meta, allow_nan=False)  # refuses NaN before anything is written
     state = {k: v.detach().clone().contiguous() for k, v in model.state_dict().items()}
     _atomic_write(folder / WEIGHTS, lambda f: torch.save(state, f))
+    meta["weights_sha256"] = sha256_of(folder / WEIGHTS)
+    text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     _atomic_write(folder / METADATA, lambda f: f.write(text.encode()))
     model.metadata = {k: meta[k] for k in ("dt", "p_max", "provenance")} | {"path": str(folder)}
     return folder
@@ -204,6 +208,10 @@ def load_model(path) -> InverseModel:
     meta = _read_metadata(json_path)
     if weights_path is None:
         weights_path = json_path.parent / meta.get("weights", WEIGHTS)
+    if weights_path.is_file():
+        problem = checksum_mismatch(weights_path, meta.get("weights_sha256"), json_path.name)
+        if problem:
+            raise _fail(weights_path, problem)
     state = _read_weights(weights_path)
     norm = meta["normalisation"]
     model = InverseModel(meta["hidden_size"], meta["num_layers"], meta["input_size"],

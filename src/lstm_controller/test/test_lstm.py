@@ -160,14 +160,22 @@ def _nan_tensor(folder):
     return _pt(folder, state)
 
 
+def _unchecked(make):
+    """The damage, to a model.json without the weights' checksum (a file written before checksums
+    were): the checks of the tensors themselves must still catch it."""
+    return lambda f: (_edit_json(f, lambda m: m.pop("weights_sha256", None)), make(f))[1]
+
+
 BAD_FILES = {
     "missing folder": (lambda f: f / "nowhere", "nowhere", "file not found"),
     "missing json": (lambda f: ((f / "model.json").unlink(), f)[1], "model.json", "file not found"),
     "missing pt": (lambda f: ((f / "model.pt").unlink(), f)[1], "model.pt", "file not found"),
-    "truncated pt": (_truncate_pt, "model.pt", "not a readable torch state dict"),
-    "garbage pt": (lambda f: ((f / "model.pt").write_bytes(b"\x00garbage" * 50), f)[1], "model.pt",
+    "truncated pt": (_unchecked(_truncate_pt), "model.pt", "not a readable torch state dict"),
+    "garbage pt": (_unchecked(lambda f: ((f / "model.pt").write_bytes(b"\x00garbage" * 50), f)[1]), "model.pt",
                    "not a readable torch state dict"),
-    "pt of no tensors": (lambda f: _pt(f, {"lstm.weight_ih_l0": 3}), "model.pt", "state dict of named tensors"),
+    "pt of no tensors": (_unchecked(lambda f: _pt(f, {"lstm.weight_ih_l0": 3})), "model.pt", "state dict of named tensors"),
+    "pt changed": (lambda f: ((f / "model.pt").write_bytes((f / "model.pt").read_bytes()[:-8] + bytes(8)), f)[1],
+                   "model.pt", "that model.json records: the file was damaged or replaced"),
     "invalid json": (lambda f: ((f / "model.json").write_text('{"schema": "lstm_inverse_model/1",'), f)[1],
                      "model.json", "invalid JSON"),
     "json not an object": (lambda f: ((f / "model.json").write_text("[1, 2]"), f)[1], "model.json", "JSON object"),
@@ -181,7 +189,7 @@ BAD_FILES = {
                              "has shape"),
     "layer count mismatch": (lambda f: _edit_json(f, lambda m: m.update(num_layers=3)), "model.pt",
                              "tensors do not match the metadata"),
-    "NaN in a tensor": (_nan_tensor, "model.pt", "NaN or infinite"),
+    "NaN in a tensor": (_unchecked(_nan_tensor), "model.pt", "NaN or infinite"),
     "NaN in normalisation": (lambda f: _edit_json(f, lambda m: m["normalisation"].update(output_mean=float("nan"))),
                              "model.json", "must be a finite number"),
     "inf in normalisation": (lambda f: _edit_json(f, lambda m: m["normalisation"]["input_std"].__setitem__(

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from finger_common.checksum import mismatch as checksum_mismatch, sha256_of
+
 SCHEMA = "rl_policy/1"
 OBSERVATION = ["tip_angle", "reference", "pressure / p_max"]
 
@@ -76,7 +78,8 @@ def save_policy(folder: Path, model, env, provenance: dict) -> Path:
     controller = PolicyController.from_model(model, env)
     (tmp / "policy.json").write_text(json.dumps(dict(
         schema=SCHEMA, algorithm=algorithm, observation=OBSERVATION, action=controller.action,
-        dt=float(env.dt), p_max=float(env.p_max), provenance=provenance), indent=2, default=str) + "\n")
+        dt=float(env.dt), p_max=float(env.p_max), provenance=provenance, policy_sha256=sha256_of(tmp / "policy.zip")),
+        indent=2, default=str) + "\n")
     if folder.exists():
         old = folder.with_name(f".{folder.name}.old")
         shutil.rmtree(old, ignore_errors=True)
@@ -129,6 +132,9 @@ def load_policy(folder) -> PolicyController:
         raise PolicyFileError(f"{meta_path}: observation must be {OBSERVATION}, got {meta.get('observation')!r}")
     if not zip_path.is_file():
         raise PolicyFileError(f"{folder}: no policy.zip")
+    problem = checksum_mismatch(zip_path, meta.get("policy_sha256"), "policy.json")
+    if problem:
+        raise PolicyFileError(f"{zip_path}: {problem}")
     from stable_baselines3 import DDPG, DQN, SAC
 
     try:
