@@ -214,3 +214,67 @@ def test_reader_refuses_what_is_not_a_bag(tmp_path):
     with pytest.raises(BagError) as err:
         list(bag.BagReader(tmp_path / 'fake.mcap').messages())
     assert 'fake.mcap' in str(err.value) and '\n' not in str(err.value)
+
+
+REFERENCE_BAG = Path(__file__).resolve().parents[3] / "bags" / "pi_reference"
+
+
+def _uncompressed_copy(tmp_path) -> Path:
+    """bags/pi_reference rewritten without compression, so changed bytes stay changed bytes."""
+    out = tmp_path / "raw"
+    reader = bag.BagReader(REFERENCE_BAG)
+    with bag.BagWriter(out, compression=None, chunk_size=64 * 1024) as writer:
+        for topic, type_name in reader.topics().items():
+            writer.add_topic(topic, type_name)
+        for m in reader.messages():
+            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+    return out
+
+
+def _damage_a_middle_chunk(folder: Path) -> None:
+    mcap_path = next(folder.glob("*.mcap"))
+    spans = _chunk_spans(mcap_path)
+    start, end = spans[len(spans) // 2]
+    data = bytearray(mcap_path.read_bytes())
+    for i in range((start + end) // 2, (start + end) // 2 + 8):  # 8 bytes inside its records
+        data[i] ^= 0x5A
+    mcap_path.write_bytes(bytes(data))
+
+
+def test_a_changed_byte_in_a_chunk_is_caught_by_its_crc_not_read_as_data(tmp_path):
+    """8 changed bytes once read back as a 1.00 deg run with a 120 deg maximum, exit 0."""
+    from finger_bringup.evaluate import EvaluationError, read_run
+
+    folder = _uncompressed_copy(tmp_path)
+    _damage_a_middle_chunk(folder)
+    with pytest.raises(BagError, match="CRCValidationError"):
+        list(bag.BagReader(folder).messages())
+    with pytest.raises(EvaluationError, match="crc validation failed in Chunk"):
+        read_run(folder)
+
+
+def test_repair_keeps_every_intact_chunk_after_a_damaged_one(tmp_path):
+    from finger_bringup.evaluate import EvaluationError, read_run
+
+    folder = _uncompressed_copy(tmp_path)
+    chunks = len(_chunk_spans(next(folder.glob("*.mcap"))))
+    _damage_a_middle_chunk(folder)
+    summary = bag.repair(folder)
+    [report] = summary["files"]
+    assert report["repaired"] and report["skipped_records"] == 1
+    states = summary["messages"]["/finger/state"]
+    assert 101 - states <= 101 // chunks + 10, f"kept {states} of 101 states: only the damaged chunk may go"
+    with pytest.raises(EvaluationError, match=r"a partial run: \d+ of 101 samples \(0.00-5.00 s; missing "):
+        read_run(folder)  # the simulator's last diagnostics, in a later chunk, still count its steps
+
+
+def test_repair_refuses_a_bag_that_is_still_being_recorded(tmp_path):
+    writer = bag.BagWriter(tmp_path / "live")
+    writer.add_topic("/x", "std_msgs/msg/String")
+    writer.write("/x", b"\x00\x01\x00\x00\x01\x00\x00\x00\x00\x00\x00\x00", 1)
+    before = sorted(p.name for p in (tmp_path / "live").iterdir())
+    with pytest.raises(BagError, match="is still being recorded .*: stop the recorder first; nothing was changed"):
+        bag.repair(tmp_path / "live")
+    assert sorted(p.name for p in (tmp_path / "live").iterdir()) == before
+    writer.close()
+    assert bag.repair(tmp_path / "live")["files"][0]["repaired"] is False  # closed: nothing to do

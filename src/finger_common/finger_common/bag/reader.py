@@ -82,9 +82,9 @@ def _opened(path: Path, decode: bool, seeking: bool = True) -> Iterator[McapRead
     try:
         with open(path, 'rb') as stream:
             if seeking:
-                yield make_reader(stream, decoder_factories=factories)
+                yield make_reader(stream, decoder_factories=factories, validate_crcs=True)
             else:
-                yield NonSeekingReader(stream, decoder_factories=factories)
+                yield NonSeekingReader(stream, decoder_factories=factories, validate_crcs=True)
     except BagError:
         raise
     except _DAMAGE as exc:

@@ -3,6 +3,7 @@
 rewritten as a complete file."""
 from __future__ import annotations
 
+import fcntl
 import io
 import os
 from pathlib import Path
@@ -39,13 +40,25 @@ class _Scan:
         self.problem = ''
         self.compression = ''
         self.chunk_size = 0
+        self.skipped: list[tuple[int, int, str]] = []  # (offset, bytes, why) of damaged whole records
+
+    @property
+    def whole(self) -> bool:
+        """Closed properly and nothing damaged inside: nothing to repair."""
+        return self.complete and not self.skipped
+
+    @property
+    def bytes_discarded(self) -> int:
+        return (0 if self.complete else self.size - self.good_end) + sum(n for _, n, _ in self.skipped)
 
 
 def _scan_mcap(path: Path, on_record: Any = None) -> _Scan:
     """Read ``path`` front to back without seeking and hand every data record (Schema, Channel,
     Message, Metadata, Attachment; a chunk's records all at once or not at all) to
-    ``on_record``, up to the first record that is cut or damaged. Indexes and the summary are
-    not passed on: a rewrite rebuilds them."""
+    ``on_record``, up to the first record that is cut. A record whose frame is whole but whose
+    content is damaged (a chunk failing its CRC) is skipped and the read goes on, so that the
+    intact chunks after it are kept. Indexes and the summary are not passed on: a rewrite
+    rebuilds them."""
     scan = _Scan()
     try:
         scan.size = path.stat().st_size
@@ -80,10 +93,15 @@ def _scan_mcap(path: Path, on_record: Any = None) -> _Scan:
                 break
             try:
                 records = _parse_record(opcode, body, scan, in_summary)
-            except Exception as exc:  # any decoding failure ends the usable part of the file
-                scan.problem = (f'record (opcode 0x{opcode:02x}) at byte {offset} is damaged: '
-                                f'{type(exc).__name__}: {exc}')
-                break
+            except Exception as exc:  # a damaged record: its neighbours may be sound
+                if scan.header is None:
+                    scan.problem = f'record at byte {offset} is damaged: {type(exc).__name__}: {exc}'
+                    break
+                why = f'record (opcode 0x{opcode:02x}) at byte {offset} is damaged: {type(exc).__name__}: {exc}'
+                scan.skipped.append((offset, 9 + length, why))
+                scan.problem = scan.problem or why
+                offset = offset + 9 + length
+                continue
             if on_record is not None:
                 for record in records:
                     on_record(record)
@@ -217,6 +235,21 @@ class _Copy:
             w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
 
 
+def _refuse_if_recording(path: Path) -> None:
+    """BagError if a live writer holds ``path`` (BagWriter locks its file while it records)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError as exc:
+        raise BagError(f'cannot read {path}: {_os_reason(exc)}') from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise BagError(f'{path} is still being recorded (its writer holds the file): stop the recorder '
+                       f'first; nothing was changed') from None
+    finally:
+        os.close(fd)
+
+
 def repair(path: os.PathLike | str) -> dict[str, Any]:
     """Make a bag whose recorder was killed readable again.
 
@@ -244,6 +277,8 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
     else:
         raise BagError(f'{path}: no such bag folder')
 
+    for mcap_path in files:
+        _refuse_if_recording(mcap_path)
     topics: dict[str, dict[str, Any]] = {}
     old_meta: dict[str, Any] = {}
     file_infos: list[dict[str, Any]] = []
@@ -265,9 +300,9 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
                 _NO_MESSAGE_START if tally.start is None else tally.start)},
             'duration': {'nanoseconds': 0 if tally.start is None else tally.end - tally.start},
             'message_count': count})
-        reports.append({'file': mcap_path.name, 'repaired': not scan.complete,
-                        'damaged_copy': None,
-                        'bytes_discarded': 0 if scan.complete else scan.size - scan.good_end,
+        reports.append({'file': mcap_path.name, 'repaired': not scan.whole,
+                        'damaged_copy': None, 'bytes_discarded': scan.bytes_discarded,
+                        'skipped_records': len(scan.skipped),
                         'problem': scan.problem, 'messages': tally.counts})
 
     custom = old_meta.get('custom_data')
@@ -281,7 +316,7 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
     serialized = dump_yaml(meta)
 
     for mcap_path, scan, report in zip(files, scans, reports):
-        if scan.complete:
+        if scan.whole:
             continue
         tmp = mcap_path.with_name(f'.{mcap_path.name}.repairing')
         try:

@@ -10,6 +10,7 @@ Chunk compression is the storage plugin's (``--storage-preset-profile zstd_fast`
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import threading
 import warnings
@@ -87,6 +88,9 @@ class BagWriter:
             self._remove_partial(created_dir)
             raise BagError(
                 f'cannot create bag file {self.mcap_path}: {_os_reason(exc)}') from None
+        # held while this writer lives (the kernel drops it when the process dies): repair refuses a
+        # file someone is still writing
+        fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         self._sink = _Sink(self._fd)
         self._writer = Writer(self._sink, chunk_size=chunk_size, compression=self._compression)
         try:
