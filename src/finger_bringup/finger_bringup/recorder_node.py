@@ -64,6 +64,8 @@ class Recorder(Node):
         self.declare_parameter("chunk_size", 1 << 20, d("bytes per MCAP chunk"))
         self.declare_parameter("run_config", "{}", d("JSON text stored in the bag: what produced this run"))
         self.declare_parameter("match_timeout", 10.0, d("wall s to wait for the other topics before recording state"))
+        self.declare_parameter("flush_period", 1.0, d("wall s between flushes of the chunk in progress to disk: the most "
+                                                      "a SIGKILL can lose (0: only whole chunks, by chunk_size)"))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         try:
             run_config = json.loads(p("run_config"))
@@ -82,6 +84,9 @@ class Recorder(Node):
         self.subs = {}
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
+        self.written_since_flush = False
+        if p("flush_period") > 0:
+            self.create_timer(float(p("flush_period")), self._flush)
         self.get_logger().info(f"recording {len(self.wanted)} topics (+ patterns) to {self.bag_path}")
 
     def _resolve(self, name: str) -> str:
@@ -123,8 +128,15 @@ class Recorder(Node):
             message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
             qos, raw=True)
 
+    def _flush(self):
+        """The chunk in progress to disk (fsync), if anything came since the last flush."""
+        if self.written_since_flush:
+            self.writer.flush()
+            self.written_since_flush = False
+
     def _on_message(self, name, stored, data: bytes, info):
         self.heard.add(name)
+        self.written_since_flush = True
         received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
         source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
         self.writer.write(stored, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)

@@ -287,3 +287,17 @@ def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
     with Reader(bag) as reader:
         topics = {c.topic for c in reader.connections}
     assert "/swap/lstm/pressure_cmd" in topics and "/swap/pressure_cmd" not in topics
+
+
+def test_a_sigkilled_recorder_loses_at_most_its_flush_period(tmp_path):
+    """Large chunks (1 MiB) would hold the whole run in memory; the 0.2 s flush bounds the loss."""
+    bag = tmp_path / "flushed"
+    rec = start_recorder("/flush", bag, flush_period=0.2)
+    try:
+        publish_all("/flush", rec, sample_messages())
+        time.sleep(1.0)  # more than the flush period after the last message
+    finally:
+        rec.kill()
+        rec.communicate(timeout=10)
+    summary = repair(bag)
+    assert summary["message_count"] == len(sample_messages()), summary
