@@ -64,6 +64,8 @@ class Recorder(Node):
         self.declare_parameter("chunk_size", 1 << 20, d("bytes per MCAP chunk"))
         self.declare_parameter("run_config", "{}", d("JSON text stored in the bag: what produced this run"))
         self.declare_parameter("match_timeout", 10.0, d("wall s to wait for the other topics before recording state"))
+        self.declare_parameter("idle_timeout", 60.0, d("wall s after which a recorder that heard nothing says so "
+                                                       "and exits with code 1 (0: wait for ever)"))
         self.declare_parameter("flush_period", 1.0, d("wall s between flushes of the chunk in progress to disk: the most "
                                                       "a SIGKILL can lose (0: only whole chunks, by chunk_size)"))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
@@ -85,6 +87,9 @@ class Recorder(Node):
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
         self.written_since_flush = False
+        self.idle_failure = ""
+        if p("idle_timeout") > 0:
+            self.create_timer(1.0, self._check_idle)
         if p("flush_period") > 0:
             self.create_timer(float(p("flush_period")), self._flush)
         self.get_logger().info(f"recording {len(self.wanted)} topics (+ patterns) to {self.bag_path}")
@@ -128,6 +133,14 @@ class Recorder(Node):
             message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
             qos, raw=True)
 
+    def _check_idle(self):
+        """A recorder that hears nothing (a graph that is not there, another namespace) must not
+        leave an empty bag behind in silence."""
+        limit = self.get_parameter("idle_timeout").value
+        if not self.heard and time.monotonic() - self.created > limit:
+            self.idle_failure = (f"heard nothing on {', '.join(sorted(self.wanted))} within {limit:g} s: is the "
+                                 f"graph running in {self.get_namespace()}? The bag {self.bag_path} is empty")
+
     def _flush(self):
         """The chunk in progress to disk (fsync), if anything came since the last flush."""
         if self.written_since_flush:
@@ -154,7 +167,10 @@ def main(args=None) -> int:
     code = 0
     try:
         node = Recorder()
-        ri.spin(node, stop)
+        ri.spin(node, stop, done=lambda: bool(node.idle_failure))
+        if node.idle_failure:
+            print(f"recorder: {node.idle_failure}", file=sys.stderr)
+            code = 1
     except (BagError, ValueError) as exc:
         print(f"recorder: {exc}", file=sys.stderr)
         code = 2

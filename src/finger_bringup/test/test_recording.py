@@ -301,3 +301,11 @@ def test_a_sigkilled_recorder_loses_at_most_its_flush_period(tmp_path):
         rec.communicate(timeout=10)
     summary = repair(bag)
     assert summary["message_count"] == len(sample_messages()), summary
+
+
+def test_a_recorder_that_hears_nothing_says_so_and_exits_1(tmp_path):
+    rec = start_recorder("/nobody_here", tmp_path / "empty", idle_timeout=2.0)
+    out, _ = rec.communicate(timeout=30)
+    assert rec.returncode == 1, out
+    assert "recorder: heard nothing on /clock, /diagnostics" in out and "is the graph running in /nobody_here?" in out
+    assert (tmp_path / "empty" / "metadata.yaml").is_file(), "the (empty) bag is still closed properly"
