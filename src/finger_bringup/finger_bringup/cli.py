@@ -54,7 +54,8 @@ def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
 def cmd_run(args) -> int:
     try:
         spec = describe_run(spec_file=args.spec, controller=args.controller, controller_file=args.controller_file,
-                            plant=args.plant, steps=args.steps, trajectory=args.trajectory, name=args.name)
+                            plant=args.plant, steps=args.steps, trajectory=args.trajectory, name=args.name,
+                            namespace=args.namespace)
         bag = None if args.no_record else free_bag_dir(args.bags, spec.name)
         if bag is not None:
             spec = with_recorder(spec, bag, args.compression)
@@ -67,6 +68,13 @@ def cmd_run(args) -> int:
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
+    taken = namespace_in_use(spec.namespace)
+    if taken:
+        rclpy.try_shutdown()
+        topic, names = next(iter(taken.items()))
+        print(f"finger run: {spec.namespace} is in use: {topic} is published by {', '.join(names)}; stop that run or "
+              f"choose another --namespace", file=sys.stderr)
+        return 2
     monitor = Monitor(spec.namespace).start() if bag is None else None
     t0 = time.monotonic()
     try:
@@ -98,6 +106,20 @@ def cmd_run(args) -> int:
         if monitor is not None:
             monitor.stop()
         rclpy.try_shutdown()
+
+
+def namespace_in_use(namespace: str) -> dict[str, list[str]]:
+    """The loop topics of ``namespace`` that live nodes publish already (a second run there would
+    mix its states and commands with theirs)."""
+    import rclpy
+
+    from finger_common import ros_interface as ri
+
+    node = rclpy.create_node("finger_run_probe")
+    try:
+        return ri.live_writers(node, [f"{namespace.rstrip('/')}/{t}" for t in ri.OWNED], wait=1.0)
+    finally:
+        node.destroy_node()
 
 
 def cmd_evaluate(args) -> int:
@@ -161,7 +183,8 @@ def cmd_play(args) -> int:
     remaps = dict(r.split(":=", 1) for r in args.remap)
     rclpy.init()
     try:
-        n = play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or None, remaps=remaps, clock=args.clock)
+        n = play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or None, remaps=remaps, clock=args.clock,
+                 force=args.force)
         print(f"published {n} messages from {args.bag}")
         return 0
     except EvaluationError as exc:
@@ -259,6 +282,7 @@ def main(argv=None) -> int:
                           "(not the finger's physics: for quick experiments)")
     run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
+    run.add_argument("--namespace", help="the finger's namespace (default /finger); one run per namespace")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")
     run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
@@ -280,6 +304,7 @@ def main(argv=None) -> int:
     pl.add_argument("--topics", nargs="*", help="only these topics (full names)")
     pl.add_argument("--remap", nargs="*", default=[], help="FROM:=TO topic prefixes")
     pl.add_argument("--clock", action="store_true", help="publish /clock (from the log times if the bag has none)")
+    pl.add_argument("--force", action="store_true", help="publish even into a namespace where a live run publishes")
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)

@@ -31,8 +31,11 @@ def _remap(topic: str, remaps: dict[str, str]) -> str:
 
 
 def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | None = None,
-         remaps: dict[str, str] | None = None, clock: bool = False, node: Node | None = None) -> int:
-    """Publish the bag's messages; returns how many were published."""
+         remaps: dict[str, str] | None = None, clock: bool = False, node: Node | None = None,
+         force: bool = False) -> int:
+    """Publish the bag's messages; returns how many were published. Refuses (unless ``force``) to
+    publish a loop topic that a live node already publishes: replayed into a running graph, a
+    bag's states and commands become that run's."""
     if not rate > 0:
         raise EvaluationError(f"--rate must be > 0, got {rate}")
     reader = open_bag(Path(bag))
@@ -51,7 +54,13 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
         pubs = {t: node.create_publisher(message_class(type_name), _remap(t, remaps), ri.CONTROL_QOS)
                 for t, type_name in chosen.items()}
         clock_pub = node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS) if clock and ri.CLOCK not in chosen else None
-        time.sleep(0.5)  # let subscribers match before the first message
+        owned = [_remap(t, remaps) for t in chosen if t.rsplit("/", 1)[-1] in ri.OWNED]
+        taken = {} if force else ri.live_writers(node, owned, wait=1.0)  # also lets subscribers match
+        if taken:
+            topic, names = next(iter(taken.items()))
+            raise EvaluationError(f"{topic} is already published by {', '.join(names)}: a live run; replay beside it "
+                                  f"with --remap {topic.rsplit('/', 1)[0] or '/'}:=/replay (or --force)")
+        time.sleep(0.5 if force or not owned else 0.0)  # let subscribers match before the first message
         while True:
             start_wall, start_log = time.monotonic(), None
             for item in reader.messages(chosen):

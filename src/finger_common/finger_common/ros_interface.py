@@ -142,6 +142,28 @@ def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05) -> No
         executor.shutdown(timeout_sec=0)
 
 
+OWNED = (STATE, PRESSURE_CMD, REFERENCE)
+"""The loop's topics: each has one writer in a run's namespace (the simulator, the controller, the
+reference publisher); a second one silently changes the run."""
+
+
+def live_writers(node, topics, wait: float = 1.0) -> dict[str, list[str]]:
+    """topic -> the nodes (other than ``node``) publishing it, after ``wait`` s of discovery."""
+    import time
+
+    end = time.monotonic() + wait
+    while time.monotonic() < end:
+        time.sleep(0.05)
+    me = node.get_fully_qualified_name()
+    found = {}
+    for topic in topics:
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in node.get_publishers_info_by_topic(topic)]
+        names = [n for n in names if n != me]
+        if names:
+            found[topic] = sorted(set(names))
+    return found
+
+
 def parameter_problem(exc: Exception) -> str:
     """rclpy's refusal of a parameter (a wrong type, out of its range) as one line for the user."""
     text = " ".join(str(exc).split())

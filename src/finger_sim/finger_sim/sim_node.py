@@ -103,6 +103,8 @@ class FingerSimNode(Node):
             self.create_timer(cfg.solver.dt, self._realtime_tick)
         else:
             self.create_timer(0.005, self._lockstep_watch)
+        self.command_writers: list[str] = []
+        self.create_timer(1.0, self._check_command_writers)
         self.get_logger().info(
             f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
             f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
@@ -256,6 +258,19 @@ class FingerSimNode(Node):
         return response
 
     # ---- outputs -----------------------------------------------------------------------
+    def _check_command_writers(self):
+        """Say so (once per change) when more than one node publishes the commands: a second
+        controller, or a bag replayed into this namespace, is steering the finger too."""
+        me = self.get_fully_qualified_name()
+        writers = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in
+                          self.get_publishers_info_by_topic(self.resolve_topic_name(ri.PRESSURE_CMD))} - {me})
+        if writers != self.command_writers:
+            self.command_writers = writers
+            if len(writers) > 1:
+                message = f"{len(writers)} nodes publish {ri.PRESSURE_CMD} ({', '.join(writers)}): one writer per run"
+                self.get_logger().warning(message)
+                self._diagnose(ri.WARN, message, extra={"command_writers": ", ".join(writers)})
+
     def _diagnose(self, level, message, result=None, extra=None):
         values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts)
         wall = time.monotonic() - self.created
