@@ -86,6 +86,7 @@ class Recorder(Node):
         self.subs = {}
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
+        ri.refuse_runtime_changes(self)  # the bag, its compression and topics are fixed when it opens
         self.written_since_flush = False
         self.idle_failure = ""
         if p("idle_timeout") > 0:

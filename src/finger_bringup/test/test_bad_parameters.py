@@ -25,3 +25,34 @@ def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path, package, executable, p
                           stdin=subprocess.DEVNULL)
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr[-2000:]
+
+
+@pytest.mark.parametrize("package, executable, name, value", [
+    ("fmc_controller", "pi_controller", "kp", 123.0), ("finger_sim", "reference_publisher", "trajectory", "stress")])
+def test_a_parameter_set_at_run_time_is_refused_with_the_reason_not_ignored(package, executable, name, value):
+    import time
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    ns = f"/runtime_{executable}"
+    proc = subprocess.Popen([str(find_executable(package, executable)), "--ros-args", "-r", f"__ns:={ns}"],
+                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, text=True)
+    rclpy.init()
+    node = rclpy.create_node("setter")
+    try:
+        client = AsyncParameterClient(node, f"{ns}/{executable}")
+        assert client.wait_for_services(timeout_sec=30.0), "the node's parameter services never came up"
+        future = client.set_parameters([Parameter(name, value=value)])
+        end = time.monotonic() + 10
+        while not future.done() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        [result] = future.result().results
+        assert not result.successful and f"{name}: read at start-up; restart {executable} to change it" in result.reason
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        proc.terminate()
+        proc.communicate(timeout=20)

@@ -30,6 +30,7 @@ class ControllerNode(Node):
     def __init__(self, name: str, build: Callable[[Node], object]):
         super().__init__(name)
         self.controller = build(self)
+        ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
         self.answerer = Answerer(self._decide)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)

@@ -164,6 +164,19 @@ def live_writers(node, topics, wait: float = 1.0) -> dict[str, list[str]]:
     return found
 
 
+def refuse_runtime_changes(node) -> None:
+    """A node whose parameters are read once at start-up refuses to have them set while it runs
+    (rclpy would report the set as successful and the node go on with the old value)."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    def refuse(params):
+        names = ", ".join(p.name for p in params)
+        return SetParametersResult(successful=False,
+                                   reason=f"{names}: read at start-up; restart {node.get_name()} to change it")
+
+    node.add_on_set_parameters_callback(refuse)
+
+
 def parameter_problem(exc: Exception) -> str:
     """rclpy's refusal of a parameter (a wrong type, out of its range) as one line for the user."""
     text = " ".join(str(exc).split())

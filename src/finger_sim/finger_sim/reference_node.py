@@ -42,6 +42,7 @@ class ReferencePublisher(Node):
         self.last_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
+        ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
 
