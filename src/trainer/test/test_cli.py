@@ -7,6 +7,7 @@ import sys
 import pytest
 
 from finger_common.settings import add_arguments, from_arguments
+from trainer.direct import DirectSettings
 from trainer.lstm import LstmSettings
 from trainer.rl import Settings
 
@@ -17,7 +18,7 @@ def parser_for(cls, skip=()):
     return p
 
 
-@pytest.mark.parametrize("cls, skip", [(Settings, ("kind", "hyperparameters")), (LstmSettings, ())])
+@pytest.mark.parametrize("cls, skip", [(Settings, ("kind", "hyperparameters")), (LstmSettings, ()), (DirectSettings, ())])
 def test_every_setting_is_an_option_with_its_default(cls, skip):
     args = parser_for(cls, skip).parse_args([])
     assert from_arguments(cls, args, **({"kind": "fmc"} if "kind" in skip else {})) == cls()
@@ -38,6 +39,7 @@ def test_options_parse_to_the_settings_types():
     (["fmc", "--episodes", "0"], "trainer: episodes must be in [1, 1e+06] episodes of 400 steps, got 0"),
     (["fmc", "--mesh-nodes", "3"], "trainer: setting 'mesh_nodes' = 3 is out of range: in [50, 200000]"),
     (["lstm", "--samples", "100"], "trainer lstm: samples must be in [800, 1e+08], got 100"),
+    (["direct", "--evaluations", "1"], "trainer direct: evaluations must be in [2, 1e+06], got 1"),
 ])
 def test_a_bad_setting_is_one_line_and_exit_2(argv, message):
     done = subprocess.run([sys.executable, "-m", "trainer.cli", *argv], capture_output=True, text=True, timeout=120)

@@ -92,13 +92,14 @@ def cmd_pi(args) -> int:
 
 
 def cmd_direct(args) -> int:
-    from .direct import optimise, shipped_pi_gains, write_direct
+    from .direct import DirectSettings, optimise, shipped_pi_gains, write_direct
 
-    if args.evaluations < 2 or args.workers < 1:
-        print(f"trainer direct: --evaluations must be >= 2 and --workers >= 1, got {args.evaluations} and "
-              f"{args.workers}", file=sys.stderr)
+    try:
+        settings = from_arguments(DirectSettings, args)
+    except ValueError as exc:
+        print(f"trainer direct: {exc}", file=sys.stderr)
         return 2
-    kp, ki = args.kp, args.ki
+    kp, ki = settings.kp, settings.ki
     if kp is None or ki is None:
         shipped_kp, shipped_ki = shipped_pi_gains()
         kp, ki = shipped_kp if kp is None else kp, shipped_ki if ki is None else ki
@@ -107,7 +108,7 @@ def cmd_direct(args) -> int:
         print(f"generation {row['generation']}: {row['evaluations']} evaluations, best {row['best_deg']:.4f} deg "
               f"(this generation {row['generation_best_deg']:.4f}), {row['wall_time_s']:.0f} s", flush=True)
 
-    result = optimise(kp, ki, args.evaluations, args.workers, args.seed, progress=progress, cache=args.out)
+    result = optimise(kp, ki, settings.evaluations, settings.workers, settings.seed, progress=progress, cache=args.out)
     files = write_direct(result, args.out / (args.name or "fmc_direct"))
     print(f"FMC, direct (CMA-ES): validation excess {result['validation_excess_deg']:.4f} deg (the PI it started from "
           f"{result['start_validation_excess_deg']:.4f}), {result['evaluations']} evaluations, {result['wall_time_s']:.0f} s "
@@ -131,6 +132,7 @@ def cmd_lstm(args, argv) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="trainer", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
+    from .direct import DirectSettings
     from .lstm import LstmSettings
     from .rl import Settings
 
@@ -150,11 +152,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_pi)
     p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class for the validation objective, by CMA-ES")
-    p.add_argument("--evaluations", type=int, default=160, help="objective evaluations (each 6 x 400 steps)")
-    p.add_argument("--workers", type=int, default=2, help="processes evaluating candidates in parallel")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--kp", type=float, help="the start PI's kp [Pa/rad] (default: the shipped PI's)")
-    p.add_argument("--ki", type=float, help="the start PI's ki [Pa/(rad s)] (default: the shipped PI's)")
+    add_arguments(p, DirectSettings)
     p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_direct)

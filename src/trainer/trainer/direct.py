@@ -18,11 +18,14 @@ import datetime
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fmc_controller import FiniteMemoryController, pi_controller, save_weights
+
+from finger_common.settings import check_ranges
 
 from .objective import ValidationObjective, oracle_floors
 from .rl import Settings
@@ -35,6 +38,25 @@ DDPG's bound, already a large error; the weights' step would be 30 times that.""
 STEPS = 400
 
 _worker: dict = {}
+
+
+@dataclass(frozen=True)
+class DirectSettings:
+    """One direct optimisation of the FMC (CMA-ES on the validation objective, from the tuned PI)."""
+
+    evaluations: int = field(default=160, metadata=dict(range=(2, 10**6)))
+    """objective evaluations (each runs the six validation references, 400 steps each)."""
+    workers: int = field(default=2, metadata=dict(range=(1, 1024)))
+    """processes evaluating candidates in parallel."""
+    seed: int = field(default=0, metadata=dict(range=(0, 2**32 - 1)))
+    """CMA-ES's seed."""
+    kp: float | None = field(default=None, metadata=dict(range=(0.0, 1e8), unit="Pa/rad"))
+    """the start PI's kp (default: the shipped PI's)."""
+    ki: float | None = field(default=None, metadata=dict(range=(0.0, 1e9), unit="Pa/(rad s)"))
+    """the start PI's ki (default: the shipped PI's)."""
+
+    def __post_init__(self):
+        check_ranges(self)
 
 
 def fmc_of(x: np.ndarray, scale: float, settings: Settings, p_max: float) -> FiniteMemoryController:
