@@ -4,8 +4,9 @@
 
 Prints control steps per wall-clock second and the round-trip latency from the state's
 publication to the arrival of the command that answers it (median, p99), as the simulator
-measures them, plus the simulator's own CPU time per step. Run after scripts/bootstrap.sh
-(the nodes are the installed ones).
+measures them, the simulator's own CPU time per step, and the loop's overhead: the loop period
+less that step time, what DDS and the nodes add. Run after scripts/bootstrap.sh (the nodes are
+the installed ones); `--plant linear` makes the step small, so the overhead dominates.
 """
 import argparse
 import os
@@ -28,10 +29,15 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--mesh-every", type=int, default=0, help="publish the mesh every N steps (0: never)")
+    ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
     args = ap.parse_args()
     spec = load_run_spec(config_dir() / "run_pi.yaml").with_overrides(name="bench_loop")
     spec = spec.with_parameters("finger_sim", {"max_steps": args.steps, "mesh_every": args.mesh_every,
                                                "diagnostics_every": 10**6, "start_after_subscribers": 2})
+    if args.plant == "linear":
+        from finger_sim.config import LINEAR
+
+        spec = spec.with_parameters("finger_sim", LINEAR)
     spec = spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
     rclpy.init()
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
@@ -58,12 +64,14 @@ def main():
         rclpy.try_shutdown()
     if not final:
         raise SystemExit("no final diagnostics from finger_sim")
-    print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {final['step']} steps, "
+    print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {args.plant} plant, {final['step']} steps, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
-    print("| control steps / s (wall) | latency median [ms] | latency p99 [ms] | simulator CPU per step [ms] |")
-    print("|---:|---:|---:|---:|")
+    overhead = 1e3 / float(final["loop_steps_per_s"]) - float(final["step_cpu_ms"])
+    print("| control steps / s (wall) | latency median [ms] | latency p99 [ms] | simulator CPU per step [ms] "
+          "| loop overhead per step [ms] |")
+    print("|---:|---:|---:|---:|---:|")
     print(f"| {final['loop_steps_per_s']} | {final['latency_median_ms']} | {final['latency_p99_ms']} | "
-          f"{final['step_cpu_ms']} |")
+          f"{final['step_cpu_ms']} | {overhead:.2f} |")
 
 
 if __name__ == "__main__":
