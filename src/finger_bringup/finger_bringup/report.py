@@ -15,7 +15,6 @@ drawn with the others and says which are missing.
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import math
 import shlex
@@ -24,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
+from finger_common.checksum import sha256_of
 
 from .evaluate import EvaluationError, RunData, _mcap_file, read_run
 from .metrics import tracking_metrics
@@ -129,7 +130,7 @@ def _evaluate(controller: dict) -> Evaluated:
     try:
         run = read_run(bag)
         mcap = _mcap_file(bag)
-        sha256 = _sha256(mcap)
+        sha256 = sha256_of(mcap)
     except EvaluationError as exc:
         reason = str(exc).removeprefix(f"{bag}: ")
         raise ReportError(_one_line(f"controller {key} ({label}): bag {bag}: {reason}")) from None
@@ -148,14 +149,6 @@ def _evaluate(controller: dict) -> Evaluated:
 
 def _one_line(text: str) -> str:
     return " ".join(text.split())
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _trajectory_of(config: dict) -> str:
