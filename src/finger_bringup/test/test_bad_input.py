@@ -110,3 +110,11 @@ def test_the_shipped_files_record_their_checksums():
     assert json.loads((lstm / "model.json").read_text())["weights_sha256"] == sha256_of(lstm / "model.pt")
     for folder in POLICY.parent.iterdir():
         assert json.loads((folder / "policy.json").read_text())["policy_sha256"] == sha256_of(folder / "policy.zip")
+
+
+def test_training_over_topics_without_a_simulator_is_one_line(tmp_path):
+    done = run("fmc", "--backend", "topics", "--namespaces", "/nobody_here", "--plant", "linear", "--out", tmp_path,
+               module="trainer.cli")
+    assert done.returncode == 2
+    assert one_line(done) == ("trainer: no finger_sim answering in /nobody_here within 10 s (no service "
+                              "/nobody_here/finger_sim/get_parameters): is it running?")

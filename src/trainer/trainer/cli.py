@@ -61,7 +61,11 @@ def cmd_rl(args, kind: str) -> int:
         if not args.namespaces:
             print("trainer: --backend topics needs --namespaces of running finger_sim nodes", file=sys.stderr)
             return 2
-        env = make_topic_vec_env(args.namespaces, **_env_kwargs(settings))
+        try:
+            env = make_topic_vec_env(args.namespaces, **_env_kwargs(settings))
+        except TimeoutError as exc:  # no simulator there: the user's setup, not a crash
+            print(f"trainer: {exc}", file=sys.stderr)
+            return 2
     name = args.name or f"{kind}_{args.algorithm}"
     summary = train(settings, args.out, name, env=env, progress=not args.no_progress)
     best = summary["best"]
