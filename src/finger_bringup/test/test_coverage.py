@@ -70,3 +70,24 @@ def test_finger_evaluate_refuses_a_partial_bag_in_one_line_unless_allowed(tmp_pa
     assert allowed.returncode == 0, allowed.stderr
     assert "| cut (PARTIAL: 96/101 samples) |" in allowed.stdout
     assert "PARTIAL" in (tmp_path / "out" / "evaluation.csv").read_text()
+
+
+def test_a_run_stopped_by_sigterm_keeps_its_last_state_in_the_bag(tmp_path):
+    """The launcher stops the simulator first and the recorder last; the simulator says where it
+    stopped, so the bag's coverage is checked against that, not only against itself."""
+    import signal
+    import time
+
+    run = subprocess.Popen([sys.executable, "-m", "finger_bringup.cli", "run", "--plant", "linear", "--steps", "100000",
+                            "--trajectory", "{kind: sine, duration: 6000}", "--bags", str(tmp_path / "bags"),
+                            "--out", str(tmp_path / "out"), "--name", "stopped", "--timeout", "300"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    bag = tmp_path / "bags" / "stopped"
+    while time.monotonic() < deadline and sum(p.stat().st_size for p in bag.glob("*.mcap")) < 200_000:
+        time.sleep(0.2)  # until the loop has run a while (the recorder flushes every second)
+    run.send_signal(signal.SIGTERM)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err[-2000:]
+    stopped = read_run(bag)  # refused if the recorder missed a state the simulator made
+    assert stopped.coverage.complete and stopped.coverage.end_known and len(stopped.t) > 20

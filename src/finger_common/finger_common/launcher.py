@@ -402,7 +402,17 @@ class Launcher:
             time.sleep(0.02)
 
     def _stop_groups(self) -> None:
-        alive = _live_groups(self._pgids())
+        """In stages: the node the run ends with (its last state goes out as it stops), then the
+        others, then the recorders, so that a bag closes holding everything the graph published."""
+        pgids = {name: p.pid for name, p in self.processes.items()}
+        recorders = {n.name for n in self.spec.nodes if n.executable == "recorder"}
+        first = [self.spec.ends_with] if self.spec.ends_with in pgids else []
+        rest = [n for n in pgids if n not in first and n not in recorders]
+        for stage in (first, rest, [n for n in pgids if n in recorders]):
+            self._stop_stage([pgids[n] for n in stage])
+
+    def _stop_stage(self, pgids: list[int]) -> None:
+        alive = _live_groups(pgids)
         for sig, timeout in ((signal.SIGINT, self.stop_timeout), (signal.SIGTERM, self.term_timeout),
                              (signal.SIGKILL, 5.0)):
             if not alive:

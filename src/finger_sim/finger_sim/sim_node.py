@@ -311,6 +311,8 @@ def main(args=None) -> int:
     try:
         node = FingerSimNode()
         ri.spin(node, stop, done=lambda: node.done)
+        if stop and not node.done:  # say where it stopped: a bag's coverage counts on it
+            node._diagnose(ri.OK, f"stopped by signal after {node.k} steps")
         code = node.exit_code
         node.flush()
     except SettingError as exc:
