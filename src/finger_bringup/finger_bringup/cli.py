@@ -98,6 +98,8 @@ def cmd_run(args) -> int:
         return 0
     except LaunchError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
+        if bag is not None and remove_if_empty(bag):
+            print(f"finger run: removed the empty bag {bag} (the run never started)", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("finger run: interrupted; all nodes stopped" + (f", bag closed: {bag}" if bag else ""), file=sys.stderr)
@@ -106,6 +108,22 @@ def cmd_run(args) -> int:
         if monitor is not None:
             monitor.stop()
         rclpy.try_shutdown()
+
+
+def remove_if_empty(bag: Path) -> bool:
+    """Delete a closed bag that holds no message (a run that failed before it began)."""
+    import shutil
+
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        if int(info["message_count"]) != 0:
+            return False
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return False
+    shutil.rmtree(bag, ignore_errors=True)
+    return True
 
 
 def namespace_in_use(namespace: str) -> dict[str, list[str]]:

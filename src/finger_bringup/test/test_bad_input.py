@@ -118,3 +118,13 @@ def test_training_over_topics_without_a_simulator_is_one_line(tmp_path):
     assert done.returncode == 2
     assert one_line(done) == ("trainer: no finger_sim answering in /nobody_here within 10 s (no service "
                               "/nobody_here/finger_sim/get_parameters): is it running?")
+
+
+def test_a_bad_controller_file_is_its_node_s_line_and_leaves_no_empty_bag(tmp_path):
+    (tmp_path / "junk.yaml").write_text("junk: [")
+    done = run("run", "--controller", "fmc", "--controller-file", tmp_path / "junk.yaml", "--plant", "linear",
+               "--bags", tmp_path / "bags", "--out", tmp_path / "out", "--name", "junk")
+    assert done.returncode == 1 and "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr
+    assert "fmc_controller: " + str(tmp_path / "junk.yaml") + ": not valid YAML" in done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith("finger run: removed the empty bag")
+    assert not (tmp_path / "bags" / "junk").exists()
