@@ -127,6 +127,8 @@ def with_simulator_plant(spec: RunSpec) -> RunSpec:
     for node in spec.node_names:
         if node in controllers:
             spec = spec.with_parameters(node, {"simulator_dt": float(plant[0]), "simulator_p_max": float(plant[1])})
+    if "reference_publisher" in spec.node_names:  # its preview points are the simulator's steps
+        spec = spec.with_parameters("reference_publisher", {"dt": float(plant[0])})
     return spec
 
 

@@ -15,6 +15,10 @@ CASES = [
     ("finger_sim", "finger_sim", "use_sim_time:=maybe", "finger_sim: bad parameter: Trying to set parameter 'use_sim_time'"),
     ("finger_bringup", "recorder", "match_timeout:=soon", "recorder: bad parameter: Trying to set parameter 'match_timeout'"),
     ("fmc_controller", "pi_controller", "simulator_dt:=-1.0", "parameter 'simulator_dt' must be a finite number >= 0"),
+    ("finger_sim", "reference_publisher", "trajectory:={kind: sine, amplitude: 9.0}",
+     "reference_publisher: bad --ros-args: Couldn't parse parameter override rule"),
+    ("finger_sim", "reference_publisher", 'trajectory:="{kind: sine, amplitude: 9.0}"',
+     "parameter 'trajectory': theta_r(0.55 s) = 6.436815907738208 rad is beyond a finger's angles"),
 ]
 
 
@@ -23,7 +27,7 @@ def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path, package, executable, p
     cmd = [str(find_executable(package, executable)), "--ros-args", "-p", parameter, "-p", f"bag:={tmp_path / 'b'}"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, **child_env()},
                           stdin=subprocess.DEVNULL)
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    lines = [line for line in done.stderr.splitlines() if line.strip() and "[rcl]: Failed to parse global" not in line]
     assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr[-2000:]
 
 

@@ -118,10 +118,26 @@ class StopSignal:
 def init_ros(args=None) -> StopSignal:
     """rclpy.init without its signal handlers (they interrupt C calls), and ours instead."""
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:  # e.g. a -p value that is not YAML: the user's command line
+        text = " ".join(str(exc).split())
+        text = text.split("Error: ", 1)[0].replace("failed to initialize rcl: ", "").rstrip(". ")
+        import sys
+
+        print(f"{_program()}: bad --ros-args: {text}", file=sys.stderr)
+        raise SystemExit(2) from None
     return StopSignal()
+
+
+def _program() -> str:
+    import os
+    import sys
+
+    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
 
 
 def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05) -> None:

@@ -38,6 +38,7 @@ class ReferencePublisher(Node):
         self.trajectory = trajectory_from_spec(spec)
         self.n = self.get_parameter("preview_steps").value + 1
         self.dt = self.get_parameter("dt").value
+        _check_plausible(self.trajectory, self.dt)
         self.ahead = None  # the stamp already published ahead
         self.last_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
@@ -62,6 +63,22 @@ class ReferencePublisher(Node):
         for stamp in stamps:
             self.pub.publish(ri.reference_msg(stamp, self.dt, preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
         self.ahead = ns + dt_ns
+
+
+def _check_plausible(trajectory, dt: float) -> None:
+    """Refuse (one line) a trajectory no finger can be asked to follow: values that are not numbers
+    or beyond a turn, which every controller would refuse sample by sample."""
+    import math
+
+    from finger_common.lockstep import ANGLE_LIMIT
+
+    n = min(int(trajectory.duration / dt) + 1, 100_000)
+    step = trajectory.duration / max(n - 1, 1)
+    for k in range(n):
+        value = float(trajectory(k * step))
+        if not (math.isfinite(value) and abs(value) <= ANGLE_LIMIT):
+            raise ValueError(f"parameter 'trajectory': theta_r({k * step:g} s) = {value!r} rad is beyond a "
+                             f"finger's angles (|theta_r| <= {ANGLE_LIMIT:.4f} rad)")
 
 
 def main(args=None) -> int:
