@@ -135,7 +135,7 @@ def namespace_in_use(namespace: str) -> dict[str, list[str]]:
 
     node = rclpy.create_node("finger_run_probe")
     try:
-        return ri.live_writers(node, [f"{namespace.rstrip('/')}/{t}" for t in ri.OWNED], wait=1.0)
+        return ri.live_writers(node, [f"{namespace.rstrip('/')}/{t}" for t in ri.OWNED])
     finally:
         node.destroy_node()
 

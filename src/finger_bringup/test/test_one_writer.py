@@ -37,11 +37,14 @@ def test_a_second_run_and_a_replay_into_a_live_namespace_are_refused(tmp_path):
         second = finger("run", "--plant", "linear", "--steps", "5", "--no-record", "--name", "second",
                         "--out", tmp_path / "out2")
         _, err = second.communicate(timeout=120)
-        assert second.returncode == 2, err
-        assert err.strip().splitlines()[-1].startswith("finger run: /finger is in use: /finger/")
+        # refused by the command line's look at the graph, or, where discovery was slower than it
+        # waited, by the second simulator before its loop starts
+        assert (second.returncode == 2 and err.strip().splitlines()[-1].startswith("finger run: /finger is in use: /finger/")
+                or second.returncode == 1 and "/finger/state is already published by" in err
+                and "one run per namespace" in err), err[-3000:]
         play = finger("play", REFERENCE_BAG, "--rate", "20")
         _, err = play.communicate(timeout=60)
-        assert play.returncode == 2 and "is already published by /finger/" in err and "--remap /finger:=/replay" in err
+        assert play.returncode == 2 and "is already published by " in err and "--remap /finger:=/replay" in err, err
         moved = finger("play", REFERENCE_BAG, "--rate", "20", "--remap", "/finger:=/replay")
         out, err = moved.communicate(timeout=60)
         assert moved.returncode == 0, err
@@ -82,3 +85,31 @@ def test_the_simulator_reports_a_second_writer_of_its_commands():
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path):
+    """The simulator's own check, for what the command line's look at the graph can miss."""
+    from finger_common.launcher import find_executable
+    from finger_common.paths import child_env
+    import os
+
+    import yaml
+
+    from finger_sim.config import LINEAR
+
+    params = tmp_path / "linear.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {**LINEAR, "startup_timeout": 60.0}}}))
+    sim = [str(find_executable("finger_sim", "finger_sim")), "--ros-args", "-r", "__ns:=/twice",
+           "--params-file", str(params)]
+    env = {**os.environ, **child_env()}
+    first = subprocess.Popen(sim, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert wait_for_publisher("/twice/state"), "the first simulator never came up"
+        second = subprocess.run(sim, env=env, capture_output=True, text=True, timeout=120)
+        assert second.returncode == 1
+        assert "/twice/state is already published by " in second.stderr, second.stderr[-2000:]
+        assert ": one run per namespace" in second.stderr
+        assert first.poll() is None
+    finally:
+        first.terminate()
+        first.communicate(timeout=30)

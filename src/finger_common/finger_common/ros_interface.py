@@ -163,21 +163,27 @@ OWNED = (STATE, PRESSURE_CMD, REFERENCE)
 reference publisher); a second one silently changes the run."""
 
 
-def live_writers(node, topics, wait: float = 1.0) -> dict[str, list[str]]:
-    """topic -> the nodes (other than ``node``) publishing it, after ``wait`` s of discovery."""
+def live_writers(node, topics, wait: float = 2.0) -> dict[str, list[str]]:
+    """topic -> the other nodes publishing it, as soon as discovery shows one, or {} after ``wait`` s
+    (discovery of a busy graph on a loaded machine took over a second). ``node``'s own publishers
+    of these topics are not counted."""
     import time
 
-    end = time.monotonic() + wait
-    while time.monotonic() < end:
-        time.sleep(0.05)
     me = node.get_fully_qualified_name()
-    found = {}
-    for topic in topics:
-        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in node.get_publishers_info_by_topic(topic)]
-        names = [n for n in names if n != me]
-        if names:
-            found[topic] = sorted(set(names))
-    return found
+    own = {topic: sum(1 for i in node.get_publishers_info_by_topic(topic)
+                      if f"{i.node_namespace.rstrip('/')}/{i.node_name}" == me) for topic in topics}
+    end = time.monotonic() + wait
+    while True:
+        found = {}
+        for topic in topics:
+            infos = node.get_publishers_info_by_topic(topic)
+            if len(infos) > own[topic]:
+                names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos if "_UNKNOWN_" not in i.node_name}
+                names.discard(me)
+                found[topic] = sorted(names) or ["a node not yet discovered"]
+        if found or time.monotonic() >= end:
+            return found
+        time.sleep(0.05)
 
 
 def refuse_runtime_changes(node) -> None:

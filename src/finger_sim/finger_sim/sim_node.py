@@ -218,7 +218,20 @@ class FingerSimNode(Node):
             return
         self._publish_state(fresh=True)
 
+    def _other_simulators(self) -> list[str]:
+        """Who else publishes this loop's state (by count: a second run's simulator has our name)."""
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(ri.STATE))
+        if len(infos) <= 1:
+            return []
+        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos if "_UNKNOWN_" not in i.node_name}
+        return sorted(names) or ["a node not yet discovered"]
+
     def _lockstep_watch(self):
+        if time.monotonic() - self.created < 3.0 and self._other_simulators():
+            # at start-up (discovery takes a moment): two loops in one namespace would answer each other
+            self._fail(f"{self.resolve_topic_name(ri.STATE)} is already published by "
+                       f"{', '.join(self._other_simulators())}: one run per namespace")
+            return
         action = self.side.watch(time.monotonic(), self.pub_state.get_subscription_count)
         if action.kind == lockstep.CLOCK:
             self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
