@@ -34,7 +34,9 @@ def ros():
 def spec(namespace):
     nodes = [dict(name="finger_sim", package="finger_sim", executable="finger_sim",
                   parameters=["finger_sim.yaml", {**LINEAR, "mesh_every": 0, "max_steps": STEPS,
-                                                  "start_after_subscribers": 2}]),
+                                                  "start_after_subscribers": 2,
+                                                  # a loaded machine must not turn into a held pressure
+                                                  "lockstep_timeout": 60.0, "timeout_policy": "stop"}]),
              dict(name="reference_publisher", package="finger_sim", executable="reference_publisher",
                   parameters=["reference_publisher.yaml"]),
              dict(name="pi_controller", package="fmc_controller", executable="pi_controller",

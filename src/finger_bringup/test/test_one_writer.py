@@ -79,7 +79,8 @@ def test_the_simulator_reports_a_second_writer_of_its_commands():
     try:
         with Launcher(spec, env=child_env()).start():
             end = time.monotonic() + 60
-            while time.monotonic() < end and not any("nodes publish pressure_cmd" in m for m in seen):
+            want = "2 nodes publish pressure_cmd (/two/pi_a, /two/pi_b): one writer per run"
+            while time.monotonic() < end and not any(want in m for m in seen):
                 rclpy.spin_once(node, timeout_sec=0.1)
         assert any("2 nodes publish pressure_cmd (/two/pi_a, /two/pi_b): one writer per run" in m for m in seen), seen[-5:]
     finally:

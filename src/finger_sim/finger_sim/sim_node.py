@@ -219,12 +219,13 @@ class FingerSimNode(Node):
         self._publish_state(fresh=True)
 
     def _other_simulators(self) -> list[str]:
-        """Who else publishes this loop's state (by count: a second run's simulator has our name)."""
-        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(ri.STATE))
-        if len(infos) <= 1:
-            return []
-        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos if "_UNKNOWN_" not in i.node_name}
-        return sorted(names) or ["a node not yet discovered"]
+        """Another simulator of this name publishing this loop's state: a second run in the
+        namespace (counted: it has our name). A stranger's state publisher is not one; the
+        controllers refuse what it sends."""
+        me = self.get_fully_qualified_name()
+        twins = [i for i in self.get_publishers_info_by_topic(self.resolve_topic_name(ri.STATE))
+                 if f"{i.node_namespace.rstrip('/')}/{i.node_name}" == me]
+        return [f"another {me}"] if len(twins) > 1 else []
 
     def _lockstep_watch(self):
         if time.monotonic() - self.created < 3.0 and self._other_simulators():
@@ -274,10 +275,9 @@ class FingerSimNode(Node):
     def _check_command_writers(self):
         """Say so (once per change) when more than one node publishes the commands: a second
         controller, or a bag replayed into this namespace, is steering the finger too."""
-        me = self.get_fully_qualified_name()
-        writers = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in
-                          self.get_publishers_info_by_topic(self.resolve_topic_name(ri.PRESSURE_CMD))} - {me})
-        if writers != self.command_writers:
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(ri.PRESSURE_CMD))
+        writers = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        if writers != self.command_writers:  # again when discovery has learnt their names
             self.command_writers = writers
             if len(writers) > 1:
                 message = f"{len(writers)} nodes publish {ri.PRESSURE_CMD} ({', '.join(writers)}): one writer per run"
