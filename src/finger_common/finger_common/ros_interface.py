@@ -163,6 +163,11 @@ OWNED = (STATE, PRESSURE_CMD, REFERENCE)
 reference publisher); a second one silently changes the run."""
 
 
+def endpoint_node(info) -> str:
+    """The fully qualified name of the node behind a TopicEndpointInfo."""
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
 def live_writers(node, topics, wait: float = 2.0) -> dict[str, list[str]]:
     """topic -> the other nodes publishing it, as soon as discovery shows one, or {} after ``wait`` s
     (discovery of a busy graph on a loaded machine took over a second). ``node``'s own publishers
@@ -171,14 +176,14 @@ def live_writers(node, topics, wait: float = 2.0) -> dict[str, list[str]]:
 
     me = node.get_fully_qualified_name()
     own = {topic: sum(1 for i in node.get_publishers_info_by_topic(topic)
-                      if f"{i.node_namespace.rstrip('/')}/{i.node_name}" == me) for topic in topics}
+                      if endpoint_node(i) == me) for topic in topics}
     end = time.monotonic() + wait
     while True:
         found = {}
         for topic in topics:
             infos = node.get_publishers_info_by_topic(topic)
             if len(infos) > own[topic]:
-                names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos if "_UNKNOWN_" not in i.node_name}
+                names = {endpoint_node(i) for i in infos if "_UNKNOWN_" not in i.node_name}
                 names.discard(me)
                 found[topic] = sorted(names) or ["a node not yet discovered"]
         if found or time.monotonic() >= end:

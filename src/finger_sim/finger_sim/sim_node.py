@@ -224,7 +224,7 @@ class FingerSimNode(Node):
         controllers refuse what it sends."""
         me = self.get_fully_qualified_name()
         twins = [i for i in self.get_publishers_info_by_topic(self.resolve_topic_name(ri.STATE))
-                 if f"{i.node_namespace.rstrip('/')}/{i.node_name}" == me]
+                 if ri.endpoint_node(i) == me]
         return [f"another {me}"] if len(twins) > 1 else []
 
     def _lockstep_watch(self):
@@ -276,7 +276,7 @@ class FingerSimNode(Node):
         """Say so (once per change) when more than one node publishes the commands: a second
         controller, or a bag replayed into this namespace, is steering the finger too."""
         infos = self.get_publishers_info_by_topic(self.resolve_topic_name(ri.PRESSURE_CMD))
-        writers = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        writers = sorted(ri.endpoint_node(i) for i in infos)
         if writers != self.command_writers:  # again when discovery has learnt their names
             self.command_writers = writers
             if len(writers) > 1:
