@@ -4,7 +4,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from sensor_msgs.msg import JointState
@@ -25,7 +25,13 @@ class Monitor(Node):
         self._state_sub = None
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
-        self._thread = threading.Thread(target=self._executor.spin, daemon=True)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+
+    def _spin(self):
+        try:
+            self._executor.spin()
+        except ExternalShutdownException:  # the context shut down under it (Ctrl-C, a timeout): the run says why
+            pass
 
     def start(self):
         self._thread.start()

@@ -44,6 +44,7 @@ def test_a_second_run_and_a_replay_into_a_live_namespace_are_refused(tmp_path):
                 and "one run per namespace" in err), err[-3000:]
         play = finger("play", REFERENCE_BAG, "--rate", "20")
         _, err = play.communicate(timeout=60)
+        assert live.poll() is None, "the live run ended: " + live.communicate(timeout=60)[1][-3000:]
         assert play.returncode == 2 and "is already published by " in err and "--remap /finger:=/replay" in err, err
         moved = finger("play", REFERENCE_BAG, "--rate", "20", "--remap", "/finger:=/replay")
         out, err = moved.communicate(timeout=60)
@@ -89,7 +90,8 @@ def test_the_simulator_reports_a_second_writer_of_its_commands():
 
 
 def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path):
-    """The simulator's own check, for what the command line's look at the graph can miss."""
+    """The simulator's own check, for what the command line's look at the graph can miss: the
+    younger of two simulators in a namespace stops, the older runs on, however slow discovery is."""
     from finger_common.launcher import find_executable
     from finger_common.paths import child_env
     import os

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import collections
 import math
+import os
+import socket
 import sys
 import time
 
@@ -80,6 +82,10 @@ class FingerSimNode(Node):
         cfg = self.sim.model.config
         self.dt_ns = int(round(cfg.solver.dt * 1e9))
         self.created = time.monotonic()
+        # who this run is, in every diagnostics message: of two simulators in one namespace the
+        # younger stops (see _check_graph); wall clock, as the other may be on another host
+        self.run_id = f"{socket.gethostname()} pid {os.getpid()}"
+        self.started_at = time.time()
         self.side = lockstep.SimulatorSide(self.p, self.dt_ns, self.created, realtime=self.p("mode") == "realtime")
         self.counts = self.side.counts
         self.exit_code = 0
@@ -104,7 +110,8 @@ class FingerSimNode(Node):
         else:
             self.create_timer(0.005, self._lockstep_watch)
         self.command_writers: list[str] = []
-        self.create_timer(1.0, self._check_command_writers)
+        self.create_subscription(ri.DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, ri.LATEST_QOS)
+        self.create_timer(0.5, self._check_graph)
         self.get_logger().info(
             f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
             f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
@@ -218,21 +225,7 @@ class FingerSimNode(Node):
             return
         self._publish_state(fresh=True)
 
-    def _other_simulators(self) -> list[str]:
-        """Another simulator of this name publishing this loop's state: a second run in the
-        namespace (counted: it has our name). A stranger's state publisher is not one; the
-        controllers refuse what it sends."""
-        me = self.get_fully_qualified_name()
-        twins = [i for i in self.get_publishers_info_by_topic(self.resolve_topic_name(ri.STATE))
-                 if ri.endpoint_node(i) == me]
-        return [f"another {me}"] if len(twins) > 1 else []
-
     def _lockstep_watch(self):
-        if time.monotonic() - self.created < 3.0 and self._other_simulators():
-            # at start-up (discovery takes a moment): two loops in one namespace would answer each other
-            self._fail(f"{self.resolve_topic_name(ri.STATE)} is already published by "
-                       f"{', '.join(self._other_simulators())}: one run per namespace")
-            return
         action = self.side.watch(time.monotonic(), self.pub_state.get_subscription_count)
         if action.kind == lockstep.CLOCK:
             self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
@@ -272,9 +265,17 @@ class FingerSimNode(Node):
         return response
 
     # ---- outputs -----------------------------------------------------------------------
-    def _check_command_writers(self):
-        """Say so (once per change) when more than one node publishes the commands: a second
-        controller, or a bag replayed into this namespace, is steering the finger too."""
+    def _check_graph(self):
+        """Say so when another simulator of this name publishes this loop's state (a second run in
+        the namespace: the younger stops, on the older's diagnostics), and (once per change) when
+        more than one node publishes the commands: a second controller, or a bag replayed into
+        this namespace, is steering the finger too. A stranger's state publisher is not a twin:
+        the controllers refuse what it sends."""
+        me = self.get_fully_qualified_name()
+        state = self.resolve_topic_name(ri.STATE)
+        twins = [i for i in self.get_publishers_info_by_topic(state) if ri.endpoint_node(i) == me]
+        if len(twins) > 1 and not self.done:
+            self._diagnose(ri.WARN, f"another {me} publishes {state}: one run per namespace, the younger stops")
         infos = self.get_publishers_info_by_topic(self.resolve_topic_name(ri.PRESSURE_CMD))
         writers = sorted(ri.endpoint_node(i) for i in infos)
         if writers != self.command_writers:  # again when discovery has learnt their names
@@ -284,8 +285,28 @@ class FingerSimNode(Node):
                 self.get_logger().warning(message)
                 self._diagnose(ri.WARN, message, extra={"command_writers": ", ".join(writers)})
 
+    def _on_diagnostics(self, msg):
+        """Stop if an older simulator of this name runs: its diagnostics carry its run and start."""
+        if self.done:
+            return
+        me = self.get_fully_qualified_name()
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name != me or values.get("run_id", self.run_id) == self.run_id:
+                continue
+            try:
+                theirs = float(values.get("run_started_at", "nan"))
+            except ValueError:
+                continue
+            if (theirs, values["run_id"]) < (self.started_at, self.run_id):
+                self._fail(f"{self.resolve_topic_name(ri.STATE)} is already published by another {me} "
+                           f"({values['run_id']}, started {self.started_at - theirs:.1f} s before this one): "
+                           f"one run per namespace")
+                return
+
     def _diagnose(self, level, message, result=None, extra=None):
-        values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts)
+        values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts,
+                      run_id=self.run_id, run_started_at=f"{self.started_at:.6f}")
         wall = time.monotonic() - self.created
         values["real_time_factor"] = f"{self.t_ns * 1e-9 / wall:.2f}" if wall > 0 else "0"
         values["step_cpu_ms"] = f"{1e3 * self.step_wall / max(self.k, 1):.3f}"
