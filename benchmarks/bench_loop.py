@@ -25,20 +25,21 @@ from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.run_spec import load_run_spec  # noqa: E402
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--mesh-every", type=int, default=0, help="publish the mesh every N steps (0: never)")
-    ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
-    args = ap.parse_args()
-    spec = load_run_spec(config_dir() / "run_pi.yaml").with_overrides(name="bench_loop")
-    spec = spec.with_parameters("finger_sim", {"max_steps": args.steps, "mesh_every": args.mesh_every,
+def loop_spec(plant: str = "physical", steps: int = 2000, mesh_every: int = 0, name: str = "bench_loop"):
+    """The shipped PI run (config/run_pi.yaml) for ``steps`` lockstep steps, without a recorder."""
+    spec = load_run_spec(config_dir() / "run_pi.yaml").with_overrides(name=name)
+    spec = spec.with_parameters("finger_sim", {"max_steps": steps, "mesh_every": mesh_every,
                                                "diagnostics_every": 10**6, "start_after_subscribers": 2})
-    if args.plant == "linear":
+    if plant == "linear":
         from finger_sim.config import LINEAR
 
         spec = spec.with_parameters("finger_sim", LINEAR)
-    spec = spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
+    return spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
+
+
+def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0) -> dict:
+    """Run ``spec`` to its end; the simulator's final diagnostics values. ``on_state`` gets every
+    state (the listener is the state's second subscriber, as a recorder would be)."""
     rclpy.init()
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
     final = {}
@@ -49,11 +50,11 @@ def main():
                 final.update({kv.key: kv.value for kv in s.values})
 
     node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, on_diag, ri.LATEST_QOS)
-    node.create_subscription(ri.JointState, ri.STATE, lambda m: None, ri.CONTROL_QOS)  # second subscriber
+    node.create_subscription(ri.JointState, ri.STATE, on_state, ri.CONTROL_QOS)
     launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
     t0 = time.monotonic()
     try:
-        while launcher.processes["finger_sim"].poll() is None and time.monotonic() - t0 < 600:
+        while launcher.processes["finger_sim"].poll() is None and time.monotonic() - t0 < timeout:
             rclpy.spin_once(node, timeout_sec=0.05)
         end = time.monotonic() + 2.0
         while not final and time.monotonic() < end:
@@ -64,8 +65,22 @@ def main():
         rclpy.try_shutdown()
     if not final:
         raise SystemExit("no final diagnostics from finger_sim")
+    return final
+
+
+def machine() -> str:
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--mesh-every", type=int, default=0, help="publish the mesh every N steps (0: never)")
+    ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
+    args = ap.parse_args()
+    final = run_loop(loop_spec(args.plant, args.steps, args.mesh_every))
     print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {args.plant} plant, {final['step']} steps, "
-          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
+          f"{machine()}\n")
     overhead = 1e3 / float(final["loop_steps_per_s"]) - float(final["step_cpu_ms"])
     print("| control steps / s (wall) | latency median [ms] | latency p99 [ms] | simulator CPU per step [ms] "
           "| loop overhead per step [ms] |")

@@ -100,7 +100,18 @@ def memory_section(soak: Soak, facts: dict) -> list[str]:
             md_table(["process", "pid", "samples", "start RSS [MB]", "end RSS [MB]", "slope [kB/min]",
                       "growth per 10 min [%]", "CPU [% of a core]"], rows), "",
             "The simulator's latency statistics use a bounded window (finger_sim.sim_node.LATENCY_WINDOW "
-            "steps): it adds nothing after its first minute.", ""]
+            "steps): it adds nothing after its first minute.", "", *shm_lines(soak)]
+
+
+def shm_lines(soak: Soak) -> list[str]:
+    """Fast DDS's shared memory before and after: a SIGKILLed node's segment is removed by its launcher."""
+    if "end" not in soak.shm:
+        return []
+    (f0, b0, z0), (f1, b1, z1) = soak.shm["start"], soak.shm["end"]
+    kills = sum(1 for fa in soak.faults if fa.detail.startswith("SIGKILL"))
+    return [f"Fast DDS's /dev/shm: {f0} files, {b0 / 2**20:.1f} MB, {z0} zombie segments at the start; "
+            f"{f1} files, {b1 / 2**20:.1f} MB, {z1} zombie segments after every node stopped, across {kills} "
+            f"SIGKILLs (each launcher runs `fastdds shm clean` after a node of its died by a signal).", ""]
 
 
 def rate_section(soak: Soak, facts: dict) -> list[str]:
@@ -167,6 +178,7 @@ def summary_json(soak: Soak, checks: list[dict], facts: dict) -> dict:
                           held_steps=int(soak.observer.diag[ns]["last"].get("timeouts", -1)), refused=v.get("refused"))
                  for ns, v in facts["fingers"].items()},
         memory=[dict(process=n, pid=p, **(tr or {})) for n, p, tr in facts["memory"]],
+        shm={k: dict(files=v[0], bytes=v[1], zombie_segments=v[2]) for k, v in soak.shm.items()},
         rates={ns: v["rows"] for ns, v in facts["rates"].items()},
         diagnostics={ns: dict(t=[round(x - soak.t0, 3) for x in d["t"]], step=list(d["step"]),
                               timeouts=list(d["timeouts"])) for ns, d in soak.observer.diag.items()},

@@ -8,6 +8,7 @@ import threading
 import time
 
 from finger_bringup.soak_checks import cpu_seconds, rss_kb
+from finger_common import shm
 from finger_common.launcher import LaunchError
 
 from .faults import Fault, all_back, fault_schedule, inject
@@ -35,6 +36,8 @@ class Soak:
         self.self_rss = (array.array("d"), array.array("d"), array.array("d"))
         """This script's own samples: time, RSS, CPU time."""
         self.observer: Observer | None = None
+        self.shm = {"start": (*shm.usage(), len(shm.zombie_segments()))}
+        """Fast DDS's /dev/shm: (files, bytes, zombie segments) at "start" and "end"."""
         self.t0 = None
         self.t_end = None
         self.t_stop = None
@@ -162,6 +165,7 @@ class Soak:
             for inst in insts:
                 if inst.returncode != 0:
                     self.stop_problems.append(f"{inst.name} ended with code {inst.returncode} after SIGINT")
+        self.shm["end"] = (*shm.usage(), len(shm.zombie_segments()))
         self.say("every node stopped")
 
     def end_together(self, insts) -> None:

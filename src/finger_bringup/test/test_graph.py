@@ -141,7 +141,10 @@ def test_bad_commands_from_a_stranger_are_refused_and_the_node_keeps_serving():
             assert probe.spin_until(lambda: 0 in probe.states), "no first state"
             for bad in (float("nan"), -5.0, float("inf")):
                 probe.pub.publish(ri.pressure_msg(0, bad))
-            assert probe.spin_until(lambda: sum("refused" in m for m in probe.messages(ri.WARN)) >= 3)
+            # counted, and reported at most once a second (a flood must cost the loop little)
+            assert probe.spin_until(lambda: any(kv.key == "refused" and kv.value == "3" for st in probe.diagnostics
+                                                if st.level == ri.WARN and "refused pressure command" in st.message
+                                                for kv in st.values))
             assert set(probe.states) == {0}  # nothing stepped
             probe.pub.publish(ri.pressure_msg(0, 5000.0))
             dt_ns = 50_000_000

@@ -31,6 +31,7 @@ from typing import IO, Mapping, Sequence
 
 import yaml
 
+from . import shm
 from .run_spec import NodeSpec, RunSpec, RunSpecError, check_params_file, load_run_spec, node_fqn
 
 __all__ = ["LaunchError", "Terminated", "Launcher", "find_executable", "node_command", "write_params_file",
@@ -209,6 +210,8 @@ class Launcher:
         self._lock = threading.RLock()
         self._out_lock = threading.Lock()
         self._stop_requested = threading.Event()
+        self.shm_cleaned: str | None = None
+        """`fastdds shm clean`'s report, where a node died by a signal and left its shared memory."""
 
     # -------------------------------------------------------------------------------- public
 
@@ -295,6 +298,7 @@ class Launcher:
                 raise
             finally:
                 self._reap()
+                self._clean_shared_memory()
 
     def tail(self, name: str) -> list[str]:
         """The last lines (stdout and stderr together) that node `name` printed."""
@@ -421,6 +425,12 @@ class Launcher:
             alive = self._wait_groups(alive, timeout)
         if alive:
             raise LaunchError(f"run {self.spec.name!r}: process groups {sorted(alive)} survived SIGKILL")
+
+    def _clean_shared_memory(self) -> None:
+        """A node that died by a signal (SIGKILL) left its Fast DDS segment in /dev/shm: remove those
+        no live process holds (see finger_common.shm), once per run."""
+        if self.shm_cleaned is None and any(p.poll() is not None and p.poll() < 0 for p in self.processes.values()):
+            self.shm_cleaned = shm.clean() or ""
 
     def _reap(self) -> None:
         for p in self.processes.values():

@@ -110,8 +110,12 @@ class FingerSimNode(Node):
         else:
             self.create_timer(0.005, self._lockstep_watch)
         self.command_writers: list[str] = []
+        self.standing_warning = ""
+        """What every diagnostics report says while it lasts: more than one writer of the commands."""
         self.create_subscription(ri.DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, ri.LATEST_QOS)
         self.create_timer(0.5, self._check_graph)
+        self.last_refusal, self.reported_refusals = "", 0
+        self.create_timer(1.0, self._report_refusals)
         self.get_logger().info(
             f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
             f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
@@ -188,9 +192,8 @@ class FingerSimNode(Node):
 
     def _on_command(self, msg: FluidPressure):
         action = self.side.on_command(ri.stamp_ns(msg.header.stamp), msg.fluid_pressure, time.monotonic())
-        if action.kind == lockstep.REFUSE:
-            self._diagnose(ri.WARN, action.message)
-            self.get_logger().warning(f"refused pressure command {action.pressure!r} Pa", throttle_duration_sec=1.0)
+        if action.kind == lockstep.REFUSE:  # counted; reported once a second (_report_refusals): a flood costs little
+            self.last_refusal = action.message
         elif action.kind == lockstep.LATEST:
             self.newest_cmd = action.pressure
         elif action.kind == lockstep.STEP:
@@ -280,10 +283,20 @@ class FingerSimNode(Node):
         writers = sorted(ri.endpoint_node(i) for i in infos)
         if writers != self.command_writers:  # again when discovery has learnt their names
             self.command_writers = writers
+            self.standing_warning = ""
             if len(writers) > 1:
-                message = f"{len(writers)} nodes publish {ri.PRESSURE_CMD} ({', '.join(writers)}): one writer per run"
-                self.get_logger().warning(message)
-                self._diagnose(ri.WARN, message, extra={"command_writers": ", ".join(writers)})
+                self.standing_warning = (f"{len(writers)} nodes publish {ri.PRESSURE_CMD} ({', '.join(writers)}): "
+                                         f"one writer per run")
+                self.get_logger().warning(self.standing_warning)
+                self._diagnose(ri.WARN, self.standing_warning)
+
+    def _report_refusals(self):
+        """Refused commands on /diagnostics and the log at most once a second, with their count."""
+        refused = self.counts["refused"]
+        if refused != self.reported_refusals:
+            self.reported_refusals = refused
+            self.get_logger().warning(f"{self.last_refusal} ({refused} refused so far)")
+            self._diagnose(ri.WARN, self.last_refusal)
 
     def _on_diagnostics(self, msg):
         """Stop if an older simulator of this name runs: its diagnostics carry its run and start."""
@@ -322,6 +335,10 @@ class FingerSimNode(Node):
                           pressure=f"{result.pressure_applied:.1f}", contact_force_N=f"{o.contact_force:.4g}",
                           contact_pressure_Pa=f"{o.contact_pressure:.4g}", min_gap_m=f"{o.min_gap:.4g}")
         values.update(extra or {})
+        if self.standing_warning:  # every report says so while it lasts (a monitor may join late)
+            values["command_writers"] = ", ".join(self.command_writers)
+            if level == ri.OK:
+                level, message = ri.WARN, f"{message}; {self.standing_warning}"
         self.pub_diag.publish(ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message, values))
 
     def _mesh_marker(self) -> Marker:

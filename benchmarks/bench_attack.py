@@ -1,0 +1,137 @@
+"""The lockstep loop under attack: its rate and its result while a stranger floods it.
+
+    .venv/bin/python benchmarks/bench_attack.py [--steps 1000] [--rate 18000] [--plant linear]
+
+Runs the shipped PI loop (bench_loop.py's) calm, then with an attacker process in its namespace
+publishing ``--rate`` messages a second for the whole run, then calm again (the spread):
+
+- ``commands``: pressure commands stamped in the past and the far future, NaN, inf, -1000 Pa and
+  1e30 Pa (issue 15's flood was 179 000 in 10 s);
+- ``inputs``: NaN and 1e300 rad references, NaN and inf states at the loop's next stamp, a
+  /clock and a state 50 000 s ahead (what the controllers refuse).
+
+Prints the loop's control steps per wall second, the loss against the first calm run, and
+whether every state of the run is the calm run's to the bit.
+"""
+import argparse
+import math
+import os
+import subprocess
+import sys
+import time
+
+from bench_loop import loop_spec, machine, run_loop
+
+import rclpy  # noqa: E402 (bench_loop has set the DDS domain)
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from finger_common import ros_interface as ri  # noqa: E402
+
+DT = 50_000_000
+FUTURE = 50_000 * 1_000_000_000
+
+
+def volley(kind: str, pubs: dict, next_stamp: int) -> int:
+    """One round of hostile messages at the loop's next stamp; returns how many were sent."""
+    if kind == "commands":
+        cmd = pubs["cmd"]
+        for stamp, value in ((next_stamp - 5 * DT, 1000.0), (next_stamp + 1000 * DT, 1000.0),
+                             (next_stamp, math.nan), (next_stamp, math.inf), (next_stamp, -1000.0),
+                             (next_stamp + FUTURE, 1e30)):
+            cmd.publish(ri.pressure_msg(max(stamp, 0), value))
+        return 6
+    pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [math.nan, 0.3]))
+    pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [1e300, 0.3]))
+    pubs["state"].publish(ri.state_msg(next_stamp, math.nan, 0.0, 0.0))
+    pubs["state"].publish(ri.state_msg(next_stamp, math.inf, 0.0, 0.0))
+    pubs["clock"].publish(Clock(clock=ri.time_msg(next_stamp + FUTURE)))
+    pubs["state"].publish(ri.state_msg(next_stamp + FUTURE, 0.5, 0.0, 0.0))
+    return 6
+
+
+def attacker(kind: str, namespace: str, rate: float) -> None:
+    """The attacking process: paced to ``rate`` messages a second until killed."""
+    rclpy.init()
+    node = rclpy.create_node("attacker", namespace=namespace)
+    pubs = dict(cmd=node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS),
+                ref=node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS),
+                state=node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS),
+                clock=node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS))
+    latest = [0]
+
+    def on_state(msg):
+        stamp = ri.stamp_ns(msg.header.stamp)
+        if stamp < FUTURE:
+            latest[0] = max(latest[0], stamp)
+
+    node.create_subscription(JointState, ri.STATE, on_state, ri.CONTROL_QOS)
+    sent, t0 = 0, time.monotonic()
+    try:
+        while True:
+            rclpy.spin_once(node, timeout_sec=0)
+            due = rate * (time.monotonic() - t0)
+            while sent < due:
+                sent += volley(kind, pubs, latest[0] + DT)
+            time.sleep(0.001)
+    except KeyboardInterrupt:
+        print(f"sent {sent} in {time.monotonic() - t0:.1f} s", flush=True)
+
+
+def attacked_run(spec, kind: str | None, rate: float):
+    """(final diagnostics, {stamp: tip angle}, the attacker's report) of one run."""
+    states = {}
+    proc = None
+
+    def on_state(msg):  # the loop's states, not the attacker's (NaN, inf, far ahead)
+        try:
+            stamp, theta = ri.read_state(msg)
+        except ValueError:
+            return
+        if math.isfinite(theta) and stamp < FUTURE:
+            states.setdefault(stamp, theta)
+
+    if kind:
+        proc = subprocess.Popen([sys.executable, __file__, "--attacker", kind, "--namespace", spec.namespace,
+                                 "--rate", str(rate)], stdout=subprocess.PIPE, text=True,
+                                env={**os.environ})
+        time.sleep(2.0)  # the attacker is up and matched before the loop starts
+    try:
+        final = run_loop(spec, on_state=on_state)
+    finally:
+        report = ""
+        if proc:
+            proc.send_signal(2)
+            report = proc.communicate(timeout=30)[0].strip()
+    return final, states, report
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--rate", type=float, default=18_000.0, help="hostile messages per second")
+    ap.add_argument("--plant", choices=("physical", "linear"), default="linear")
+    ap.add_argument("--attacker", help=argparse.SUPPRESS)
+    ap.add_argument("--namespace", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.attacker:
+        return attacker(args.attacker, args.namespace, args.rate)
+    spec = loop_spec(args.plant, args.steps, name="bench_attack")
+    print(f"lockstep PI loop under attack, {args.plant} plant, {args.steps} steps, {args.rate:g} hostile "
+          f"messages/s, {machine()}\n")
+    print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale | attacker |")
+    print("|---|---:|---:|---:|---:|---|")
+    calm = None
+    for kind in (None, "commands", "inputs", None):
+        final, states, report = attacked_run(spec, kind, args.rate)
+        rate = float(final["loop_steps_per_s"])
+        if calm is None:
+            calm = (rate, states)
+        same = sum(1 for s, theta in calm[1].items() if states.get(s) == theta)
+        print(f"| {kind or 'calm'} | {rate:.1f} | {100 * (1 - rate / calm[0]):.1f} % | {same} / {len(calm[1])} | "
+              f"{final.get('refused', '?')} / {final.get('stale', '?')} | {report or '-'} |", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
