@@ -23,6 +23,8 @@ import time
 from bench_loop import loop_spec, machine, run_loop
 
 import rclpy  # noqa: E402 (bench_loop has set the DDS domain)
+from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -34,13 +36,15 @@ FUTURE = 50_000 * 1_000_000_000
 
 
 def volley(kind: str, pubs: dict, next_stamp: int) -> int:
-    """One round of hostile messages at the loop's next stamp; returns how many were sent."""
+    """One round of hostile messages at the loop's next stamp; returns how many were sent. (A valid
+    pressure at the stamp the simulator waits for would be a command like the controller's; no node
+    can tell them apart, and the simulator reports the second writer.)"""
     if kind == "commands":
+        past = next_stamp - 2 * DT if next_stamp >= 2 * DT else next_stamp + 2000 * DT
         cmd = pubs["cmd"]
-        for stamp, value in ((next_stamp - 5 * DT, 1000.0), (next_stamp + 1000 * DT, 1000.0),
-                             (next_stamp, math.nan), (next_stamp, math.inf), (next_stamp, -1000.0),
-                             (next_stamp + FUTURE, 1e30)):
-            cmd.publish(ri.pressure_msg(max(stamp, 0), value))
+        for stamp, value in ((past, 1000.0), (next_stamp + 1000 * DT, 1000.0), (next_stamp, math.nan),
+                             (next_stamp - DT, math.inf), (next_stamp - DT, -1000.0), (next_stamp + FUTURE, 1e30)):
+            cmd.publish(ri.pressure_msg(stamp, value))
         return 6
     pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [math.nan, 0.3]))
     pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [1e300, 0.3]))
@@ -53,7 +57,9 @@ def volley(kind: str, pubs: dict, next_stamp: int) -> int:
 
 def attacker(kind: str, namespace: str, rate: float) -> None:
     """The attacking process: paced to ``rate`` messages a second until killed."""
-    rclpy.init()
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("attacker", namespace=namespace)
     pubs = dict(cmd=node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS),
                 ref=node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS),
@@ -69,14 +75,15 @@ def attacker(kind: str, namespace: str, rate: float) -> None:
     node.create_subscription(JointState, ri.STATE, on_state, ri.CONTROL_QOS)
     sent, t0 = 0, time.monotonic()
     try:
-        while True:
+        while rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0)
             due = rate * (time.monotonic() - t0)
             while sent < due:
                 sent += volley(kind, pubs, latest[0] + DT)
             time.sleep(0.001)
-    except KeyboardInterrupt:
-        print(f"sent {sent} in {time.monotonic() - t0:.1f} s", flush=True)
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError):  # the bench's SIGINT
+        pass
+    print(f"sent {sent} in {time.monotonic() - t0:.1f} s, {time.process_time():.1f} s of CPU", flush=True)
 
 
 def attacked_run(spec, kind: str | None, rate: float):
@@ -112,6 +119,7 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--rate", type=float, default=18_000.0, help="hostile messages per second")
     ap.add_argument("--plant", choices=("physical", "linear"), default="linear")
+    ap.add_argument("--kinds", default="commands,inputs", help="attacks to run, comma-separated")
     ap.add_argument("--attacker", help=argparse.SUPPRESS)
     ap.add_argument("--namespace", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -123,7 +131,7 @@ def main():
     print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale | attacker |")
     print("|---|---:|---:|---:|---:|---|")
     calm = None
-    for kind in (None, "commands", "inputs", None):
+    for kind in (None, *args.kinds.split(","), None):
         final, states, report = attacked_run(spec, kind, args.rate)
         rate = float(final["loop_steps_per_s"])
         if calm is None:

@@ -17,6 +17,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
 from finger_common import ros_interface as ri  # noqa: E402
@@ -40,7 +41,7 @@ def loop_spec(plant: str = "physical", steps: int = 2000, mesh_every: int = 0, n
 def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0) -> dict:
     """Run ``spec`` to its end; the simulator's final diagnostics values. ``on_state`` gets every
     state (the listener is the state's second subscriber, as a recorder would be)."""
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # a stray SIGINT shows where it lands
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
     final = {}
 
@@ -79,8 +80,9 @@ def main():
     ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
     args = ap.parse_args()
     final = run_loop(loop_spec(args.plant, args.steps, args.mesh_every))
+    executor = os.environ.get(ri.EXECUTOR_VARIABLE, "single")
     print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {args.plant} plant, {final['step']} steps, "
-          f"{machine()}\n")
+          f"{executor} executor ({ri.EXECUTOR_VARIABLE}), {machine()}\n")
     overhead = 1e3 / float(final["loop_steps_per_s"]) - float(final["step_cpu_ms"])
     print("| control steps / s (wall) | latency median [ms] | latency p99 [ms] | simulator CPU per step [ms] "
           "| loop overhead per step [ms] |")

@@ -145,8 +145,12 @@ class Recorder(Node):
     def _flush(self):
         """The chunk in progress to disk (fsync), if anything came since the last flush."""
         if self.written_since_flush:
+            restored = self.writer.restored
             self.writer.flush()
             self.written_since_flush = False
+            if self.writer.restored > restored:
+                self.get_logger().warning(f"the bag {self.bag_path} was deleted while recording: put back, with "
+                                          f"everything recorded so far; recording goes on")
 
     def _on_message(self, name, stored, data: bytes, info):
         self.heard.add(name)
@@ -168,7 +172,7 @@ def main(args=None) -> int:
     code = 0
     try:
         node = Recorder()
-        ri.spin(node, stop, done=lambda: bool(node.idle_failure))
+        ri.spin(node, stop, done=lambda: bool(node.idle_failure), events=False)
         if node.idle_failure:
             print(f"recorder: {node.idle_failure}", file=sys.stderr)
             code = 1

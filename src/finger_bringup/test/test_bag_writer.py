@@ -231,3 +231,21 @@ def test_disk_full_on_metadata_yaml(tmp_path, monkeypatch):
     with pytest.raises(BagError, match=r'metadata\.yaml.*No space left'):
         w.close()
     assert sorted(os.listdir(path)) == ['meta_0.mcap']  # no metadata.yaml, no temporary file
+
+
+@pytest.mark.parametrize('when', ['before a flush', 'before close'])
+def test_a_bag_folder_deleted_while_recording_is_put_back_whole(tmp_path, when):
+    import shutil
+
+    path = tmp_path / 'deleted'
+    w, written = record_bag(path, n=6, chunk_size=512, close=False)
+    w.flush()
+    shutil.rmtree(path)  # a user cleaning up bags/ while a run records
+    if when == 'before a flush':
+        w.flush()
+        assert w.restored == 1 and (path / 'deleted_0.mcap').exists()
+        shutil.rmtree(path)  # and again
+    w.close()
+    assert w.restored == (2 if when == 'before a flush' else 1)
+    assert sorted(os.listdir(path)) == ['deleted_0.mcap', 'metadata.yaml']
+    check_messages(path, written)

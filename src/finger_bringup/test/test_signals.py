@@ -56,7 +56,7 @@ def test_a_signal_at_a_random_moment_ends_the_node_cleanly(tmp_path, target, how
     lines = [line for line in output.getvalue().splitlines() if line.startswith(f"[{target}]")]
     # a signal in the few ms before Python starts kills the process as the signal does (the shell's
     # 130): it had printed nothing, opened nothing, and so lost nothing
-    assert code == 0 or (code == -SIGNALS[how][0] and not lines), "\n".join(lines[-20:])
+    assert code == 0 or (code == -SIGNALS[how][0] and not lines), f"exit code {code}:\n" + "\n".join(lines[-20:])
     assert not [line for line in lines if "Traceback" in line or "Error:" in line], "\n".join(lines[-20:])
     if target == "recorder" and bag.exists():  # (a signal before it opened the bag leaves none)
         assert (bag / "metadata.yaml").is_file(), f"the bag was not closed: {sorted(p.name for p in bag.iterdir())}"

@@ -140,13 +140,44 @@ def _program() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
 
 
-def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05) -> None:
-    """Serve ``node`` until a signal, ``done()`` or shutdown; one executor for the node's whole life
-    (rclpy.spin_once(node) builds and tears one down at every call)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+EXECUTOR_VARIABLE = "FINGER_EXECUTOR"
+"""``single`` (the default) or ``events``: the executor of the loop's nodes."""
 
-    executor = SingleThreadedExecutor(context=node.context)
+
+def make_executor(context, events: bool = True):
+    """The SingleThreadedExecutor, or, with ``FINGER_EXECUTOR=events`` (and ``events``), rclpy's
+    EventsExecutor (rclpy.experimental, Jazzy 7.1 and later): its wait loop is C++, where the
+    SingleThreadedExecutor rebuilds a wait set in Python at every wake-up; the lockstep loop's
+    overhead falls from about 1.5 to 0.8 ms a step here (benchmarks/bench_loop.py). Not the
+    default: a signal landing inside its wait can be lost (a SystemError in 8 of 36 signal tests
+    of the recorder, an exit by SIGINT in 1 of 45 of the loop's nodes), and every node must stop
+    cleanly on every signal. An rclpy without it gets the SingleThreadedExecutor."""
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    choice = os.environ.get(EXECUTOR_VARIABLE, "single")
+    if choice not in ("events", "single"):
+        raise ValueError(f"{EXECUTOR_VARIABLE}={choice!r}: must be 'events' or 'single'")
+    if events and choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05, events: bool = True) -> None:
+    """Serve ``node`` until a signal, ``done()`` or shutdown; one executor for the node's whole life
+    (rclpy.spin_once(node) builds and tears one down at every call). ``events=False`` (the
+    recorder, which must close its bag on every signal and does not set the loop's speed) keeps
+    the SingleThreadedExecutor whatever FINGER_EXECUTOR says."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    executor = make_executor(node.context, events)
     executor.add_node(node)
     try:
         while rclpy.ok(context=node.context) and not stop and not done():

@@ -50,6 +50,8 @@ NODE_SETTINGS = {
     "frame_id": ("finger_base", "frame of the tip position and the mesh (x along the finger, y across)", None),
 }
 LATENCY_WINDOW = 2000
+DRAIN_LIMIT = 10_000
+"""Queued commands one callback takes at most, after its own (see FingerSimNode._on_commands)."""
 """Steps whose command latency the diagnostics' median and p99 are computed over."""
 LIVE = {"lockstep_timeout", "timeout_policy", "republish_period", "mesh_every", "diagnostics_every", "max_steps"}
 
@@ -102,7 +104,7 @@ class FingerSimNode(Node):
         self.pub_tip = self.create_publisher(PointStamped, ri.TIP, q)
         self.pub_mesh = self.create_publisher(Marker, ri.MESH, ri.LATEST_QOS)
         self.pub_diag = self.create_publisher(ri.DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
-        self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_command, q)
+        self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, q)
         self.create_service(Trigger, ri.RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.p("mode") == "realtime":
@@ -178,17 +180,35 @@ class FingerSimNode(Node):
     def _publish_state(self, fresh: bool):
         now = time.monotonic()
         obs = self.sim.observe()
-        every = self.p("mesh_every")
-        if fresh and every and self.k % every == 0:
-            self.pub_mesh.publish(self._mesh_marker())
+        # the state first: the controller answers it while this node publishes the rest (the
+        # reference publisher is a step ahead of /clock, so the reference is already there)
+        self.pub_state.publish(ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure))
+        self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
         tip = PointStamped()
         tip.header.stamp = ri.time_msg(self.t_ns)
         tip.header.frame_id = self.p("frame_id")
         tip.point = Point(x=float(obs.tip_position[0]), y=float(obs.tip_position[1]), z=0.0)
         self.pub_tip.publish(tip)
-        self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
-        self.pub_state.publish(ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure))
+        every = self.p("mesh_every")
+        if fresh and every and self.k % every == 0:
+            self.pub_mesh.publish(self._mesh_marker())
         self.side.published(now, fresh)
+
+    def _on_commands(self, msg: FluidPressure):
+        """This command, then every other one already queued (at most DRAIN_LIMIT): one executor
+        wake-up costs the SingleThreadedExecutor about 0.4 ms here, a take 20 us, so a flood of
+        stale or refused commands (18 000/s) would otherwise outrun the node, evict the real
+        command from the queue and stall the loop (benchmarks/bench_attack.py)."""
+        self._on_command(msg)
+        sub = self.cmd_sub
+        for _ in range(DRAIN_LIMIT):
+            if self.done:
+                return
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self._on_command(taken[0])
 
     def _on_command(self, msg: FluidPressure):
         action = self.side.on_command(ri.stamp_ns(msg.header.stamp), msg.fluid_pressure, time.monotonic())

@@ -10,6 +10,7 @@ Chunk compression is the storage plugin's (``--storage-preset-profile zstd_fast`
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import threading
@@ -79,11 +80,13 @@ class BagWriter:
         self._closed = False
         self._failed: str | None = None
         self._fd: int | None = None
+        self.restored = 0
+        """Times the file was deleted under the writer and put back whole (see _restore_if_deleted)."""
         self._lock = threading.RLock()  # callbacks of a multi-threaded executor may interleave
 
         created_dir = self._make_folder()
         try:
-            self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            self._fd = os.open(self.mcap_path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)  # read: see _restore_if_deleted
         except OSError as exc:
             self._remove_partial(created_dir)
             raise BagError(
@@ -249,8 +252,34 @@ class BagWriter:
         try:
             self._writer.flush()
             os.fsync(self._fd)
+            self._restore_if_deleted()
         except OSError as exc:
             raise self._fail(exc, 'flushing') from None
+
+    def _restore_if_deleted(self) -> None:
+        """If the file was deleted under the writer (its folder removed mid-run), put it back: the
+        folder re-created, the bytes so far copied from the still-open descriptor, writing goes on
+        in the new file. Nothing recorded is lost; ``restored`` says so."""
+        if os.fstat(self._fd).st_nlink > 0:
+            return
+        self.path.mkdir(parents=True, exist_ok=True)
+        new = os.open(self.mcap_path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            size, offset = self._sink.position, 0
+            while offset < size:
+                data = os.pread(self._fd, min(1 << 20, size - offset), offset)
+                if not data:
+                    raise OSError(errno.EIO, f'the deleted bag file ended at {offset} of {size} bytes')
+                offset += os.pwrite(new, data, offset)
+            os.lseek(new, size, os.SEEK_SET)
+            os.fsync(new)
+            fcntl.flock(new, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BaseException:
+            os.close(new)
+            raise
+        os.close(self._fd)
+        self._fd = self._sink.fd = new
+        self.restored += 1
 
     @property
     def message_counts(self) -> dict[str, int]:
@@ -279,6 +308,7 @@ class BagWriter:
             return
         meta = self.metadata()
         try:
+            self._restore_if_deleted()
             self._writer.add_metadata('rosbag2', {'serialized_metadata': dump_yaml(meta)})
             self._writer.finish()
             os.fsync(self._fd)
