@@ -50,9 +50,9 @@ NODE_SETTINGS = {
     "frame_id": ("finger_base", "frame of the tip position and the mesh (x along the finger, y across)", None),
 }
 LATENCY_WINDOW = 2000
+"""Steps whose command latency the diagnostics' median and p99 are computed over."""
 DRAIN_LIMIT = 10_000
 """Queued commands one callback takes at most, after its own (see FingerSimNode._on_commands)."""
-"""Steps whose command latency the diagnostics' median and p99 are computed over."""
 LIVE = {"lockstep_timeout", "timeout_policy", "republish_period", "mesh_every", "diagnostics_every", "max_steps"}
 
 
