@@ -34,11 +34,12 @@ def test_a_second_run_and_a_replay_into_a_live_namespace_are_refused(tmp_path):
                   "--out", tmp_path / "out", "--timeout", "120", "--trajectory", "{kind: sine, duration: 6000}")
     try:
         assert wait_for_publisher("/finger/state"), "the live run never came up"
-        second = finger("run", "--plant", "linear", "--steps", "5", "--no-record", "--name", "second",
+        second = finger("run", "--plant", "linear", "--steps", "2000", "--no-record", "--name", "second",
                         "--out", tmp_path / "out2")
         _, err = second.communicate(timeout=120)
         # refused by the command line's look at the graph, or, where discovery was slower than it
-        # waited, by the second simulator before its loop starts
+        # waited (2 s), by the second simulator once discovery shows it the first. A run of a few
+        # steps can end before either (a fresh-clone CI run: a 5-step second run finished, rc 0)
         assert (second.returncode == 2 and err.strip().splitlines()[-1].startswith("finger run: /finger is in use: /finger/")
                 or second.returncode == 1 and "/finger/state is already published by" in err
                 and "one run per namespace" in err), err[-3000:]
