@@ -15,7 +15,6 @@ whether every state of the run is the calm run's to the bit.
 """
 import argparse
 import math
-import os
 import subprocess
 import sys
 import time
@@ -101,8 +100,7 @@ def attacked_run(spec, kind: str | None, rate: float):
 
     if kind:
         proc = subprocess.Popen([sys.executable, __file__, "--attacker", kind, "--namespace", spec.namespace,
-                                 "--rate", str(rate)], stdout=subprocess.PIPE, text=True,
-                                env={**os.environ})
+                                 "--rate", str(rate)], stdout=subprocess.PIPE, text=True)
         time.sleep(2.0)  # the attacker is up and matched before the loop starts
     try:
         final = run_loop(spec, on_state=on_state)

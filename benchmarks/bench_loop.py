@@ -41,7 +41,7 @@ def loop_spec(plant: str = "physical", steps: int = 2000, mesh_every: int = 0, n
 def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0) -> dict:
     """Run ``spec`` to its end; the simulator's final diagnostics values. ``on_state`` gets every
     state (the listener is the state's second subscriber, as a recorder would be)."""
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # a stray SIGINT shows where it lands
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: a KeyboardInterrupt, the finally stops the nodes
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
     final = {}
 

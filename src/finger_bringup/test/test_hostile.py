@@ -131,21 +131,14 @@ def run(namespace, hostile):
 
 def test_nan_absurd_future_and_oversized_messages_change_nothing():
     """The commands are the whole of what the controller does: equal at every stamp, the run is
-    the same run (the simulator is deterministic in lockstep). Up to three pairs are run and one
-    must match to the bit (a loaded machine can make one pair differ); a defence that failed would
-    fail every pair."""
-    mismatches = []
-    for attempt in range(3):
-        calm, calm_wall = run(f"/calm{attempt}", hostile=False)
-        hostile, wall = run(f"/hostile{attempt}", hostile=True)
-        assert calm.failure is None and hostile.failure is None, (calm.failure, hostile.failure)
-        assert hostile.sent >= 10, f"the attack ran {hostile.sent} times"
-        assert sorted(calm.commands) == [k * DT for k in range(STEPS + 1)]  # the last state is answered too
-        real = {s: u for s, u in hostile.commands.items() if s < FUTURE}
-        refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
-        assert refusals and refusals[-1].name.endswith("pi_controller")
-        if real == calm.commands:
-            assert wall < 3 * calm_wall + 5, (wall, calm_wall)
-            return
-        mismatches.append(sorted(s for s in set(real) | set(calm.commands) if real.get(s) != calm.commands.get(s))[:5])
-    pytest.fail(f"the attack changed the controller's answers in every pair (first differing stamps: {mismatches})")
+    the same run (the simulator is deterministic in lockstep)."""
+    calm, calm_wall = run("/calm", hostile=False)
+    hostile, wall = run("/hostile", hostile=True)
+    assert calm.failure is None and hostile.failure is None, (calm.failure, hostile.failure)
+    assert hostile.sent >= 10, f"the attack ran {hostile.sent} times"
+    assert sorted(calm.commands) == [k * DT for k in range(STEPS + 1)]  # the last state is answered too
+    real = {s: u for s, u in hostile.commands.items() if s < FUTURE}
+    assert real == calm.commands, "the attack changed the controller's answers"
+    refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
+    assert refusals and refusals[-1].name.endswith("pi_controller")
+    assert wall < 3 * calm_wall + 5, (wall, calm_wall)

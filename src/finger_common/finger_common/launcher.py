@@ -429,7 +429,8 @@ class Launcher:
     def _clean_shared_memory(self) -> None:
         """A node that died by a signal (SIGKILL) left its Fast DDS segment in /dev/shm: remove those
         no live process holds (see finger_common.shm), once per run."""
-        if self.shm_cleaned is None and any(p.poll() is not None and p.poll() < 0 for p in self.processes.values()):
+        codes = [p.poll() for p in self.processes.values()]
+        if self.shm_cleaned is None and any(code is not None and code < 0 for code in codes):
             self.shm_cleaned = shm.clean() or ""
 
     def _reap(self) -> None:

@@ -324,8 +324,10 @@ class FingerSimNode(Node):
             return
         me = self.get_fully_qualified_name()
         for status in msg.status:
+            if status.name != me:  # every node's diagnostics come here: skip the others' unread
+                continue
             values = {kv.key: kv.value for kv in status.values}
-            if status.name != me or values.get("run_id", self.run_id) == self.run_id:
+            if values.get("run_id", self.run_id) == self.run_id:
                 continue
             try:
                 theirs = float(values.get("run_started_at", "nan"))
