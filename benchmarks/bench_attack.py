@@ -11,7 +11,8 @@ publishing ``--rate`` messages a second for the whole run, then calm again (the 
   /clock and a state 50 000 s ahead (what the controllers refuse).
 
 Prints the loop's control steps per wall second, the loss against the first calm run, and
-whether every state of the run is the calm run's to the bit.
+whether every state the listener heard is the calm run's to the bit (under a flood of states the
+listener itself can miss some: it is a subscriber like any other).
 """
 import argparse
 import math
@@ -118,25 +119,35 @@ def main():
     ap.add_argument("--rate", type=float, default=18_000.0, help="hostile messages per second")
     ap.add_argument("--plant", choices=("physical", "linear"), default="linear")
     ap.add_argument("--kinds", default="commands,inputs", help="attacks to run, comma-separated")
+    ap.add_argument("--lockstep-timeout", type=float, default=None,
+                    help="finger_sim's lockstep_timeout [s] (default the shipped 1 s, then it holds the pressure: "
+                         "a loop starved of CPU makes another run; a long one keeps it the same run, slower)")
     ap.add_argument("--attacker", help=argparse.SUPPRESS)
     ap.add_argument("--namespace", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.attacker:
         return attacker(args.attacker, args.namespace, args.rate)
     spec = loop_spec(args.plant, args.steps, name="bench_attack")
+    if args.lockstep_timeout is not None:
+        spec = spec.with_parameters("finger_sim", {"lockstep_timeout": args.lockstep_timeout})
     print(f"lockstep PI loop under attack, {args.plant} plant, {args.steps} steps, {args.rate:g} hostile "
-          f"messages/s, {machine()}\n")
-    print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale | attacker |")
-    print("|---|---:|---:|---:|---:|---|")
+          f"messages/s, lockstep_timeout {args.lockstep_timeout or 'as shipped'}, {machine()}\n")
+    print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale "
+          "| lockstep timeouts | attacker |")
+    print("|---|---:|---:|---:|---:|---:|---|")
     calm = None
     for kind in (None, *args.kinds.split(","), None):
         final, states, report = attacked_run(spec, kind, args.rate)
         rate = float(final["loop_steps_per_s"])
         if calm is None:
             calm = (rate, states)
-        same = sum(1 for s, theta in calm[1].items() if states.get(s) == theta)
-        print(f"| {kind or 'calm'} | {rate:.1f} | {100 * (1 - rate / calm[0]):.1f} % | {same} / {len(calm[1])} | "
-              f"{final.get('refused', '?')} / {final.get('stale', '?')} | {report or '-'} |", flush=True)
+        # the listener may miss states under a flood (its own queue): count those it heard that differ
+        heard = [s for s in calm[1] if s in states]
+        differ = sum(1 for s in heard if states[s] != calm[1][s])
+        print(f"| {kind or 'calm'} | {rate:.1f} | {100 * (1 - rate / calm[0]):.1f} % | "
+              f"{len(heard) - differ} / {len(heard)} heard ({differ} differ) | "
+              f"{final.get('refused', '?')} / {final.get('stale', '?')} | {final.get('timeouts', '?')} "
+              f"| {report or '-'} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,10 @@ After a fault-free warm-up (the rate's reference window), a fault every ``--faul
 on a random finger: SIGKILL of the controller, restarted after a pause; SIGKILL of the recorder,
 restarted into a new bag folder (the killed bag is repaired with finger_common.bag.repair at the
 end); a restart of the reference publisher (SIGKILL or SIGINT); a burst of bad commands (NaN, ±inf,
-negative, huge) on pressure_cmd from a stranger node. Simulators are not killed: the checks follow
+negative, huge) on pressure_cmd from a stranger node; and, from that stranger, hostile inputs to
+the controller (NaN, inf and 1e300 rad references, a /clock 50 000 s ahead), a flood of 3 000 commands stamped where no step waits, and a replay of
+bags/pi_reference into the live namespace (`finger play --remap /finger:=<ns>`, which must be
+refused). A hostile fault passes when it is refused and the loop holds no step for it. Simulators are not killed: the checks follow
 one simulator's continuity, and a restarted simulator would start a new finger at t = 0. The last
 ``--quiet`` seconds are fault-free; then each simulator is told to stop cleanly a few steps later
 (its live ``max_steps`` parameter), which gives its exact step count.

@@ -1,21 +1,32 @@
 """The faults: when they come, on which finger, and when the killed node is back."""
 from __future__ import annotations
 
+import os
 import random
 import signal
+import subprocess
+import sys
+from pathlib import Path
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from finger_bringup.soak_checks import has_recorded
 
+from finger_common.paths import child_env
+
 from .nodes import Finger, Instance
-from .observer import HUGE_VALUE
+from .observer import FLOOD, HUGE_VALUE
 
 if TYPE_CHECKING:
     from .run import Soak
 
-FAULT_KINDS = ("controller", "recorder", "reference", "bad_commands")
-FAULT_WEIGHTS = (3, 2, 2, 2)
+FAULT_KINDS = ("controller", "recorder", "reference", "bad_commands", "bad_inputs", "flood", "replay")
+FAULT_WEIGHTS = (3, 2, 2, 2, 2, 1, 1)
+HOSTILE = ("bad_inputs", "flood", "replay")
+"""Faults from a stranger in the namespace, judged by what the loop did next: they come to a finger
+whose nodes are all up (a restart's lockstep timeouts would look like the fault's)."""
+REPLAY_BAG = Path(__file__).resolve().parents[2] / "bags" / "pi_reference"
+"""The committed bag a replay fault plays into a live namespace (from /finger, by --remap)."""
 
 
 @dataclass(eq=False)
@@ -35,6 +46,12 @@ class Fault:
     successor: Instance | None = None
     recovered: float | None = None
     """Soak time [s] at which the successor was back, by the checks' rule."""
+    sent: tuple[int, int] = (0, 0)
+    """What a bad-inputs fault sent to be refused: (states, references)."""
+    step_before: int | None = None
+    """The loop's newest step when a hostile fault came."""
+    player: subprocess.Popen | None = None
+    """A replay fault's `finger play`, refused (we hope) by the time the soak judges."""
 
 
 def fault_schedule(rng: random.Random, start: float, stop: float, every: float) -> list[tuple[float, str]]:
@@ -62,13 +79,18 @@ def inject(soak: Soak, kind: str) -> bool:
     t = soak.t()
     busy = {fa.finger for fa in soak.faults if fa.victim is not None and not back(soak, fa)}
     candidates = [f for f in soak.fingers if f not in busy or kind == "bad_commands"]
+    if kind in HOSTILE:
+        candidates = [f for f in candidates if f.current.get("controller") is not None]
     if kind == "recorder":  # a recorder killed before a state reached its file leaves nothing to read
         candidates = [f for f in candidates if f.current.get("recorder") is not None
                       and recorded(f.current["recorder"], f.ns)]
     if not candidates:
         return False
     f = soak.rng.choice(candidates)
-    fault = send_bad_commands(soak, f, t) if kind == "bad_commands" else kill(soak, f, kind, t)
+    if kind in HOSTILE:
+        fault = hostile(soak, f, kind, t)
+    else:
+        fault = send_bad_commands(soak, f, t) if kind == "bad_commands" else kill(soak, f, kind, t)
     soak.faults.append(fault)
     return True
 
@@ -80,6 +102,24 @@ def send_bad_commands(soak: Soak, f: Finger, t: float) -> Fault:
     fault = Fault(t, f, "bad_commands", f"{refusable} refusable (NaN, inf, -inf, -1000 Pa) + {huge} huge "
                                         f"({HUGE_VALUE:g} Pa)")
     soak.say(f"{f.ns}: bad commands: {fault.detail}")
+    return fault
+
+
+def hostile(soak: Soak, f: Finger, kind: str, t: float) -> Fault:
+    """A stranger's messages into the live loop: bad inputs to the controller, a flood of commands,
+    or a bag replayed into the namespace (which `finger play` must refuse)."""
+    fault = Fault(t, f, kind, "", step_before=soak.observer.last_step(f.ns))
+    if kind == "bad_inputs":
+        fault.sent = soak.observer.send_bad_inputs(f.ns)
+        fault.detail = f"{fault.sent[1]} references (NaN, inf, 1e300 rad) into the controller, a /clock 50 000 s ahead"
+    elif kind == "flood":
+        fault.detail = f"{soak.observer.flood(f.ns)} commands of {FLOOD} stamped where no step waits, at once"
+    else:
+        cmd = [sys.executable, "-m", "finger_bringup.cli", "play", str(REPLAY_BAG), "--remap", f"/finger:={f.ns}"]
+        fault.player = subprocess.Popen(cmd, env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                        stdin=subprocess.DEVNULL, text=True)
+        fault.detail = f"finger play {REPLAY_BAG.name} --remap /finger:={f.ns} (into the live loop)"
+    soak.say(f"{f.ns}: {kind}: {fault.detail}")
     return fault
 
 

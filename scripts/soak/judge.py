@@ -33,7 +33,8 @@ def judge(soak: Soak) -> tuple[list[dict], dict]:
     facts = {"fingers": {}, "bags": [], "memory": [], "rates": {}}
     recovery_times(soak)
     checks = bag_checks(soak, facts)  # the others read the bags' facts, the rate the recorders' recovery
-    for check in (live_check, bad_commands_check, recovery_check, memory_check, rate_check, processes_check):
+    for check in (live_check, bad_commands_check, hostile_check, recovery_check, memory_check, rate_check,
+                  processes_check):
         checks.append(check(soak, facts))
     return checks, facts
 
@@ -106,6 +107,68 @@ def bad_commands_check(soak: Soak, facts: dict) -> dict:
                 detail="; ".join(bad) or (f"{total} NaN/inf/negative commands sent, as many refused (the state "
                                           f"untouched); huge ones clamped or stale" if total
                                           else "none sent, none refused"))
+
+
+JUDGED_WITHIN = 5.0
+"""Seconds after a hostile fault in which the loop must show it was ridden out."""
+
+
+def hostile_check(soak: Soak, facts: dict) -> dict:
+    """A stranger's inputs, flood or replay: refused, and the loop held no step for it (no lockstep
+    timeout and steps made in the JUDGED_WITHIN s after)."""
+    problems, counts = [], {}
+    for fault in (fa for fa in soak.faults if fa.kind in ("bad_inputs", "flood", "replay")):
+        where = f"{fault.finger.ns} {fault.kind} at {fault.t - soak.t0:.1f} s"
+        counts[fault.kind] = counts.get(fault.kind, 0) + 1
+        if any(fa.finger is fault.finger and fa.kind in ("controller", "reference")
+               and 0 <= fa.t - fault.t < JUDGED_WITHIN for fa in soak.faults):
+            counts[fault.kind] -= 1  # a loop node was killed right after: the loop's pause is that kill's
+            continue
+        problems += [f"{where}: {p}" for p in loop_held(soak, fault)]
+        if fault.kind == "bad_inputs":
+            problems += [f"{where}: {p}" for p in inputs_refused(soak, fault)]
+        elif fault.kind == "replay":
+            try:
+                out, _ = fault.player.communicate(timeout=60)
+            except Exception as exc:
+                problems.append(f"{where}: finger play did not end ({exc})")
+                continue
+            if fault.player.returncode == 0 or "is already published by" not in out:
+                problems.append(f"{where}: finger play was not refused (exit {fault.player.returncode}): "
+                                f"{out.strip().splitlines()[-1:] or ''}")
+    judged = ", ".join(f"{n} {k}" for k, n in counts.items()) or "none"
+    return dict(name="hostile inputs ridden out", ok=not problems,
+                detail="; ".join(problems) or f"{judged}: every bad input refused by the controller, every replay "
+                                               "refused by finger play, no lockstep timeout and steps made after each")
+
+
+def loop_held(soak: Soak, fault) -> list[str]:
+    d = soak.observer.diag[fault.finger.ns]
+    inside = [i for i, t in enumerate(d["t"]) if fault.t <= t <= fault.t + JUDGED_WITHIN]
+    before = [i for i, t in enumerate(d["t"]) if t < fault.t]
+    if not inside or not before:
+        return ["no simulator diagnostics around it"]
+    i0, i1 = before[-1], inside[-1]
+    out = []
+    if d["timeouts"][i1] > d["timeouts"][i0]:
+        out.append(f"{d['timeouts'][i1] - d['timeouts'][i0]:.0f} lockstep timeouts after it")
+    if d["step"][i1] - d["step"][i0] < 20:
+        out.append(f"only {d['step'][i1] - d['step'][i0]:.0f} steps in the {JUDGED_WITHIN:g} s after it")
+    return out
+
+
+def inputs_refused(soak: Soak, fault) -> list[str]:
+    """The controller's own counts rose by what was sent (counted from 0 by the instance then running)."""
+    ctl = next((i for i in fault.finger.instances if i.role == "controller" and i.started <= fault.t
+                and (i.ended is None or i.ended > fault.t)), None)
+    t, states, refs = soak.observer.refused_inputs[fault.finger.ns]
+    base = [k for k in range(len(t)) if ctl is not None and ctl.started <= t[k] < fault.t]
+    s0, r0 = (states[base[-1]], refs[base[-1]]) if base else (0.0, 0.0)
+    after = [k for k in range(len(t)) if fault.t <= t[k] <= fault.t + JUDGED_WITHIN]
+    if any(states[k] >= s0 + fault.sent[0] and refs[k] >= r0 + fault.sent[1] for k in after):
+        return []
+    seen = f"{states[after[-1]] - s0:.0f} states, {refs[after[-1]] - r0:.0f} references" if after else "no report"
+    return [f"sent {fault.sent[0]} states and {fault.sent[1]} references to refuse, the controller reported {seen}"]
 
 
 def recovery_check(soak: Soak, facts: dict) -> dict:

@@ -13,6 +13,10 @@ from .nodes import DT_NS, Finger, now
 
 REFUSED_VALUES = (math.nan, math.inf, -math.inf, -1000.0)
 HUGE_VALUE = 1e12
+FUTURE_NS = 50_000 * 1_000_000_000
+"""How far ahead the fake /clock and state of a bad-inputs fault are (the controllers' horizon is 10 s)."""
+FLOOD = 3000
+"""Commands in one flood: stale and far-future stamps, each a valid pressure (1 kPa)."""
 
 
 class Observer:
@@ -26,11 +30,13 @@ class Observer:
         from rclpy.signals import SignalHandlerOptions
         from diagnostic_msgs.msg import DiagnosticArray
         from rcl_interfaces.srv import SetParameters
+        from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import FluidPressure, JointState
+        from trajectory_msgs.msg import JointTrajectory
 
         from finger_common import ros_interface as ri
 
-        self.ri, self.rclpy, self.epoch = ri, rclpy, epoch
+        self.ri, self.rclpy, self.epoch, self.Clock = ri, rclpy, epoch, Clock
         self.context = rclpy.Context()
         rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("soak_observer", context=self.context, start_parameter_services=False)
@@ -40,11 +46,17 @@ class Observer:
                                 last={}, done_step=None) for f in fingers}
         self.states = {f.ns: StampTracker(DT_NS) for f in fingers}
         self.pubs, self.param_clients = {}, {}
+        self.input_pubs = {}
+        self.refused_inputs = {f.ns: (array.array("d"), array.array("d"), array.array("d")) for f in fingers}
+        """Each finger's controller's refused inputs as it reports them: (time, states, references)."""
         self.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, ri.CONTROL_QOS)
         for f in fingers:
             self.node.create_subscription(JointState, f"{f.ns}/{ri.STATE}",
                                           lambda data, ns=f.ns: self._on_state(ns, data), ri.CONTROL_QOS, raw=True)
             self.pubs[f.ns] = self.stranger.create_publisher(FluidPressure, f"{f.ns}/{ri.PRESSURE_CMD}", ri.CONTROL_QOS)
+            self.input_pubs[f.ns] = dict(
+                reference=self.stranger.create_publisher(JointTrajectory, f"{f.ns}/{ri.REFERENCE}", ri.CONTROL_QOS),
+                clock=self.stranger.create_publisher(Clock, f"{f.ns}/clock", ri.CONTROL_QOS))
             self.param_clients[f.ns] = self.node.create_client(SetParameters, f"{f.ns}/finger_sim/set_parameters")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -67,6 +79,7 @@ class Observer:
         for status in msg.status:
             ns = self.by_sim.get(status.name)
             if ns is None:
+                self._on_controller_status(t, status)
                 continue
             values = {kv.key: kv.value for kv in status.values}
             d = self.diag[ns]
@@ -79,6 +92,17 @@ class Observer:
             d["last"] = values
             if status.message.startswith("done after"):
                 d["done_step"] = int(values["step"])
+
+    def _on_controller_status(self, t: float, status) -> None:
+        """A controller's report of refused inputs (its counts start again when it is restarted)."""
+        ns, _, name = status.name.rpartition("/")
+        values = {kv.key: kv.value for kv in status.values}
+        if ns not in self.refused_inputs or not name.endswith("_controller") or "refused_state" not in values \
+                and "refused_reference" not in values:
+            return
+        series = self.refused_inputs[ns]
+        for column, value in zip(series, (t, values.get("refused_state", 0), values.get("refused_reference", 0))):
+            column.append(float(value))
 
     def last_step(self, ns: str) -> int | None:
         return self.states[ns].steps(self.states[ns].last)
@@ -94,6 +118,32 @@ class Observer:
             pub.publish(self.ri.pressure_msg(stamp, v))
         pub.publish(self.ri.pressure_msg(stamp, HUGE_VALUE))
         return len(REFUSED_VALUES), 1
+
+    def send_bad_inputs(self, ns: str) -> tuple[int, int]:
+        """Into the controller: NaN, inf and 1e300 rad references and a /clock 50 000 s ahead.
+        Returns the (states, references) to be refused. (No fake states: every subscriber of the
+        state topic, the recorder and this observer too, would take them for the finger's; the
+        controllers' refusal of those is test_hostile.py's.)"""
+        ri, pubs = self.ri, self.input_pubs[ns]
+        if pubs["reference"].get_subscription_count() == 0:
+            return 0, 0
+        stamp = self.states[ns].last or 0
+        for value in (math.nan, math.inf, 1e300):
+            pubs["reference"].publish(ri.reference_msg(stamp + DT_NS, DT_NS * 1e-9, [value, 0.3]))
+        pubs["clock"].publish(self.Clock(clock=ri.time_msg(stamp + FUTURE_NS)))
+        return 0, 3
+
+    def flood(self, ns: str) -> int:
+        """FLOOD valid-valued commands stamped where no step waits (before the loop's newest state
+        and far after it), as fast as this process can publish them. Returns how many were sent."""
+        pub = self.pubs[ns]
+        if pub.get_subscription_count() == 0:
+            return 0
+        stamp = self.states[ns].last or 0
+        for i in range(FLOOD):
+            pub.publish(self.ri.pressure_msg(max(0, stamp - DT_NS * (1 + i % 50)) if i % 2 else stamp + FUTURE_NS,
+                                             1000.0))
+        return FLOOD
 
     def set_max_steps(self, ns: str, steps: int, timeout: float = 10.0) -> bool:
         from rcl_interfaces.srv import SetParameters

@@ -75,9 +75,9 @@ def describe_run(*, spec_file: Path | None = None, controller: str = "pi", contr
     return with_simulator_plant(spec)
 
 
-def simulator_plant(spec: RunSpec) -> tuple[float, float] | None:
-    """(solver.dt, limits.p_max) of the run's simulator from its parameters (files, then inline), or
-    None when they do not make a valid plant (the simulator itself then says why, at start-up)."""
+def simulator_config(spec: RunSpec):
+    """The run's simulator's FingerConfig from its parameters (files, then inline), or None when
+    they do not make a valid plant (the simulator itself then says why, at start-up)."""
     import yaml
 
     from finger_sim.config import ConfigError, FingerConfig, setting_table
@@ -99,10 +99,9 @@ def simulator_plant(spec: RunSpec) -> tuple[float, float] | None:
         else:
             walk(item)
     try:
-        config = FingerConfig().replace(**flat)
+        return FingerConfig().replace(**flat)
     except (ConfigError, TypeError, ValueError):
         return None
-    return config.solver.dt, config.limits.p_max
 
 
 def _ros_parameter_sections(data) -> list[dict]:
@@ -119,16 +118,27 @@ def _ros_parameter_sections(data) -> list[dict]:
 
 def with_simulator_plant(spec: RunSpec) -> RunSpec:
     """Every controller node told the simulator's dt and p_max (finger_common.plant_check refuses a
-    controller file made for others; the PI takes them as its own)."""
-    plant = simulator_plant(spec)
-    if plant is None:
+    controller file made for others; the PI takes them as its own); the reference publisher told
+    the dt (its preview points are the simulator's steps) and the angles the plant can hold."""
+    config = simulator_config(spec)
+    if config is None:
         return spec
+    dt, p_max = float(config.solver.dt), float(config.limits.p_max)
     controllers = {e.node for e in registry().values()}
     for node in spec.node_names:
         if node in controllers:
-            spec = spec.with_parameters(node, {"simulator_dt": float(plant[0]), "simulator_p_max": float(plant[1])})
-    if "reference_publisher" in spec.node_names:  # its preview points are the simulator's steps
-        spec = spec.with_parameters("reference_publisher", {"dt": float(plant[0])})
+            spec = spec.with_parameters(node, {"simulator_dt": dt, "simulator_p_max": p_max})
+    if "reference_publisher" in spec.node_names:
+        from finger_sim.errors import FingerSimError
+        from finger_sim.reach import static_reach
+
+        values = {"dt": dt}
+        try:
+            reach = static_reach(config)
+            values.update(reachable_min=reach.low, reachable_max=reach.high)
+        except (FingerSimError, RuntimeError):  # a plant that cannot be built or settle: the simulator says why
+            pass
+        spec = spec.with_parameters("reference_publisher", values)
     return spec
 
 

@@ -142,3 +142,42 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
     assert refusals and refusals[-1].name.endswith("pi_controller")
     assert wall < 3 * calm_wall + 5, (wall, calm_wall)
+
+
+def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_restart():
+    """A /clock tick 50 000 s ahead is no simulator's (it steps by dt): no reference for it; a tick
+    back at 0 is a restarted simulator: followed."""
+    import os
+    import subprocess
+
+    from finger_common.launcher import find_executable
+
+    ns = "/future_clock"
+    proc = subprocess.Popen([str(find_executable("finger_sim", "reference_publisher")), "--ros-args",
+                             "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"], env={**os.environ, **child_env()},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
+    node = rclpy.create_node("clock_faker", namespace=ns)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    stamps = []
+    node.create_subscription(JointTrajectory, ri.REFERENCE, lambda m: stamps.append(ri.stamp_ns(m.header.stamp)),
+                             ri.CONTROL_QOS)
+    clock = node.create_publisher(Clock, "clock", ri.CONTROL_QOS)
+    try:
+        end = time.monotonic() + 30
+        while clock.get_subscription_count() == 0 or node.count_publishers(ri.REFERENCE) == 0:
+            assert time.monotonic() < end and proc.poll() is None, "the reference publisher did not come up"
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)  # its subscription matched ours too
+        for tick in (20 * DT, 20 * DT + FUTURE, 21 * DT, 0):
+            clock.publish(Clock(clock=ri.time_msg(tick)))
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert sorted(set(stamps)) == [0, DT, 20 * DT, 21 * DT, 22 * DT], (stamps, out)
+    assert "ignored a /clock tick 50000 s ahead of the last (1 so far)" in out and proc.returncode == 0, out

@@ -1,4 +1,4 @@
-"""The soak's rules on made-up data, and a short soak of the real graph (scripts/soak.py, about 50 s).
+"""The soak's rules on made-up data, and a short soak of the real graph (scripts/soak.py, about 65 s).
 
 The short soak runs 2 fingers for 33 s of lockstep with a fault every 3 s between its 8 s warm-up and
 its 10 s quiet end, so each kind comes at least once: a controller SIGKILLed and restarted, a recorder
@@ -94,18 +94,19 @@ def test_a_short_soak_with_faults_passes_every_check(tmp_path):
     pytest.importorskip("rclpy")
     pytest.importorskip("rosbags")
     out, bags = tmp_path / "results", tmp_path / "bags"
-    cmd = [sys.executable, str(SOAK), "--minutes", "0.55", "--fingers", "2", "--warmup", "8", "--quiet", "10",
+    cmd = [sys.executable, str(SOAK), "--minutes", "0.7", "--fingers", "2", "--warmup", "8", "--quiet", "10",
            "--fault-every", "3", "--restart-pause", "0.3", "1.0", "--rss-every", "1", "--rss-limit-pct", "300",
            "--rate-min-fraction", "0.3", "--bags", str(bags), "--out", str(out), "--seed", "7",
            "--nice", os.environ.get("SOAK_TEST_NICE", "0")]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=110)
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=150)
     said = done.stdout[-4000:] + done.stderr[-2000:]
     assert done.returncode == 0, said
     summary = json.loads((out / "soak.json").read_text())
     checks = {c["name"]: c["ok"] for c in summary["checks"]}
-    assert all(checks.values()) and len(checks) == 8, checks
+    assert all(checks.values()) and len(checks) == 9, checks
     kinds = {f["kind"] for f in summary["faults"]}
-    assert kinds == {"controller", "recorder", "reference", "bad_commands"}, summary["faults"]
+    assert kinds == {"controller", "recorder", "reference", "bad_commands", "bad_inputs", "flood", "replay"}, \
+        summary["faults"]
     killed = [b for b in summary["bags"] if b["killed"]]
     assert killed and all(b["readable"] for b in summary["bags"])
     for b in killed:  # repaired in place, the damaged original kept beside it

@@ -11,6 +11,7 @@ it waits) gets the same answer again without touching the controller's memory (t
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -22,6 +23,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
 
@@ -35,11 +37,15 @@ class ControllerNode(Node):
         self.answerer = Answerer(self._decide)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        # raw: a message's size is checked before any work is spent turning it into Python objects
-        self.create_subscription(JointState, ri.STATE, lambda data: self._bounded(
-            "state", data, JointState, self._on_state), ri.CONTROL_QOS, raw=True)
-        self.create_subscription(JointTrajectory, ri.REFERENCE, lambda data: self._bounded(
-            "reference", data, JointTrajectory, self._on_reference), ri.CONTROL_QOS, raw=True)
+        # raw: a message's size is checked, and its stamp and angles read (finger_common.cdr), before
+        # any work is spent turning it into Python objects
+        self.readers = {"state": (JointState, cdr.read_state, ri.read_state, self.answerer.on_state),
+                        "reference": (JointTrajectory, cdr.read_reference, ri.read_reference,
+                                      self.answerer.on_reference)}
+        self.subs = {what: self.create_subscription(self.readers[what][0], getattr(ri, what.upper()),
+                                                    functools.partial(self._drain, what), ri.CONTROL_QOS, raw=True)
+                     for what in self.readers}
+        self.ignored = ri.RareWarning(self.get_logger())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
         self.create_timer(1.0, self._report_refusals)  # at most one report a second, however many arrive
@@ -51,27 +57,27 @@ class ControllerNode(Node):
         response.success, response.message = True, "controller memory cleared"
         return response
 
-    def _bounded(self, what: str, data: bytes, kind, handle):
+    def _drain(self, what: str, data: bytes):
+        """This message, then every one already queued on its topic: a flood of inputs the
+        answerer refuses must not outrun the node and evict the real state (ri.take_queued)."""
+        self._take(what, data)
+        for queued in ri.take_queued(self.subs[what]):
+            self._take(what, queued)
+
+    def _take(self, what: str, data: bytes):
         if len(data) > MESSAGE_BYTES_LIMIT:
             self.answerer.refuse(what, f"{len(data)} bytes (at most {MESSAGE_BYTES_LIMIT})")
             return
-        handle(deserialize_message(data, kind))
-
-    def _on_state(self, msg: JointState):
+        kind, read_bytes, read_message, answer = self.readers[what]
         try:
-            ns, theta = ri.read_state(msg)
+            values = read_bytes(data)
+            if values is None:  # not little-endian CDR: rclpy's own deserialization
+                values = read_message(deserialize_message(data, kind))
         except ValueError as exc:
-            self.get_logger().warning(f"ignored state: {exc}", throttle_duration_sec=5.0)
+            problem = str(exc)
+            self.ignored(lambda n: f"ignored {what}: {problem} ({n} ignored so far)")
             return
-        self._publish(self.answerer.on_state(ns, theta))
-
-    def _on_reference(self, msg: JointTrajectory):
-        try:
-            ns, preview = ri.read_reference(msg)
-        except ValueError as exc:
-            self.get_logger().warning(f"ignored reference: {exc}", throttle_duration_sec=5.0)
-            return
-        self._publish(self.answerer.on_reference(ns, preview))
+        self._publish(answer(*values))
 
     def _decide(self, theta: float, preview: list[float]) -> float:
         pressure, memory = self.controller.act(self.memory, theta, preview)

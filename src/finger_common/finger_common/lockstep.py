@@ -193,13 +193,17 @@ class Answerer:
         if not (math.isfinite(theta) and abs(theta) <= ANGLE_LIMIT) or stamp < 0:
             self.refuse("state", f"tip angle {theta!r} rad at stamp {stamp} (no finger's)")
             return None
-        if self.answered is not None:
-            ahead = stamp - self.answered[0]
-            if ahead == 0:
-                return self.answered
+        # the loop's time: its last answer; before the first, the state it waits with (so a state
+        # from the future sent before the loop starts cannot become the loop's time)
+        anchor = self.answered[0] if self.answered is not None else self.latest_state
+        if anchor is not None:
+            ahead = stamp - anchor
             if ahead > HORIZON_NS:
                 self.refuse("state", f"stamp {stamp * 1e-9:.3f} s is {ahead * 1e-9:.0f} s ahead of the loop")
                 return None
+        if self.answered is not None:
+            if ahead == 0:
+                return self.answered
             if -HORIZON_NS <= ahead < 0:
                 return None  # a late duplicate of an older state
         self.latest_state = stamp
@@ -214,7 +218,10 @@ class Answerer:
             self.refuse("reference", f"values beyond a finger's angles (|theta_r| <= {ANGLE_LIMIT:.3f} rad) "
                                       f"or not numbers at stamp {stamp}")
             return None
-        if self.latest_state is not None and abs(stamp - self.latest_state) > HORIZON_NS:
+        # near the newest state (a restarted simulator's too) or the last answer (a stranger's
+        # state stamped long ago must not make the loop's own references look far)
+        near = [t for t in (self.latest_state, self.answered[0] if self.answered else None) if t is not None]
+        if near and all(abs(stamp - t) > HORIZON_NS for t in near):
             self.refuse("reference", f"stamp {stamp * 1e-9:.3f} s is far from the loop's "
                                       f"{self.latest_state * 1e-9:.3f} s")
             return None

@@ -5,6 +5,10 @@ RELIABLE so bags and any subscriber connect; a best-effort subscriber still rece
 """
 from __future__ import annotations
 
+import math
+import time
+from typing import Callable
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from builtin_interfaces.msg import Time
@@ -187,6 +191,41 @@ def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05, event
     finally:
         executor.remove_node(node)
         executor.shutdown(timeout_sec=0)
+
+
+class RareWarning:
+    """A warning said at most once a `period` of wall time, counting what it did not say. rclpy's own
+    ``throttle_duration_sec`` still looks up the caller's frame and file on every call (about
+    0.2 ms): under a flood of fake /clock ticks that was the reference publisher's whole time."""
+
+    def __init__(self, logger, period: float = 5.0):
+        self.logger, self.period = logger, period
+        self.count, self.said_at = 0, -math.inf
+
+    def __call__(self, message: Callable[[int], str]) -> None:
+        """Count one; say ``message(count so far)`` if the last saying is `period` s old."""
+        self.count += 1
+        now = time.monotonic()
+        if now - self.said_at >= self.period:
+            self.said_at = now
+            self.logger.warning(message(self.count))
+
+
+DRAIN_LIMIT = 10_000
+"""Queued messages one callback takes at most after its own (see `take_queued`)."""
+
+
+def take_queued(sub, limit: int = DRAIN_LIMIT):
+    """The messages already queued on `sub` (at most `limit`), taken in this callback: an executor
+    wake-up costs the SingleThreadedExecutor about 0.4 ms here, a take about 20 us, so a flood of
+    messages the node refuses (18 000/s) would otherwise outrun the node, evict the real ones from
+    the queue and stall the loop (benchmarks/bench_attack.py). Raw subscriptions give bytes."""
+    for _ in range(limit):
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        if taken is None:
+            return
+        yield taken[0]
 
 
 OWNED = (STATE, PRESSURE_CMD, REFERENCE)

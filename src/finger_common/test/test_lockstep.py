@@ -274,6 +274,29 @@ def test_a_state_from_the_future_is_refused_not_adopted():
     assert a.on_reference(50_000 * 10**9, [0.1]) is None and a.refused == {"state": 1, "reference": 1}
 
 
+def test_a_state_from_the_future_before_the_first_answer_does_not_become_the_loops_time():
+    """A stranger's state 50 000 s ahead, sent before the loop starts (bench_attack.py's flood had
+    it adopted: every real reference then looked far from the loop, and no state was answered)."""
+    c = Controller()
+    a = ls.Answerer(c)
+    future = 50_000 * 10**9
+    assert a.on_state(future, 0.3) is None  # nothing to tell it by yet: it waits for its reference
+    assert a.on_state(0, 0.0) is None  # the real one, 50 000 s back, is followed
+    assert a.on_state(future, 0.3) is None and a.refused == {"state": 1}
+    assert a.on_reference(0, [0.1]) == (0, 1e3) and c.calls == [(0.0, [0.1])]
+
+
+def test_a_state_stamped_long_ago_does_not_make_the_loops_references_look_far():
+    c = Controller()
+    a = ls.Answerer(c)
+    t = 100 * 10**9
+    a.on_reference(t, [0.1])
+    assert a.on_state(t, 0.0) == (t, 1e3)
+    assert a.on_state(0, 0.5) is None  # 100 s back: a restart, as far as anyone can tell; waits
+    assert a.on_reference(t + DT_NS, [0.1]) is None and a.refused == {}  # the loop's next one is kept
+    assert a.on_state(t + DT_NS, 0.0) == (t + DT_NS, 2e3)
+
+
 def test_a_restarted_simulator_is_followed_but_a_late_duplicate_is_not():
     c = Controller()
     a = ls.Answerer(c)

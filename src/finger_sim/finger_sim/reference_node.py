@@ -3,17 +3,23 @@
 On every /clock tick t it publishes the reference stamped t + dt (and t itself, unless it
 was already published ahead): point 0 is theta_r(stamp), points 1..preview_steps are
 theta_r(stamp + i dt). The trajectory is a pure function
-of time, so a republished tick gets the same reference and a run is repeatable.
+of time, so a republished tick gets the same reference and a run is repeatable. A tick more than
+10 s after the last one is not the simulator's (it steps by dt) and is ignored, counted and warned
+about; an earlier one is a restarted simulator. At start it warns about a trajectory beyond the
+plant's static reach (``reachable_min``/``reachable_max``, set by the launcher from the simulator).
 """
 from __future__ import annotations
 
+import math
 import sys
 
+import numpy as np
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from finger_common import ros_interface as ri
+from finger_common.lockstep import ANGLE_LIMIT, HORIZON_NS
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
@@ -30,6 +36,11 @@ class ReferencePublisher(Node):
         self.declare_parameter("dt", 0.05, ParameterDescriptor(
             description="spacing of the preview points [s]; the simulator's solver.dt",
             floating_point_range=[FloatingPointRange(from_value=1e-5, to_value=1.0, step=0.0)]))
+        angles = [FloatingPointRange(from_value=-ANGLE_LIMIT, to_value=ANGLE_LIMIT, step=0.0)]
+        for name, default, what in (("reachable_min", -ANGLE_LIMIT, "at 0 Pa"), ("reachable_max", ANGLE_LIMIT, "at p_max")):
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=f"[rad] the plant's static tip angle {what} (finger run and the launch file set it "
+                            "from the simulator): a trajectory beyond it is warned about", floating_point_range=angles))
         text = self.get_parameter("trajectory").value
         try:
             spec = yaml.safe_load(text) if text.strip().startswith("{") else text.strip()
@@ -38,14 +49,25 @@ class ReferencePublisher(Node):
         self.trajectory = trajectory_from_spec(spec)
         self.n = self.get_parameter("preview_steps").value + 1
         self.dt = self.get_parameter("dt").value
-        _check_plausible(self.trajectory, self.dt)
+        reach = (self.get_parameter("reachable_min").value, self.get_parameter("reachable_max").value)
+        warning = check_plausible(self.trajectory, self.dt, reach)
+        if warning:
+            self.get_logger().warning(warning)
         self.ahead = None  # the stamp already published ahead
         self.last_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-        self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
+        self.ignored_ticks = ri.RareWarning(self.get_logger())
+        self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS)
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
+
+    def _on_clocks(self, msg: Clock):
+        """This tick, then every one already queued (ri.take_queued): a flood of fake ticks must not
+        outrun the node and delay the real one."""
+        self._on_clock(msg)
+        for queued in ri.take_queued(self.clock_sub):
+            self._on_clock(queued)
 
     def _on_clock(self, msg: Clock):
         """Publish the reference of this tick (once) and of the next one, ahead of time.
@@ -54,6 +76,11 @@ class ReferencePublisher(Node):
         is already with the controller when it arrives: the loop's critical path loses two hops.
         """
         ns = ri.stamp_ns(msg.clock)
+        if self.last_tick is not None and ns - self.last_tick > HORIZON_NS:  # a simulator only steps by dt
+            ahead = (ns - self.last_tick) * 1e-9
+            self.ignored_ticks(lambda n: f"ignored a /clock tick {ahead:.0f} s ahead of the last ({n} so far): "
+                                         "not the simulator's")
+            return
         dt_ns = int(round(self.dt * 1e9))
         # a repeated tick means the simulator is waiting (a controller may have just started):
         # send this tick's reference again too, since late joiners get no old samples
@@ -65,20 +92,33 @@ class ReferencePublisher(Node):
         self.ahead = ns + dt_ns
 
 
-def _check_plausible(trajectory, dt: float) -> None:
+REACH_SLACK = 1e-3
+"""[rad] how far past the reach a trajectory may go unwarned: a trajectory that starts at rest (0 rad)
+is within it whatever the last digits of the model's rest angle."""
+
+
+def check_plausible(trajectory, dt: float, reach: tuple[float, float] = (-ANGLE_LIMIT, ANGLE_LIMIT)) -> str:
     """Refuse (one line) a trajectory no finger can be asked to follow: values that are not numbers
-    or beyond a turn, which every controller would refuse sample by sample."""
-    import math
-
-    from finger_common.lockstep import ANGLE_LIMIT
-
+    or beyond a turn, which every controller would refuse sample by sample. Return a warning when
+    it leaves the plant's static reach: no pressure in [0, p_max] holds the tip there."""
     n = min(int(trajectory.duration / dt) + 1, 100_000)
-    step = trajectory.duration / max(n - 1, 1)
-    for k in range(n):
-        value = float(trajectory(k * step))
-        if not (math.isfinite(value) and abs(value) <= ANGLE_LIMIT):
-            raise ValueError(f"parameter 'trajectory': theta_r({k * step:g} s) = {value!r} rad is beyond a "
-                             f"finger's angles (|theta_r| <= {ANGLE_LIMIT:.4f} rad)")
+    times = np.linspace(0.0, trajectory.duration, n) if n > 1 else np.zeros(1)
+    values = np.asarray(trajectory(times), dtype=float).reshape(-1)
+    bad = ~(np.isfinite(values) & (np.abs(values) <= ANGLE_LIMIT))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"parameter 'trajectory': theta_r({times[k]:g} s) = {float(values[k])!r} rad is beyond a "
+                         f"finger's angles (|theta_r| <= {ANGLE_LIMIT:.4f} rad)")
+    low, high = reach
+    for side, limit, outside, k in (("reachable_max", high, values > high + REACH_SLACK, int(np.argmax(values))),
+                                    ("reachable_min", low, values < low - REACH_SLACK, int(np.argmin(values)))):
+        if outside.any():
+            first = times[int(np.argmax(outside))]
+            return (f"trajectory '{trajectory.name}' goes beyond {side} = {limit:.4f} rad ({math.degrees(limit):.1f} deg, "
+                    f"the plant's static tip angle {'at p_max' if side == 'reachable_max' else 'at 0 Pa'}) "
+                    f"from {first:g} s, to {float(values[k]):.4f} rad ({math.degrees(values[k]):.1f} deg) at "
+                    f"{times[k]:g} s: no controller can hold it there")
+    return ""
 
 
 def main(args=None) -> int:

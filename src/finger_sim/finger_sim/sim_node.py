@@ -51,8 +51,6 @@ NODE_SETTINGS = {
 }
 LATENCY_WINDOW = 2000
 """Steps whose command latency the diagnostics' median and p99 are computed over."""
-DRAIN_LIMIT = 10_000
-"""Queued commands one callback takes at most, after its own (see FingerSimNode._on_commands)."""
 LIVE = {"lockstep_timeout", "timeout_policy", "republish_period", "mesh_every", "diagnostics_every", "max_steps"}
 
 
@@ -195,20 +193,13 @@ class FingerSimNode(Node):
         self.side.published(now, fresh)
 
     def _on_commands(self, msg: FluidPressure):
-        """This command, then every other one already queued (at most DRAIN_LIMIT): one executor
-        wake-up costs the SingleThreadedExecutor about 0.4 ms here, a take 20 us, so a flood of
-        stale or refused commands (18 000/s) would otherwise outrun the node, evict the real
-        command from the queue and stall the loop (benchmarks/bench_attack.py)."""
+        """This command, then every other one already queued (ri.take_queued): a flood of stale or
+        refused commands must not evict the real one and stall the loop."""
         self._on_command(msg)
-        sub = self.cmd_sub
-        for _ in range(DRAIN_LIMIT):
+        for queued in ri.take_queued(self.cmd_sub):
             if self.done:
                 return
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is None:
-                return
-            self._on_command(taken[0])
+            self._on_command(queued)
 
     def _on_command(self, msg: FluidPressure):
         action = self.side.on_command(ri.stamp_ns(msg.header.stamp), msg.fluid_pressure, time.monotonic())

@@ -10,7 +10,7 @@ from finger_common.controller_node import run
 from finger_common.paths import installed_share
 from finger_common.plant_check import check
 
-from .weights import load_weights
+from .weights import implausible, load_weights
 
 
 def default_weights() -> Path:
@@ -28,6 +28,8 @@ def build(node):
             else f"scale {controller.scale:g} Pa")
     node.get_logger().info(f"FMC from {path}: k = {controller.memory_units}, {controller.activation}, "
                            f"{size}, made by {how}")
+    for warning in implausible(controller):
+        node.get_logger().warning(f"{path}: {warning}")
     return controller
 
 

@@ -154,6 +154,37 @@ def _hidden_layer(where: str, data: dict, k: int) -> tuple[tuple, tuple]:
     return tuple(hidden), tuple(_finite(where, f"hidden_bias[{j}]", v) for j, v in enumerate(bias))
 
 
+def implausible(controller) -> list[str]:
+    """Warnings about weights no plant can use well: increments beyond p_max in one step (every
+    error then saturates the pressure: bang-bang), or a controller that cannot move the pressure
+    at all, or not down. Warnings, not errors: such a file may be an experiment on purpose."""
+    p_max, out = controller.p_max, []
+    if controller.activation == "argmax":
+        f = controller.increments
+        if max(abs(x) for x in f) > p_max:
+            out.append(f"increments up to {max(abs(x) for x in f):g} Pa a step exceed p_max {p_max:g} Pa: "
+                       "the pressure jumps to a limit (bang-bang)")
+        if min(f) >= 0 or max(f) <= 0:
+            out.append(f"every increment is {'>= 0' if min(f) >= 0 else '<= 0'}: the pressure can only go "
+                       f"{'up' if min(f) >= 0 else 'down'}")
+        return out
+    w, scale, offset = controller.weights, controller.scale, controller.offset
+    if controller.activation == "linear":
+        per_degree = abs(scale * sum(w)) * math.pi / 180.0
+        if per_degree > p_max:
+            out.append(f"a steady 1 deg error moves the pressure by {per_degree:g} Pa a step, more than p_max "
+                       f"{p_max:g} Pa: the pressure jumps to a limit (bang-bang)")
+    else:
+        low, high = (-1.0, 1.0) if controller.activation == "tanh" else (0.0, 1.0)
+        largest = max(abs(scale * low + offset), abs(scale * high + offset))
+        if largest > p_max:
+            out.append(f"increments up to {largest:g} Pa a step (scale {scale:g}, offset {offset:g}) exceed p_max "
+                       f"{p_max:g} Pa: the pressure jumps to a limit (bang-bang)")
+    if scale == 0 or not any(w):
+        out.append("every weight (or the scale) is 0: the pressure never follows the error")
+    return out
+
+
 def save_weights(path, controller, dt: float, provenance: dict) -> Path:
     path = Path(path)
     if isinstance(controller, DiscreteFiniteMemoryController):

@@ -174,3 +174,29 @@ def test_increments_only_with_argmax(tmp_path):
     path.write_text(yaml.safe_dump(_hidden(activation="tanh", weights=[1.0, 0.0], bias=0.0, increments=None)))
     with pytest.raises(WeightsFileError, match="hidden_weights, hidden_bias belong to activation argmax"):
         load_weights(path)
+
+
+@pytest.mark.parametrize("changes, needle", [
+    (dict(activation="tanh", scale=2e5, offset=0.0), "increments up to 200000 Pa a step (scale 200000, offset 0) "
+                                                       "exceed p_max 25000 Pa"),
+    (dict(activation="linear", scale=1.0, weights=[-2e6, 0.0, 0.0]), "a steady 1 deg error moves the pressure by "
+                                                                     "34906.6 Pa a step, more than p_max 25000 Pa"),
+    (dict(weights=[0.0, 0.0, 0.0]), "every weight (or the scale) is 0"),
+    (dict(increments=[0.0, 100.0, 300.0]), "every increment is >= 0: the pressure can only go up"),
+    (dict(increments=[-3e4, 0.0, 100.0]), "increments up to 30000 Pa a step exceed p_max 25000 Pa"),
+])
+def test_implausible_weights_are_warned_about_with_the_limit_named(tmp_path, changes, needle):
+    from fmc_controller.weights import implausible
+
+    data = _discrete(**changes) if "increments" in changes else good(**changes)
+    warnings = implausible(load_weights(write(tmp_path, data))[0])
+    assert len(warnings) == 1 and needle in warnings[0], warnings
+
+
+def test_the_shipped_and_the_test_weights_are_plausible(tmp_path):
+    from fmc_controller.weights import implausible
+
+    for path in sorted(DEFAULT.parent.glob("*.yaml")):
+        assert implausible(load_weights(path)[0]) == [], path
+    assert implausible(load_weights(write(tmp_path, good()))[0]) == []
+    assert implausible(load_weights(write(tmp_path, _discrete(), "d.yaml"))[0]) == []

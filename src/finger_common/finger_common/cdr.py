@@ -1,0 +1,121 @@
+"""The state and the reference read straight from their serialized bytes (CDR), without rclpy.
+
+rclpy's ``deserialize_message`` builds a Python object per message, header and point: about 75 %
+of a controller's time under a flood of hostile inputs (benchmarks/bench_attack.py --kinds
+inputs, py-spy). The two fields a controller needs (the stamp, the angles) are at known places in
+the CDR stream, so reading them with `struct` bounds the work per message: a refused message costs
+a few microseconds. Layout (ROS 2's plain CDR, little-endian, encapsulation 0x0001): after the
+4-byte encapsulation header, primitives aligned to their size from the start of the data; a
+string is a uint32 length (with its NUL) and the bytes; a sequence a uint32 count and the items.
+Any other encapsulation returns None: the caller deserializes the usual way.
+"""
+from __future__ import annotations
+
+import struct
+
+JOINT = "tip_angle"
+CDR_LE = b"\x00\x01"
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_F64 = struct.Struct("<d")
+
+
+class _Reader:
+    def __init__(self, data: bytes):
+        self.data, self.at = data, 4  # offsets count from the end of the encapsulation header
+
+    def _align(self, n: int) -> None:
+        self.at += -(self.at - 4) % n
+
+    def u32(self) -> int:
+        self._align(4)
+        (v,) = _U32.unpack_from(self.data, self.at)
+        self.at += 4
+        return v
+
+    def stamp_ns(self) -> int:
+        sec, nanosec = _STAMP.unpack_from(self.data, self.at)  # at 4: aligned
+        self.at += 8
+        return sec * 1_000_000_000 + nanosec
+
+    def string(self) -> str:
+        n = self.u32()
+        text = self.data[self.at:self.at + n]
+        if n == 0 or len(text) != n:
+            raise ValueError("truncated string")
+        self.at += n
+        return text[:-1].decode("utf-8", "replace")
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def doubles(self) -> list[float]:
+        n = self.u32()
+        if n == 0:
+            return []
+        self._align(8)
+        end = self.at + 8 * n
+        if end > len(self.data):
+            raise ValueError("truncated sequence")
+        values = list(struct.unpack_from(f"<{n}d", self.data, self.at))
+        self.at = end
+        return values
+
+    def skip_doubles(self) -> None:
+        n = self.u32()
+        if n:
+            self._align(8)
+            self.at += 8 * n
+
+
+def _reader(data: bytes) -> _Reader | None:
+    return _Reader(data) if data[:2] == CDR_LE else None
+
+
+def read_state(data: bytes) -> tuple[int, float] | None:
+    """(stamp [ns], tip angle [rad]) of a serialized JointState, as ros_interface.read_state;
+    ValueError if it is not a tip-angle state; None if not little-endian CDR."""
+    r = _reader(data)
+    if r is None:
+        return None
+    try:
+        stamp = r.stamp_ns()
+        r.string()  # frame_id
+        names, position = r.strings(), r.doubles()
+        r.skip_doubles()  # velocity
+        r.skip_doubles()  # effort
+        if r.at > len(data):
+            raise ValueError
+    except (struct.error, ValueError):
+        raise ValueError("state message is truncated or malformed") from None
+    if names != [JOINT] or len(position) != 1:
+        raise ValueError(f"state message must carry one joint '{JOINT}', got names {names}")
+    return stamp, position[0]
+
+
+def read_reference(data: bytes) -> tuple[int, list[float]] | None:
+    """(stamp [ns], [theta_r(t), theta_r(t + dt), ...]) of a serialized JointTrajectory, as
+    ros_interface.read_reference; ValueError if it is not one; None if not little-endian CDR."""
+    r = _reader(data)
+    if r is None:
+        return None
+    try:
+        stamp = r.stamp_ns()
+        r.string()  # frame_id
+        names, preview = r.strings(), []
+        for _ in range(r.u32()):  # points: positions, velocities, accelerations, effort, time_from_start
+            positions = r.doubles()
+            for _ in range(3):
+                r.skip_doubles()
+            r.u32()
+            r.u32()
+            if not positions:
+                raise ValueError("a point without positions")
+            preview.append(positions[0])
+        if r.at > len(data):
+            raise ValueError
+    except (struct.error, ValueError):
+        raise ValueError("reference message is truncated or malformed") from None
+    if names != [JOINT] or not preview:
+        raise ValueError(f"reference must carry joint '{JOINT}' and at least one point")
+    return stamp, preview

@@ -1,0 +1,84 @@
+"""finger_common.cdr reads the state and the reference from their bytes exactly as rclpy's
+deserialization followed by ros_interface's readers does, and refuses what they refuse."""
+import math
+import random
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from finger_common import cdr  # noqa: E402
+from finger_common import ros_interface as ri  # noqa: E402
+
+
+def both(read_bytes, read_message, message):
+    """(the byte reader's result or error, the message reader's)."""
+    out = []
+    for read in (lambda: read_bytes(serialize_message(message)), lambda: read_message(message)):
+        try:
+            out.append(read())
+        except ValueError as exc:
+            out.append(("error", str(exc)))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_state_reads_the_same_from_its_bytes(seed):
+    rng = random.Random(seed)
+    m = ri.state_msg(rng.randrange(0, 10**15), rng.choice([rng.uniform(-7, 7), math.inf, 1e300, -0.0]),
+                     rng.uniform(-1, 1), rng.uniform(0, 1e4))
+    m.header.frame_id = "x" * rng.randrange(0, 7)
+    if seed % 5 == 1:
+        m.name = ["tip_angle", "other"]
+        m.position = [0.1, 0.2]
+    if seed % 5 == 2:
+        m.name = ["a" * rng.randrange(1, 9)]
+    if seed % 5 == 3:
+        m.velocity, m.effort = [], []
+    fast, slow = both(cdr.read_state, ri.read_state, m)
+    assert fast == slow
+
+
+def test_a_nan_state_reads_as_nan():
+    stamp, theta = cdr.read_state(serialize_message(ri.state_msg(5, math.nan, 0.0, 0.0)))
+    assert stamp == 5 and math.isnan(theta)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_reference_reads_the_same_from_its_bytes(seed):
+    rng = random.Random(seed)
+    angles = [rng.choice([rng.uniform(-7, 7), math.inf, 1e300]) for _ in range(rng.randrange(1, 30))]
+    m = ri.reference_msg(rng.randrange(0, 10**15), 0.05, angles)
+    m.header.frame_id = "f" * rng.randrange(0, 5)
+    if seed % 4 == 1:  # other sequences filled in: they are skipped, not misread
+        for p in m.points:
+            p.velocities = [rng.random()] * rng.randrange(0, 3)
+            p.effort = [1.0] * rng.randrange(0, 4)
+    if seed % 4 == 2:
+        m.joint_names = ["tip_angle", "b"]
+    if seed % 4 == 3:
+        m.points = []
+    fast, slow = both(cdr.read_reference, ri.read_reference, m)
+    assert fast == slow
+
+
+def test_a_point_without_positions_and_truncated_bytes_are_refused_with_one_line():
+    m = JointTrajectory()
+    m.joint_names = ["tip_angle"]
+    m.points = [JointTrajectoryPoint()]
+    with pytest.raises(ValueError, match="truncated or malformed"):
+        cdr.read_reference(serialize_message(m))
+    data = serialize_message(ri.state_msg(5, 0.1, 0.0, 0.0))
+    for cut in (6, 12, len(data) - 9):
+        with pytest.raises(ValueError, match="truncated or malformed"):
+            cdr.read_state(data[:cut])
+
+
+def test_another_encapsulation_is_left_to_rclpy():
+    data = bytearray(serialize_message(JointState()))
+    data[1] = 0  # big-endian CDR
+    assert cdr.read_state(bytes(data)) is None and cdr.read_reference(bytes(data)) is None
