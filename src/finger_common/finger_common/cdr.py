@@ -68,26 +68,52 @@ class _Reader:
             self.at += 8 * n
 
 
-def _reader(data: bytes) -> _Reader | None:
-    return _Reader(data) if data[:2] == CDR_LE else None
+def _read(data: bytes, what: str, body):
+    """``body(reader)`` after the header (stamp, frame_id) and the joint names: (stamp, names,
+    what body read); None if not little-endian CDR; ValueError naming `what` if it does not parse."""
+    if data[:2] != CDR_LE:
+        return None
+    r = _Reader(data)
+    try:
+        stamp = r.stamp_ns()
+        r.string()  # frame_id
+        names = r.strings()
+        values = body(r)
+        if r.at > len(data):
+            raise ValueError
+    except (struct.error, ValueError):
+        raise ValueError(f"{what} message is truncated or malformed") from None
+    return stamp, names, values
+
+
+def _state_body(r: _Reader) -> list[float]:
+    position = r.doubles()
+    r.skip_doubles()  # velocity
+    r.skip_doubles()  # effort
+    return position
+
+
+def _reference_body(r: _Reader) -> list[float]:
+    preview = []
+    for _ in range(r.u32()):  # points: positions, velocities, accelerations, effort, time_from_start
+        positions = r.doubles()
+        for _ in range(3):
+            r.skip_doubles()
+        r.u32()
+        r.u32()
+        if not positions:
+            raise ValueError("a point without positions")
+        preview.append(positions[0])
+    return preview
 
 
 def read_state(data: bytes) -> tuple[int, float] | None:
     """(stamp [ns], tip angle [rad]) of a serialized JointState, as ros_interface.read_state;
     ValueError if it is not a tip-angle state; None if not little-endian CDR."""
-    r = _reader(data)
-    if r is None:
+    read = _read(data, "state", _state_body)
+    if read is None:
         return None
-    try:
-        stamp = r.stamp_ns()
-        r.string()  # frame_id
-        names, position = r.strings(), r.doubles()
-        r.skip_doubles()  # velocity
-        r.skip_doubles()  # effort
-        if r.at > len(data):
-            raise ValueError
-    except (struct.error, ValueError):
-        raise ValueError("state message is truncated or malformed") from None
+    stamp, names, position = read
     if names != [JOINT] or len(position) != 1:
         raise ValueError(f"state message must carry one joint '{JOINT}', got names {names}")
     return stamp, position[0]
@@ -96,26 +122,10 @@ def read_state(data: bytes) -> tuple[int, float] | None:
 def read_reference(data: bytes) -> tuple[int, list[float]] | None:
     """(stamp [ns], [theta_r(t), theta_r(t + dt), ...]) of a serialized JointTrajectory, as
     ros_interface.read_reference; ValueError if it is not one; None if not little-endian CDR."""
-    r = _reader(data)
-    if r is None:
+    read = _read(data, "reference", _reference_body)
+    if read is None:
         return None
-    try:
-        stamp = r.stamp_ns()
-        r.string()  # frame_id
-        names, preview = r.strings(), []
-        for _ in range(r.u32()):  # points: positions, velocities, accelerations, effort, time_from_start
-            positions = r.doubles()
-            for _ in range(3):
-                r.skip_doubles()
-            r.u32()
-            r.u32()
-            if not positions:
-                raise ValueError("a point without positions")
-            preview.append(positions[0])
-        if r.at > len(data):
-            raise ValueError
-    except (struct.error, ValueError):
-        raise ValueError("reference message is truncated or malformed") from None
+    stamp, names, preview = read
     if names != [JOINT] or not preview:
         raise ValueError(f"reference must carry joint '{JOINT}' and at least one point")
     return stamp, preview
