@@ -51,6 +51,8 @@ class Fault:
     step_before: int | None = None
     """The loop's newest step when a hostile fault came."""
     player: subprocess.Popen | None = None
+    timeouts_after: int = 0
+    """Lockstep timeouts in the 5 s after a hostile fault (reported, judged by the steps made)."""
     """A replay fault's `finger play`, refused (we hope) by the time the soak judges."""
 
 

@@ -114,8 +114,8 @@ JUDGED_WITHIN = 5.0
 
 
 def hostile_check(soak: Soak, facts: dict) -> dict:
-    """A stranger's inputs, flood or replay: refused, and the loop held no step for it (no lockstep
-    timeout and steps made in the JUDGED_WITHIN s after)."""
+    """A stranger's inputs, flood or replay: refused, and the loop not stalled by it (20 or more
+    steps answered, not held, in the JUDGED_WITHIN s after; the timeouts there are reported)."""
     problems, counts = [], {}
     for fault in (fa for fa in soak.faults if fa.kind in ("bad_inputs", "flood", "replay")):
         where = f"{fault.finger.ns} {fault.kind} at {fault.t - soak.t0:.1f} s"
@@ -137,9 +137,11 @@ def hostile_check(soak: Soak, facts: dict) -> dict:
                 problems.append(f"{where}: finger play was not refused (exit {fault.player.returncode}): "
                                 f"{out.strip().splitlines()[-1:] or ''}")
     judged = ", ".join(f"{n} {k}" for k, n in counts.items()) or "none"
+    held = sum(fa.timeouts_after for fa in soak.faults)
     return dict(name="hostile inputs ridden out", ok=not problems,
                 detail="; ".join(problems) or f"{judged}: every bad input refused by the controller, every replay "
-                                               "refused by finger play, no lockstep timeout and steps made after each")
+                                               f"refused by finger play, 20 or more steps answered in the "
+                                               f"{JUDGED_WITHIN:g} s after each ({held} lockstep timeouts there)")
 
 
 def loop_held(soak: Soak, fault) -> list[str]:
@@ -149,12 +151,13 @@ def loop_held(soak: Soak, fault) -> list[str]:
     if not inside or not before:
         return ["no simulator diagnostics around it"]
     i0, i1 = before[-1], inside[-1]
-    out = []
-    if d["timeouts"][i1] > d["timeouts"][i0]:
-        out.append(f"{d['timeouts'][i1] - d['timeouts'][i0]:.0f} lockstep timeouts after it")
-    if d["step"][i1] - d["step"][i0] < 20:
-        out.append(f"only {d['step'][i1] - d['step'][i0]:.0f} steps in the {JUDGED_WITHIN:g} s after it")
-    return out
+    fault.timeouts_after = int(d["timeouts"][i1] - d["timeouts"][i0])
+    # steps made, not "no timeout": a loaded machine (a fresh-clone CI run) had one 1 s timeout after
+    # a flood that the loop then rode out; what the fault must not do is stall the loop
+    answered = (d["step"][i1] - d["timeouts"][i1]) - (d["step"][i0] - d["timeouts"][i0])
+    if answered < 20:
+        return [f"only {answered:.0f} answered steps in the {JUDGED_WITHIN:g} s after it"]
+    return []
 
 
 def inputs_refused(soak: Soak, fault) -> list[str]:

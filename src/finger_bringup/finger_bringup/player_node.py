@@ -55,7 +55,9 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
                 for t, type_name in chosen.items()}
         clock_pub = node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS) if clock and ri.CLOCK not in chosen else None
         owned = [_remap(t, remaps) for t in chosen if t.rsplit("/", 1)[-1] in ri.OWNED]
-        taken = {} if force else ri.live_writers(node, owned)  # also lets subscribers match
+        # also lets subscribers match; 5 s, not 2: a fresh-clone CI run's loaded machine showed a live
+        # run's writers to a new participant only after 2 s, and the replay went into the run
+        taken = {} if force else ri.live_writers(node, owned, wait=5.0)
         if taken:
             topic, names = next(iter(taken.items()))
             raise EvaluationError(f"{topic} is already published by {', '.join(names)}: a live run; replay beside it "

@@ -137,7 +137,9 @@ def test_an_entry_point_that_is_not_an_entry_is_refused(monkeypatch):
 def test_every_controller_is_told_the_simulators_dt_and_p_max():
     spec = describe_run(controller="pi", plant="linear")
     assert spec.node("pi_controller").parameters[-1] == {"simulator_dt": 0.05, "simulator_p_max": 25e3}
-    assert spec.node("reference_publisher").parameters[-1] == {"dt": 0.05}, "the preview's spacing too"
+    told = spec.node("reference_publisher").parameters[-1]
+    assert told["dt"] == 0.05, "the preview's spacing too"
+    assert set(told) == {"dt", "reachable_min", "reachable_max"}, "and what the plant can hold (test_reach.py)"
 
 
 def test_a_controller_file_made_for_another_plant_is_refused_with_one_line(tmp_path):

@@ -146,7 +146,8 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
 
 def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_restart():
     """A /clock tick 50 000 s ahead is no simulator's (it steps by dt): no reference for it; a tick
-    back at 0 is a restarted simulator: followed."""
+    back at 0 is a restarted simulator or a replayed clock: followed, and the loop's next tick, 20 s
+    after it, still is."""
     import os
     import subprocess
 
@@ -169,7 +170,8 @@ def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_r
             assert time.monotonic() < end and proc.poll() is None, "the reference publisher did not come up"
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)  # its subscription matched ours too
-        for tick in (20 * DT, 20 * DT + FUTURE, 21 * DT, 0):
+        # the loop at 20 s, a fake tick, the loop, an old tick (a restart, or a replayed bag's clock), the loop
+        for tick in (400 * DT, 400 * DT + FUTURE, 401 * DT, 0, 402 * DT):
             clock.publish(Clock(clock=ri.time_msg(tick)))
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
@@ -179,5 +181,5 @@ def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_r
         node.destroy_node()
         proc.terminate()
         out, _ = proc.communicate(timeout=20)
-    assert sorted(set(stamps)) == [0, DT, 20 * DT, 21 * DT, 22 * DT], (stamps, out)
+    assert sorted(set(stamps)) == [0, DT, 400 * DT, 401 * DT, 402 * DT, 403 * DT], (stamps, out)
     assert "ignored a /clock tick 50000 s ahead of the last (1 so far)" in out and proc.returncode == 0, out

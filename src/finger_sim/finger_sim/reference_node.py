@@ -4,8 +4,8 @@ On every /clock tick t it publishes the reference stamped t + dt (and t itself, 
 was already published ahead): point 0 is theta_r(stamp), points 1..preview_steps are
 theta_r(stamp + i dt). The trajectory is a pure function
 of time, so a republished tick gets the same reference and a run is repeatable. A tick more than
-10 s after the last one is not the simulator's (it steps by dt) and is ignored, counted and warned
-about; an earlier one is a restarted simulator. At start it warns about a trajectory beyond the
+10 s after the newest so far is not the simulator's (it steps by dt) and is ignored, counted and
+warned about; an earlier one is a restarted simulator (or a replayed clock) and is followed. At start it warns about a trajectory beyond the
 plant's static reach (``reachable_min``/``reachable_max``, set by the launcher from the simulator).
 """
 from __future__ import annotations
@@ -55,6 +55,7 @@ class ReferencePublisher(Node):
             self.get_logger().warning(warning)
         self.ahead = None  # the stamp already published ahead
         self.last_tick = None
+        self.newest_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
         self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS)
@@ -76,11 +77,15 @@ class ReferencePublisher(Node):
         is already with the controller when it arrives: the loop's critical path loses two hops.
         """
         ns = ri.stamp_ns(msg.clock)
-        if self.last_tick is not None and ns - self.last_tick > HORIZON_NS:  # a simulator only steps by dt
-            ahead = (ns - self.last_tick) * 1e-9
+        # a simulator only steps by dt: a tick far ahead of every tick so far is no simulator's (one
+        # behind them is a restarted simulator, or a replayed bag's clock: followed, so neither can
+        # make the real ticks look far ahead afterwards)
+        if self.newest_tick is not None and ns - self.newest_tick > HORIZON_NS:
+            ahead = (ns - self.newest_tick) * 1e-9
             self.ignored_ticks(lambda n: f"ignored a /clock tick {ahead:.0f} s ahead of the last ({n} so far): "
                                          "not the simulator's")
             return
+        self.newest_tick = ns if self.newest_tick is None else max(ns, self.newest_tick)
         dt_ns = int(round(self.dt * 1e9))
         # a repeated tick means the simulator is waiting (a controller may have just started):
         # send this tick's reference again too, since late joiners get no old samples
