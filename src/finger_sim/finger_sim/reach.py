@@ -31,12 +31,9 @@ class Reach:
     p_max: float
 
 
-def settle(config: FingerConfig, pressure: float) -> float:
-    """The tip angle [rad] the simulator settles on at a constant `pressure` [Pa], from rest."""
-    from .model import FingerSim
-
-    sim = FingerSim(config)
-    angle, calm = sim.observe().tip_angle, 0
+def settle(sim, pressure: float) -> float:
+    """The tip angle [rad] `sim` settles on at a constant `pressure` [Pa], from rest (it is reset)."""
+    angle, calm = sim.reset().tip_angle, 0
     for _ in range(MAX_STEPS):
         new = sim.step(pressure).observation.tip_angle
         calm = calm + 1 if abs(new - angle) < SETTLED_RAD else 0
@@ -56,7 +53,10 @@ def static_reach(config: FingerConfig, cache_dir: Path | None = None) -> Reach:
             return Reach(**cached)
     except (OSError, ValueError, TypeError):  # no cache yet, or a damaged one: compute again
         pass
-    reach = Reach(low=settle(config, 0.0), high=settle(config, config.limits.p_max), p_max=config.limits.p_max)
+    from .model import FingerSim
+
+    sim = FingerSim(config)  # built once (about 0.4 s on the physical finger), reset for each pressure
+    reach = Reach(low=settle(sim, 0.0), high=settle(sim, config.limits.p_max), p_max=config.limits.p_max)
     _store(path, key, reach)
     return reach
 
