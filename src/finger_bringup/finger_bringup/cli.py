@@ -71,9 +71,8 @@ def cmd_run(args) -> int:
     taken = namespace_in_use(spec.namespace)
     if taken:
         rclpy.try_shutdown()
-        topic, names = next(iter(taken.items()))
-        print(f"finger run: {spec.namespace} is in use: {topic} is published by {', '.join(names)}; stop that run or "
-              f"choose another --namespace", file=sys.stderr)
+        print(f"finger run: {spec.namespace} is in use: {taken}; stop that run or choose another --namespace",
+              file=sys.stderr)
         return 2
     monitor = Monitor(spec.namespace).start() if bag is None else None
     t0 = time.monotonic()
@@ -126,16 +125,25 @@ def remove_if_empty(bag: Path) -> bool:
     return True
 
 
-def namespace_in_use(namespace: str) -> dict[str, list[str]]:
-    """The loop topics of ``namespace`` that live nodes publish already (a second run there would
-    mix its states and commands with theirs)."""
+def namespace_in_use(namespace: str) -> str:
+    """Why a run in ``namespace`` would mix its states and commands with another's, or "": this
+    machine's claim first (certain, immediate), then the graph (other hosts; waits for discovery)."""
     import rclpy
 
+    from finger_common import claims
     from finger_common import ros_interface as ri
 
     node = rclpy.create_node("finger_run_probe")
     try:
-        return ri.live_writers(node, [f"{namespace.rstrip('/')}/{t}" for t in ri.OWNED])
+        prefix = namespace.rstrip("/")
+        held = claims.holder(node.context.get_domain_id(), f"{prefix}/{ri.STATE}")
+        if held:
+            return held
+        taken = ri.live_writers(node, [f"{prefix}/{t}" for t in ri.OWNED])
+        if taken:
+            topic, names = next(iter(taken.items()))
+            return f"{topic} is published by {', '.join(names)}"
+        return ""
     finally:
         node.destroy_node()
 

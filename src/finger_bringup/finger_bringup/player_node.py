@@ -16,6 +16,7 @@ from rclpy.node import Node
 
 from rosgraph_msgs.msg import Clock
 
+from finger_common import claims
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError
 
@@ -57,6 +58,11 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
         owned = [_remap(t, remaps) for t in chosen if t.rsplit("/", 1)[-1] in ri.OWNED]
         # also lets subscribers match; 5 s, not 2: a fresh-clone CI run's loaded machine showed a live
         # run's writers to a new participant only after 2 s, and the replay went into the run
+        for prefix in [] if force else sorted({t.rsplit("/", 1)[0] for t in owned}):
+            held = claims.holder(node.context.get_domain_id(), f"{prefix}/{ri.STATE}")  # this machine: certain
+            if held:
+                raise EvaluationError(f"{held}: a live run; replay beside it with --remap {prefix or '/'}:=/replay "
+                                      f"(or --force)")
         taken = {} if force else ri.live_writers(node, owned, wait=5.0)
         if taken:
             topic, names = next(iter(taken.items()))

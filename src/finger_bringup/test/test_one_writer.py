@@ -4,6 +4,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 REFERENCE_BAG = Path(__file__).resolve().parents[3] / "bags" / "pi_reference"  # recorded in /finger
 
 
@@ -37,16 +39,16 @@ def test_a_second_run_and_a_replay_into_a_live_namespace_are_refused(tmp_path):
         second = finger("run", "--plant", "linear", "--steps", "2000", "--no-record", "--name", "second",
                         "--out", tmp_path / "out2")
         _, err = second.communicate(timeout=120)
-        # refused by the command line's look at the graph, or, where discovery was slower than it
-        # waited (2 s), by the second simulator once discovery shows it the first. A run of a few
-        # steps can end before either (a fresh-clone CI run: a 5-step second run finished, rc 0)
-        assert (second.returncode == 2 and err.strip().splitlines()[-1].startswith("finger run: /finger is in use: /finger/")
-                or second.returncode == 1 and "/finger/state is already published by" in err
-                and "one run per namespace" in err), err[-3000:]
+        # refused at once by the first simulator's claim on this machine, however short the second
+        # run (a 5-step second run had finished, rc 0, before discovery showed it the first)
+        assert second.returncode == 2, err[-3000:]
+        assert err.strip().splitlines()[-1].startswith("finger run: /finger is in use: /finger/state is already "
+                                                       "published by /finger/finger_sim on this machine (pid "), err
         play = finger("play", REFERENCE_BAG, "--rate", "20")
         _, err = play.communicate(timeout=60)
         assert live.poll() is None, "the live run ended: " + live.communicate(timeout=60)[1][-3000:]
-        assert play.returncode == 2 and "is already published by " in err and "--remap /finger:=/replay" in err, err
+        assert play.returncode == 2 and "/finger/state is already published by /finger/finger_sim on this machine" in err
+        assert "--remap /finger:=/replay" in err, err
         moved = finger("play", REFERENCE_BAG, "--rate", "20", "--remap", "/finger:=/replay")
         out, err = moved.communicate(timeout=60)
         assert moved.returncode == 0, err
@@ -90,9 +92,11 @@ def test_the_simulator_reports_a_second_writer_of_its_commands():
         rclpy.try_shutdown()
 
 
-def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path):
-    """The simulator's own check, for what the command line's look at the graph can miss: the
-    younger of two simulators in a namespace stops, the older runs on, however slow discovery is."""
+@pytest.mark.parametrize("where", ["this machine", "another host"])
+def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path, where):
+    """The simulator's own checks, for what the command line's look can miss: on this machine the
+    first one's claim stops the second at once; from another host (here: a claims folder of its
+    own) the younger of the two stops once discovery shows them to each other. The older runs on."""
     from finger_common.launcher import find_executable
     from finger_common.paths import child_env
     import os
@@ -109,10 +113,15 @@ def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path):
     first = subprocess.Popen(sim, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert wait_for_publisher("/twice/state"), "the first simulator never came up"
+        if where == "another host":
+            env["XDG_RUNTIME_DIR"] = str(tmp_path / "elsewhere")
+            (tmp_path / "elsewhere").mkdir()
         second = subprocess.run(sim, env=env, capture_output=True, text=True, timeout=120)
         assert second.returncode == 1
-        assert "/twice/state is already published by " in second.stderr, second.stderr[-2000:]
-        assert ": one run per namespace" in second.stderr
+        said = second.stderr if where == "this machine" else second.stdout + second.stderr
+        mark = ("/twice/state is already published by /twice/finger_sim on this machine (pid " if where == "this machine"
+                else "/twice/state is already published by another /twice/finger_sim (")
+        assert mark in said and "one run per namespace" in said, said[-2000:]
         assert first.poll() is None
     finally:
         first.terminate()

@@ -23,6 +23,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 
 from finger_common import lockstep
+from finger_common.claims import Claim, TopicTaken
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
 from geometry_msgs.msg import Point, PointStamped
@@ -74,7 +75,12 @@ def _descriptor(name, default, description, bounds):
 class FingerSimNode(Node):
     def __init__(self):
         super().__init__("finger_sim")
+        self.claim = None
         self._declare()
+        # this machine's second simulator here stops at once; the graph's twin check (_check_graph)
+        # sees those on other hosts, once discovery does
+        self.claim = Claim(self.context.get_domain_id(), self.resolve_topic_name(ri.STATE),
+                           self.get_fully_qualified_name())
         try:
             self.sim = FingerSim(self._finger_config())
         except FingerSimError as exc:  # a mesh the mesher cannot build, a reduced model of another model
@@ -382,6 +388,9 @@ def main(args=None) -> int:
     except SettingError as exc:
         print(f"finger_sim: bad parameter: {exc}", file=sys.stderr)
         code = 2
+    except TopicTaken as exc:
+        print(f"finger_sim: {exc}: one run per namespace", file=sys.stderr)
+        code = 1
     except ParameterException as exc:  # rclpy's own refusal (use_sim_time:=maybe)
         print(f"finger_sim: {ri.parameter_problem(exc)}", file=sys.stderr)
         code = 2
@@ -390,6 +399,8 @@ def main(args=None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
+            if node.claim is not None:
+                node.claim.release()
         rclpy.try_shutdown()
     return code
 
