@@ -8,7 +8,9 @@ publishing ``--rate`` messages a second for the whole run, then calm again (the 
 - ``commands``: pressure commands stamped in the past and the far future, NaN, inf, -1000 Pa and
   1e30 Pa (issue 15's flood was 179 000 in 10 s);
 - ``inputs``: NaN and 1e300 rad references, NaN and inf states at the loop's next stamp, a
-  /clock and a state 50 000 s ahead (what the controllers refuse).
+  /clock and a state 50 000 s ahead (what the controllers refuse);
+- ``decoy``: the ``inputs`` flood published to topics no node of the loop hears: what the
+  attacker's own CPU costs the loop on this machine, apart from the loop's handling of the flood.
 
 Prints the loop's control steps per wall second, the loss against the first calm run, and
 whether every state the listener heard is the calm run's to the bit (under a flood of states the
@@ -61,18 +63,21 @@ def attacker(kind: str, namespace: str, rate: float) -> None:
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("attacker", namespace=namespace)
-    pubs = dict(cmd=node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS),
-                ref=node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS),
-                state=node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS),
-                clock=node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS))
+    to = "/bench_decoy/" if kind == "decoy" else ""  # topics nobody of the loop hears
+    pubs = dict(cmd=node.create_publisher(FluidPressure, to + ri.PRESSURE_CMD, ri.CONTROL_QOS),
+                ref=node.create_publisher(JointTrajectory, to + ri.REFERENCE, ri.CONTROL_QOS),
+                state=node.create_publisher(JointState, to + ri.STATE, ri.CONTROL_QOS),
+                clock=node.create_publisher(Clock, "/bench_decoy" + ri.CLOCK if to else ri.CLOCK, ri.CONTROL_QOS))
+    kind = "inputs" if kind == "decoy" else kind
     latest = [0]
 
-    def on_state(msg):
+    def on_state(msg):  # the loop's states; its own (NaN, inf, far ahead) would run its stamps away
         stamp = ri.stamp_ns(msg.header.stamp)
-        if stamp < FUTURE:
+        if stamp < FUTURE and all(math.isfinite(x) for x in msg.position):
             latest[0] = max(latest[0], stamp)
 
-    node.create_subscription(JointState, ri.STATE, on_state, ri.CONTROL_QOS)
+    for topic in {ri.STATE, to + ri.STATE}:  # the decoy hears its own flood too: the same CPU
+        node.create_subscription(JointState, topic, on_state, ri.CONTROL_QOS)
     sent, t0 = 0, time.monotonic()
     try:
         while rclpy.ok():
@@ -118,7 +123,7 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--rate", type=float, default=18_000.0, help="hostile messages per second")
     ap.add_argument("--plant", choices=("physical", "linear"), default="linear")
-    ap.add_argument("--kinds", default="commands,inputs", help="attacks to run, comma-separated")
+    ap.add_argument("--kinds", default="commands,inputs,decoy", help="attacks to run, comma-separated")
     ap.add_argument("--lockstep-timeout", type=float, default=None,
                     help="finger_sim's lockstep_timeout [s] (default the shipped 1 s, then it holds the pressure: "
                          "a loop starved of CPU makes another run; a long one keeps it the same run, slower)")

@@ -144,16 +144,15 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     assert wall < 3 * calm_wall + 5, (wall, calm_wall)
 
 
-def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_restart():
-    """A /clock tick 50 000 s ahead is no simulator's (it steps by dt): no reference for it; a tick
-    back at 0 is a restarted simulator or a replayed clock: followed, and the loop's next tick, 20 s
-    after it, still is."""
+def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float]]:
+    """Publish /clock ``ticks`` (a list of (tick, copies)) to a reference publisher of its own, each
+    tick's copies at once, then 0.5 s for its answer; returns the stamps of the references it
+    published, its output, its exit code and how long each tick's copies took to send [s]."""
     import os
     import subprocess
 
     from finger_common.launcher import find_executable
 
-    ns = "/future_clock"
     proc = subprocess.Popen([str(find_executable("finger_sim", "reference_publisher")), "--ros-args",
                              "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"], env={**os.environ, **child_env()},
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
@@ -170,9 +169,12 @@ def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_r
             assert time.monotonic() < end and proc.poll() is None, "the reference publisher did not come up"
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)  # its subscription matched ours too
-        # the loop at 20 s, a fake tick, the loop, an old tick (a restart, or a replayed bag's clock), the loop
-        for tick in (400 * DT, 400 * DT + FUTURE, 401 * DT, 0, 402 * DT):
-            clock.publish(Clock(clock=ri.time_msg(tick)))
+        sending = []
+        for tick, copies in ticks:
+            began = time.monotonic()
+            for _ in range(copies):
+                clock.publish(Clock(clock=ri.time_msg(tick)))
+            sending.append(time.monotonic() - began)
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
@@ -181,5 +183,33 @@ def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_r
         node.destroy_node()
         proc.terminate()
         out, _ = proc.communicate(timeout=20)
+    return stamps, out, proc.returncode, sending
+
+
+def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_restart():
+    """A /clock tick 50 000 s ahead is no simulator's (it steps by dt): no reference for it; a tick
+    back at 0 is a restarted simulator or a replayed clock: followed, and the loop's next tick, 20 s
+    after it, still is."""
+    # the loop at 20 s, a fake tick, the loop, an old tick (a restart, or a replayed bag's clock), the loop
+    stamps, out, code, _ = play_clock("/future_clock", [(t, 1) for t in (400 * DT, 400 * DT + FUTURE, 401 * DT, 0, 402 * DT)])
     assert sorted(set(stamps)) == [0, DT, 400 * DT, 401 * DT, 402 * DT, 403 * DT], (stamps, out)
-    assert "ignored a /clock tick 50000 s ahead of the last (1 so far)" in out and proc.returncode == 0, out
+    assert "ignored a /clock tick 50000 s ahead of the last (1 so far)" in out and code == 0, out
+
+
+def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_simulator_its_again():
+    """The first tick a fake one, then 2 000 copies of it at once: its two references go out once,
+    not 4 000 times for every controller to read. The loop's ticks are served, and its tick seen
+    again 0.5 s later (a simulator republishing while it waits) gets its reference again."""
+    from finger_sim.reference_node import RESEND_S
+
+    stamps, out, code, sending = play_clock("/repeated_clock", [(FUTURE, 1), (FUTURE, 2000), (400 * DT, 1),
+                                                                (401 * DT, 1), (401 * DT, 1)])
+    fake = [s for s in stamps if s >= FUTURE]
+    assert set(fake) == {FUTURE, FUTURE + DT}
+    # at most once a RESEND_S while the copies came, whatever their number (it was once each)
+    most = 2 + int(sending[1] / RESEND_S) + 1
+    assert fake.count(FUTURE) <= most and fake.count(FUTURE + DT) <= most, (len(fake), sending[1])
+    real = [s for s in stamps if s < FUTURE]
+    # ticks 0.5 s apart here, so the one sent ahead (401) goes again at its own tick
+    assert real == [400 * DT, 401 * DT, 401 * DT, 402 * DT, 401 * DT, 402 * DT], (real, out)
+    assert code == 0, out

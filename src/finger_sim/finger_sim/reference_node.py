@@ -1,17 +1,20 @@
 """reference_publisher: the desired tip angle on the simulator's clock, with a preview.
 
-On every /clock tick t it publishes the reference stamped t + dt (and t itself, unless it
-was already published ahead): point 0 is theta_r(stamp), points 1..preview_steps are
-theta_r(stamp + i dt). The trajectory is a pure function
-of time, so a republished tick gets the same reference and a run is repeatable. A tick more than
+On every /clock tick t it publishes the references stamped t and t + dt, each unless it went
+out in the last ``RESEND_S`` (so once a step in a running loop, again while the simulator waits,
+for a controller that joined late, and never once per tick of a flood of repeated ticks): point 0
+is theta_r(stamp), points 1..preview_steps are theta_r(stamp + i dt). The trajectory is a pure
+function of time, so a republished tick gets the same reference and a run is repeatable. A tick more than
 10 s after the newest so far is not the simulator's (it steps by dt) and is ignored, counted and
 warned about; an earlier one is a restarted simulator (or a replayed clock) and is followed. At start it warns about a trajectory beyond the
 plant's static reach (``reachable_min``/``reachable_max``, set by the launcher from the simulator).
 """
 from __future__ import annotations
 
+import collections
 import math
 import sys
+import time
 
 import numpy as np
 import yaml
@@ -24,6 +27,13 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from .reference import preview, trajectory_from_spec
+
+
+RESEND_S = 0.1
+"""[wall s] a reference goes out again only this long after it last did: below the simulator's
+republish period (0.2 s), above a loop step. A flood of one repeated tick (issue 15: 3 000 fake
+ticks a second) had made the node publish two references for each, and every controller read them."""
+SENT_KEPT = 16
 
 
 class ReferencePublisher(Node):
@@ -53,8 +63,7 @@ class ReferencePublisher(Node):
         warning = check_plausible(self.trajectory, self.dt, reach)
         if warning:
             self.get_logger().warning(warning)
-        self.ahead = None  # the stamp already published ahead
-        self.last_tick = None
+        self.sent: collections.OrderedDict[int, float] = collections.OrderedDict()  # stamp -> when (monotonic s)
         self.newest_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
@@ -86,15 +95,17 @@ class ReferencePublisher(Node):
                                          "not the simulator's")
             return
         self.newest_tick = ns if self.newest_tick is None else max(ns, self.newest_tick)
-        dt_ns = int(round(self.dt * 1e9))
-        # a repeated tick means the simulator is waiting (a controller may have just started):
-        # send this tick's reference again too, since late joiners get no old samples
-        fresh = ns == self.ahead and ns != self.last_tick
-        stamps = [ns + dt_ns] if fresh else [ns, ns + dt_ns]
-        self.last_tick = ns
-        for stamp in stamps:
+        now = time.monotonic()
+        for stamp in (ns, ns + int(round(self.dt * 1e9))):
+            # a tick repeated after RESEND_S means the simulator is waiting (a controller may have
+            # just started, and late joiners get no old samples): this tick's reference goes again
+            if now - self.sent.get(stamp, -math.inf) < RESEND_S:
+                continue
             self.pub.publish(ri.reference_msg(stamp, self.dt, preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
-        self.ahead = ns + dt_ns
+            self.sent[stamp] = now
+            self.sent.move_to_end(stamp)
+            if len(self.sent) > SENT_KEPT:
+                self.sent.popitem(last=False)
 
 
 REACH_SLACK = 1e-3
