@@ -31,6 +31,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from finger_common import cdr  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
 
 DT = 50_000_000
@@ -96,10 +97,10 @@ def attacked_run(spec, kind: str | None, rate: float):
     states = {}
     proc = None
 
-    def on_state(msg):  # the loop's states, not the attacker's (NaN, inf, far ahead)
+    def on_state(data):  # the loop's states, not the attacker's (NaN, inf, far ahead), read as the controllers do
         try:
-            stamp, theta = ri.read_state(msg)
-        except ValueError:
+            stamp, theta = cdr.read_state(data)
+        except (ValueError, TypeError):  # TypeError: not little-endian CDR (None)
             return
         if math.isfinite(theta) and stamp < FUTURE:
             states.setdefault(stamp, theta)
@@ -109,7 +110,7 @@ def attacked_run(spec, kind: str | None, rate: float):
                                  "--rate", str(rate)], stdout=subprocess.PIPE, text=True)
         time.sleep(2.0)  # the attacker is up and matched before the loop starts
     try:
-        final = run_loop(spec, on_state=on_state)
+        final = run_loop(spec, on_state=on_state, raw=True)
     finally:
         report = ""
         if proc:

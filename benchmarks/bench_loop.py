@@ -38,11 +38,16 @@ def loop_spec(plant: str = "physical", steps: int = 2000, mesh_every: int = 0, n
     return spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
 
 
-def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0) -> dict:
+def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool = False) -> dict:
     """Run ``spec`` to its end; the simulator's final diagnostics values. ``on_state`` gets every
-    state (the listener is the state's second subscriber, as a recorder would be)."""
+    state (the listener is the state's second subscriber, as a recorder would be), as its bytes if
+    ``raw`` (a listener under a flood: rclpy's message objects took it 0.65 core at 6 000 a second)."""
+    from rclpy.executors import SingleThreadedExecutor
+
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: a KeyboardInterrupt, the finally stops the nodes
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
+    executor = SingleThreadedExecutor(context=node.context)  # one for the run: rclpy.spin_once builds one per call
+    executor.add_node(node)
     final = {}
 
     def on_diag(msg):
@@ -50,18 +55,24 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0) -> dict:
             if s.message.startswith("done"):
                 final.update({kv.key: kv.value for kv in s.values})
 
+    def on_states(msg):
+        on_state(msg)
+        for queued in ri.take_queued(states):
+            on_state(queued)
+
     node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, on_diag, ri.LATEST_QOS)
-    node.create_subscription(ri.JointState, ri.STATE, on_state, ri.CONTROL_QOS)
+    states = node.create_subscription(ri.JointState, ri.STATE, on_states, ri.CONTROL_QOS, raw=raw)
     launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
     t0 = time.monotonic()
     try:
         while launcher.processes["finger_sim"].poll() is None and time.monotonic() - t0 < timeout:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         end = time.monotonic() + 2.0
         while not final and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
     finally:
         launcher.stop()
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     if not final:

@@ -14,6 +14,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from finger_common import cdr  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
 from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.paths import child_env, config_dir  # noqa: E402
@@ -65,16 +66,29 @@ class Attacker:
         self.ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.state = self.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
         self.clock = self.node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS)
+        self.cmd = self.node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
         self.listener.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
                                           ri.LATEST_QOS)
-        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
-        self.listener.create_subscription(FluidPressure, ri.PRESSURE_CMD, lambda m: self.commands.setdefault(
-            ri.stamp_ns(m.header.stamp), m.fluid_pressure), ri.CONTROL_QOS)
+        # raw, read as the nodes read them: the attacker's bytes that do not parse are skipped here too
+        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
+        self.listener.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_command, ri.CONTROL_QOS, raw=True)
 
-    def _on_state(self, m):
-        stamp = ri.stamp_ns(m.header.stamp)
-        if stamp < FUTURE:
-            self.latest = max(self.latest, stamp)
+    @staticmethod
+    def _read(read, data):
+        try:
+            return read(data)
+        except ValueError:
+            return None
+
+    def _on_state(self, data):
+        read = self._read(cdr.read_state, data)
+        if read is not None and read[0] < FUTURE:
+            self.latest = max(self.latest, read[0])
+
+    def _on_command(self, data):
+        read = self._read(cdr.read_pressure, data)
+        if read is not None:
+            self.commands.setdefault(*read)
 
     def listen(self, stop):
         try:
@@ -93,6 +107,9 @@ class Attacker:
                 attacked = k
 
     def _send(self, now):
+        for pub in (self.ref, self.state, self.cmd):  # bytes that do not parse: big-endian junk, cut short
+            pub.publish(b"\x00\x00\x00\x00" + b"\xff" * 40)
+            pub.publish(b"\x00\x01\x00\x00\x01")
         self.ref.publish(ri.reference_msg(now, 0.05, [float("nan"), 0.3]))
         self.ref.publish(ri.reference_msg(now, 0.05, [1e300, 0.3]))
         if now // DT == STEPS - 9:  # 3.2 MB: its publication holds this node over a second, so last
@@ -141,6 +158,9 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     assert real == calm.commands, "the attack changed the controller's answers"
     refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
     assert refusals and refusals[-1].name.endswith("pi_controller")
+    # the simulator counted the commands that did not parse (two a volley; none reached it in the calm run)
+    sim = [{kv.key: kv.value for kv in s.values} for s in hostile.diagnostics if s.name.endswith("/finger_sim")]
+    assert sim and int(sim[-1]["refused"]) >= 2 * hostile.sent, (sim[-1:], hostile.sent)
     assert wall < 3 * calm_wall + 5, (wall, calm_wall)
 
 
@@ -213,3 +233,105 @@ def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_sim
     # ticks 0.5 s apart here, so the one sent ahead (401) goes again at its own tick
     assert real == [400 * DT, 401 * DT, 401 * DT, 402 * DT, 401 * DT, 402 * DT], (real, out)
     assert code == 0, out
+
+
+def test_a_clock_jumping_ahead_and_back_does_not_make_a_controller_report_at_every_tick():
+    """Its refusals are reported at most once a wall second: the report's timer on the node's own
+    (sim) clock fired at every fake tick 50 000 s ahead and every real one after it."""
+    import math
+    import os
+    import subprocess
+
+    from finger_common.launcher import find_executable
+
+    ns = "/jumping_clock"
+    proc = subprocess.Popen([str(find_executable("fmc_controller", "pi_controller")), "--ros-args",
+                             "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock",
+                             "--params-file", str(config_dir() / "pi_controller.yaml"),
+                             "-p", "simulator_dt:=0.05", "-p", "simulator_p_max:=25000.0"],
+                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, text=True)
+    node = rclpy.create_node("clock_jumper", namespace=ns)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    reports = []
+    node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: reports.extend(m.status), ri.LATEST_QOS)
+    clock = node.create_publisher(Clock, "clock", ri.CONTROL_QOS)
+    ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+    try:
+        end = time.monotonic() + 30
+        while clock.get_subscription_count() == 0 or ref.get_subscription_count() == 0:
+            assert time.monotonic() < end and proc.poll() is None, "the controller did not come up"
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        began, k = time.monotonic(), 0
+        while time.monotonic() - began < 3.0:
+            k += 1
+            clock.publish(Clock(clock=ri.time_msg(k * DT)))
+            clock.publish(Clock(clock=ri.time_msg(k * DT + FUTURE)))
+            ref.publish(ri.reference_msg(k * DT, 0.05, [math.nan, 0.1]))  # a refusal: something to report
+            executor.spin_once(timeout_sec=0.001)
+        lasted = time.monotonic() - began
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert k > 100, k
+    assert 1 <= len(reports) <= lasted + 2.5, (len(reports), k, out[-2000:])
+    assert all(s.name == f"{ns}/pi_controller" for s in reports)
+
+
+def test_copies_of_an_answered_state_get_its_answer_at_most_every_reanswer_period():
+    """A stranger's state and reference stamped 50 000 s ahead, before any real one, are answered
+    (no node can tell them from a simulator's that far into a run); 2 000 copies of that state then
+    get the answer again at most once a REANSWER_S, not 2 000 times."""
+    import os
+    import subprocess
+
+    from finger_common.controller_node import REANSWER_S
+    from finger_common.launcher import find_executable
+
+    ns = "/copied_state"
+    proc = subprocess.Popen([str(find_executable("fmc_controller", "pi_controller")), "--ros-args",
+                             "-r", f"__ns:={ns}", "--params-file", str(config_dir() / "pi_controller.yaml"),
+                             "-p", "simulator_dt:=0.05", "-p", "simulator_p_max:=25000.0", "-p", "use_sim_time:=false"],
+                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, text=True)
+    node = rclpy.create_node("copier", namespace=ns)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    answers = []
+    node.create_subscription(FluidPressure, ri.PRESSURE_CMD, lambda m: answers.append(ri.stamp_ns(m.header.stamp)),
+                             ri.CONTROL_QOS)
+    state = node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
+    ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+    try:
+        end = time.monotonic() + 30
+        while state.get_subscription_count() == 0 or ref.get_subscription_count() == 0 or not node.count_publishers(
+                ri.PRESSURE_CMD):
+            assert time.monotonic() < end and proc.poll() is None, "the controller did not come up"
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        ref.publish(ri.reference_msg(FUTURE, 0.05, [0.2, 0.2]))
+        state.publish(ri.state_msg(FUTURE, 0.1, 0.0, 0.0))
+        end = time.monotonic() + 5
+        while not answers and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        began = time.monotonic()
+        for _ in range(2000):
+            state.publish(ri.state_msg(FUTURE, 0.1, 0.0, 0.0))
+        lasted = time.monotonic() - began
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert answers and set(answers) == {FUTURE}, (answers[:5], out[-2000:])
+    assert len(answers) <= 2 + (lasted + 1.0) / REANSWER_S, (len(answers), lasted)

@@ -1,4 +1,5 @@
-"""The state and the reference read straight from their serialized bytes (CDR), without rclpy.
+"""The state, the reference and the pressure command read straight from their serialized bytes
+(CDR), without rclpy.
 
 rclpy's ``deserialize_message`` builds a Python object per message, header and point: about 75 %
 of a controller's time under a flood of hostile inputs (benchmarks/bench_attack.py --kinds
@@ -129,3 +130,19 @@ def read_reference(data: bytes) -> tuple[int, list[float]] | None:
     if names != [JOINT] or not preview:
         raise ValueError(f"reference must carry joint '{JOINT}' and at least one point")
     return stamp, preview
+
+
+def read_pressure(data: bytes) -> tuple[int, float] | None:
+    """(stamp [ns], pressure [Pa]) of a serialized FluidPressure, the simulator's command; ValueError
+    if it does not parse; None if not little-endian CDR. (rclpy's deserialization: 17.9 us a message here, this: 2.3 us; timeit, 20 000 calls.)"""
+    if data[:2] != CDR_LE:
+        return None
+    r = _Reader(data)
+    try:
+        stamp = r.stamp_ns()
+        r.string()  # frame_id
+        r._align(8)
+        (pressure,) = _F64.unpack_from(data, r.at)
+    except (struct.error, ValueError):
+        raise ValueError("pressure_cmd message is truncated or malformed") from None
+    return stamp, pressure

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
@@ -28,6 +30,11 @@ from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
 
 
+REANSWER_S = 0.05
+"""[wall s] the shortest time between two publications of one answer: a quarter of the simulator's
+republish period (0.2 s), so each republication of a waiting state still gets its answer."""
+
+
 class ControllerNode(Node):
     def __init__(self, name: str, build: Callable[[Node], object]):
         super().__init__(name)
@@ -36,6 +43,7 @@ class ControllerNode(Node):
         self.memory = self.controller.initial_state()
         self.answerer = Answerer(self._decide)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+        self.last_answer, self.last_answer_at = None, -math.inf
         self.create_service(Trigger, "~/reset", self._on_reset)
         # raw: a message's size is checked, and its stamp and angles read (finger_common.cdr), before
         # any work is spent turning it into Python objects
@@ -48,7 +56,10 @@ class ControllerNode(Node):
         self.ignored = ri.RareWarning(self.get_logger())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
-        self.create_timer(1.0, self._report_refusals)  # at most one report a second, however many arrive
+        # at most one report a wall second, however many arrive: on the steady clock, as the node's
+        # own (sim time) fired the timer at every tick of a fake /clock jumping ahead and back (192
+        # reports in 4 s, each a log line and a diagnostics message)
+        self.create_timer(1.0, self._report_refusals, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_reset(self, _request, response):
         """Clear the controller's memory (errors, integrator, hidden state), as at start."""
@@ -73,8 +84,8 @@ class ControllerNode(Node):
             values = read_bytes(data)
             if values is None:  # not little-endian CDR: rclpy's own deserialization
                 values = read_message(deserialize_message(data, kind))
-        except ValueError as exc:
-            problem = str(exc)
+        except (ValueError, RuntimeError) as exc:  # RuntimeError: rclpy's own refusal of bytes that do not parse
+            problem = " ".join(str(exc).split(", at ")[0].split())
             self.ignored(lambda n: f"ignored {what}: {problem} ({n} ignored so far)")
             return
         self._publish(answer(*values))
@@ -98,8 +109,16 @@ class ControllerNode(Node):
                                                  {f"refused_{k}": v for k, v in refused.items()}))
 
     def _publish(self, answer: tuple[int, float] | None):
-        if answer is not None:
-            self.pub.publish(ri.pressure_msg(*answer))
+        """Publish a new answer at once; the same answer again (its state republished) at most once
+        a REANSWER_S: a flood of copies of an answered state (a stranger's, stamped 50 000 s ahead,
+        answered before the loop began) had made the node publish 1 627 commands in 3 s."""
+        if answer is None:
+            return
+        now = time.monotonic()
+        if answer == self.last_answer and now - self.last_answer_at < REANSWER_S:
+            return
+        self.last_answer, self.last_answer_at = answer, now
+        self.pub.publish(ri.pressure_msg(*answer))
 
 
 def run(name: str, build: Callable[[Node], object], args=None) -> int:

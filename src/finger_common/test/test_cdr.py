@@ -1,5 +1,6 @@
-"""finger_common.cdr reads the state and the reference from their bytes exactly as rclpy's
-deserialization followed by ros_interface's readers does, and refuses what they refuse."""
+"""finger_common.cdr reads the state, the reference and the pressure command from their bytes
+exactly as rclpy's deserialization followed by ros_interface's readers does, and refuses what
+they refuse."""
 import math
 import random
 
@@ -82,3 +83,23 @@ def test_another_encapsulation_is_left_to_rclpy():
     data = bytearray(serialize_message(JointState()))
     data[1] = 0  # big-endian CDR
     assert cdr.read_state(bytes(data)) is None and cdr.read_reference(bytes(data)) is None
+    assert cdr.read_pressure(bytes(data)) is None
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_pressure_command_reads_the_same_from_its_bytes(seed):
+    rng = random.Random(seed)
+    value = rng.choice([rng.uniform(0, 3e4), -1000.0, math.inf, 1e30, -0.0])
+    m = ri.pressure_msg(rng.randrange(0, 10**15), value)
+    m.header.frame_id = "p" * rng.randrange(0, 9)  # every alignment of the value after it
+    m.variance = rng.random()
+    assert cdr.read_pressure(serialize_message(m)) == (ri.stamp_ns(m.header.stamp), m.fluid_pressure)
+
+
+def test_a_nan_command_reads_as_nan_and_a_cut_one_is_refused():
+    data = serialize_message(ri.pressure_msg(7, math.nan))
+    stamp, value = cdr.read_pressure(data)
+    assert stamp == 7 and math.isnan(value)
+    for cut in (6, 12, len(data) - 9):
+        with pytest.raises(ValueError, match="pressure_cmd message is truncated or malformed"):
+            cdr.read_pressure(data[:cut])

@@ -19,10 +19,11 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 
-from finger_common import lockstep
+from finger_common import cdr, lockstep
 from finger_common.claims import Claim, TopicTaken
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
@@ -108,7 +109,9 @@ class FingerSimNode(Node):
         self.pub_tip = self.create_publisher(PointStamped, ri.TIP, q)
         self.pub_mesh = self.create_publisher(Marker, ri.MESH, ri.LATEST_QOS)
         self.pub_diag = self.create_publisher(ri.DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
-        self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, q)
+        # raw: a command's size is checked and its stamp and value read from its bytes (cdr): a flood
+        # of refused commands costs a few microseconds each
+        self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, q, raw=True)
         self.create_service(Trigger, ri.RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.p("mode") == "realtime":
@@ -198,17 +201,36 @@ class FingerSimNode(Node):
             self.pub_mesh.publish(self._mesh_marker())
         self.side.published(now, fresh)
 
-    def _on_commands(self, msg: FluidPressure):
+    def _on_commands(self, data: bytes):
         """This command, then every other one already queued (ri.take_queued): a flood of stale or
         refused commands must not evict the real one and stall the loop."""
-        self._on_command(msg)
+        self._on_command(data)
         for queued in ri.take_queued(self.cmd_sub):
             if self.done:
                 return
             self._on_command(queued)
 
-    def _on_command(self, msg: FluidPressure):
-        action = self.side.on_command(ri.stamp_ns(msg.header.stamp), msg.fluid_pressure, time.monotonic())
+    def _read_command(self, data: bytes) -> tuple[int, float] | None:
+        """(stamp, pressure), or None for a command no controller sends (counted and reported)."""
+        problem = f"{len(data)} bytes (at most {lockstep.MESSAGE_BYTES_LIMIT})"
+        if len(data) <= lockstep.MESSAGE_BYTES_LIMIT:
+            try:
+                read = cdr.read_pressure(data)
+                if read is None:  # not little-endian CDR: rclpy's own deserialization
+                    msg = deserialize_message(data, FluidPressure)
+                    read = ri.stamp_ns(msg.header.stamp), msg.fluid_pressure
+                return read
+            except (ValueError, RuntimeError) as exc:  # RuntimeError: rclpy's own refusal of bytes that do not parse
+                problem = " ".join(str(exc).split(", at ")[0].split())
+        self.counts["refused"] += 1
+        self.last_refusal = f"refused pressure command: {problem}; state unchanged"
+        return None
+
+    def _on_command(self, data: bytes):
+        read = self._read_command(data)
+        if read is None:
+            return
+        action = self.side.on_command(*read, time.monotonic())
         if action.kind == lockstep.REFUSE:  # counted; reported once a second (_report_refusals): a flood costs little
             self.last_refusal = action.message
         elif action.kind == lockstep.LATEST:
