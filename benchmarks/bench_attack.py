@@ -10,7 +10,12 @@ publishing ``--rate`` messages a second for the whole run, then calm again (the 
 - ``inputs``: NaN and 1e300 rad references, NaN and inf states at the loop's next stamp, a
   /clock and a state 50 000 s ahead (what the controllers refuse);
 - ``decoy``: the ``inputs`` flood published to topics no node of the loop hears: what the
-  attacker's own CPU costs the loop on this machine, apart from the loop's handling of the flood.
+  attacker's own CPU costs the loop on this machine, apart from the loop's handling of the flood;
+- ``clock``, ``state``, ``reference``: one part of ``inputs`` alone (fake ticks 50 000 s ahead;
+  NaN and inf states; NaN and 1e300 rad references), to see which part costs the loop what.
+
+``--controller-wall-time`` runs the PI with ``use_sim_time: false`` (not how the stack runs it):
+what rclpy's TimeSource, which wakes every ``use_sim_time`` node at each /clock message, costs.
 
 Prints the loop's control steps per wall second, the loss against the first calm run, and
 whether every state the listener heard is the calm run's to the bit (under a flood of states the
@@ -48,6 +53,18 @@ def volley(kind: str, pubs: dict, next_stamp: int) -> int:
         for stamp, value in ((past, 1000.0), (next_stamp + 1000 * DT, 1000.0), (next_stamp, math.nan),
                              (next_stamp - DT, math.inf), (next_stamp - DT, -1000.0), (next_stamp + FUTURE, 1e30)):
             cmd.publish(ri.pressure_msg(stamp, value))
+        return 6
+    if kind == "clock":
+        for _ in range(6):
+            pubs["clock"].publish(Clock(clock=ri.time_msg(next_stamp + FUTURE)))
+        return 6
+    if kind == "state":
+        for value in (math.nan, math.inf) * 3:
+            pubs["state"].publish(ri.state_msg(next_stamp, value, 0.0, 0.0))
+        return 6
+    if kind == "reference":
+        for value in (math.nan, 1e300) * 3:
+            pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [value, 0.3]))
         return 6
     pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [math.nan, 0.3]))
     pubs["ref"].publish(ri.reference_msg(next_stamp, 0.05, [1e300, 0.3]))
@@ -128,6 +145,8 @@ def main():
     ap.add_argument("--lockstep-timeout", type=float, default=None,
                     help="finger_sim's lockstep_timeout [s] (default the shipped 1 s, then it holds the pressure: "
                          "a loop starved of CPU makes another run; a long one keeps it the same run, slower)")
+    ap.add_argument("--controller-wall-time", action="store_true",
+                    help="run the PI with use_sim_time false: what the TimeSource's wake-ups cost under fake clocks")
     ap.add_argument("--attacker", help=argparse.SUPPRESS)
     ap.add_argument("--namespace", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -136,8 +155,11 @@ def main():
     spec = loop_spec(args.plant, args.steps, name="bench_attack")
     if args.lockstep_timeout is not None:
         spec = spec.with_parameters("finger_sim", {"lockstep_timeout": args.lockstep_timeout})
+    if args.controller_wall_time:
+        spec = spec.with_parameters("pi_controller", {"use_sim_time": False})
     print(f"lockstep PI loop under attack, {args.plant} plant, {args.steps} steps, {args.rate:g} hostile "
-          f"messages/s, lockstep_timeout {args.lockstep_timeout or 'as shipped'}, {machine()}\n")
+          f"messages/s, lockstep_timeout {args.lockstep_timeout or 'as shipped'}, "
+          f"{'PI on wall time, ' if args.controller_wall_time else ''}{machine()}\n")
     print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale "
           "| lockstep timeouts | attacker |")
     print("|---|---:|---:|---:|---:|---:|---|")

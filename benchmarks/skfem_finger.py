@@ -159,7 +159,7 @@ class SkfemFinger(EnergyLineSearch):
 
         self._energy_form, self._force_form, self._tangent_form = strain_energy, internal_force, tangent
         self.neo = c.material.law == "neo_hookean"
-        self.n_nodes = n = m.n_nodes
+        self.n_nodes = m.n_nodes
         self.n_dofs = self.basis.N
         # dof of (node i, component k) is nodal_dofs[k, i]
         self.dof = np.ascontiguousarray(self.basis.nodal_dofs.T)  # (n, 2)
