@@ -104,7 +104,7 @@ def attacker(kind: str, namespace: str, rate: float) -> None:
             while sent < due:
                 sent += volley(kind, pubs, latest[0] + DT)
             time.sleep(0.001)
-    except (KeyboardInterrupt, ExternalShutdownException, RCLError):  # the bench's SIGINT
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError, RuntimeError):  # the bench's SIGINT (mid-take)
         pass
     print(f"sent {sent} in {time.monotonic() - t0:.1f} s, {time.process_time():.1f} s of CPU", flush=True)
 

@@ -237,7 +237,8 @@ def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_sim
 
 def test_a_clock_jumping_ahead_and_back_does_not_make_a_controller_report_at_every_tick():
     """Its refusals are reported at most once a wall second: the report's timer on the node's own
-    (sim) clock fired at every fake tick 50 000 s ahead and every real one after it."""
+    (sim) clock fired at every fake tick 50 000 s ahead and every real one after it. And the
+    controller does not listen to /clock at all (its time is the states it answers)."""
     import math
     import os
     import subprocess
@@ -260,10 +261,11 @@ def test_a_clock_jumping_ahead_and_back_does_not_make_a_controller_report_at_eve
     ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
     try:
         end = time.monotonic() + 30
-        while clock.get_subscription_count() == 0 or ref.get_subscription_count() == 0:
+        while ref.get_subscription_count() == 0:
             assert time.monotonic() < end and proc.poll() is None, "the controller did not come up"
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)
+        assert clock.get_subscription_count() == 0, "the controller subscribes to /clock"
         began, k = time.monotonic(), 0
         while time.monotonic() - began < 3.0:
             k += 1
@@ -335,3 +337,26 @@ def test_copies_of_an_answered_state_get_its_answer_at_most_every_reanswer_perio
         out, _ = proc.communicate(timeout=20)
     assert answers and set(answers) == {FUTURE}, (answers[:5], out[-2000:])
     assert len(answers) <= 2 + (lasted + 1.0) / REANSWER_S, (len(answers), lasted)
+
+
+def test_a_sim_time_node_follows_the_stamps_it_accepts_and_not_clock():
+    from rclpy.parameter import Parameter
+
+    node = rclpy.create_node("follower", namespace="/follow",
+                             parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+    try:
+        assert any(s.topic_name == "/clock" for s in node.subscriptions)  # rclpy's TimeSource
+        follow = ri.follow_loop_time(node)
+        assert not any(s.topic_name == "/clock" for s in node.subscriptions)
+        follow(123 * DT)
+        assert node.get_clock().now().nanoseconds == 123 * DT
+        assert node.get_parameter("use_sim_time").value is True
+    finally:
+        node.destroy_node()
+    wall = rclpy.create_node("wall", namespace="/follow")
+    try:
+        before = wall.get_clock().now().nanoseconds
+        ri.follow_loop_time(wall)(5)
+        assert wall.get_clock().now().nanoseconds >= before  # the system clock, untouched
+    finally:
+        wall.destroy_node()

@@ -38,6 +38,7 @@ republish period (0.2 s), so each republication of a waiting state still gets it
 class ControllerNode(Node):
     def __init__(self, name: str, build: Callable[[Node], object]):
         super().__init__(name)
+        self.follow = ri.follow_loop_time(self)  # its time: the states it answers, not /clock
         self.controller = build(self)
         ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
@@ -117,6 +118,8 @@ class ControllerNode(Node):
         now = time.monotonic()
         if answer == self.last_answer and now - self.last_answer_at < REANSWER_S:
             return
+        if answer != self.last_answer:
+            self.follow(answer[0])
         self.last_answer, self.last_answer_at = answer, now
         self.pub.publish(ri.pressure_msg(*answer))
 

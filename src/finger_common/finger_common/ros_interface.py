@@ -261,6 +261,29 @@ def live_writers(node, topics, wait: float = 2.0) -> dict[str, list[str]]:
         time.sleep(0.05)
 
 
+def follow_loop_time(node):
+    """For a ``use_sim_time`` node whose inputs carry the loop's time: drop rclpy's own /clock
+    subscription (its TimeSource wakes the node at every /clock message, a flood's too: 81 % of a
+    PI's time under 6 000 fake ticks a second, py-spy) and return ``follow(stamp_ns)``, which sets
+    the node's ROS clock to a stamp the node has accepted. So the node's clock still reads the
+    simulator's time, as DESIGN.md's ``use_sim_time`` asks, and no fake tick can move it. Without
+    ``use_sim_time``: the system clock, untouched, and ``follow`` does nothing."""
+    from rclpy.time import Time
+
+    if not node.get_parameter("use_sim_time").value:
+        return lambda stamp_ns: None
+    clock_topic = node.resolve_topic_name(CLOCK)  # remapped, if it is
+    for sub in list(node.subscriptions):
+        if sub.topic_name == clock_topic:
+            node.destroy_subscription(sub)
+    clock = node.get_clock()
+
+    def follow(stamp_ns: int) -> None:
+        clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=clock.clock_type))
+
+    return follow
+
+
 def refuse_runtime_changes(node) -> None:
     """A node whose parameters are read once at start-up refuses to have them set while it runs
     (rclpy would report the set as successful and the node go on with the old value)."""

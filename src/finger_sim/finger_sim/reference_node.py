@@ -67,6 +67,7 @@ class ReferencePublisher(Node):
         self.newest_tick = None
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
+        self.follow = ri.follow_loop_time(self)  # one /clock subscription, not two: the TimeSource's goes
         self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS)
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
@@ -95,6 +96,7 @@ class ReferencePublisher(Node):
                                          "not the simulator's")
             return
         self.newest_tick = ns if self.newest_tick is None else max(ns, self.newest_tick)
+        self.follow(ns)
         now = time.monotonic()
         for stamp in (ns, ns + int(round(self.dt * 1e9))):
             # a tick repeated after RESEND_S means the simulator is waiting (a controller may have
