@@ -235,36 +235,61 @@ def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_sim
     assert code == 0, out
 
 
+class LoneController:
+    """A PI controller in its own process, alone in ``ns`` with a node of the test's: ``node``,
+    ``spin(seconds)``, and its output in ``out`` once the ``with`` block is left."""
+
+    def __init__(self, ns: str, *ros_args: str):
+        import os
+        import subprocess
+
+        from finger_common.launcher import find_executable
+
+        self.proc = subprocess.Popen(
+            [str(find_executable("fmc_controller", "pi_controller")), "--ros-args", "-r", f"__ns:={ns}",
+             "--params-file", str(config_dir() / "pi_controller.yaml"),
+             "-p", "simulator_dt:=0.05", "-p", "simulator_p_max:=25000.0", *ros_args],
+            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, text=True)
+        self.node = rclpy.create_node("test_peer", namespace=ns)
+        self.executor = SingleThreadedExecutor(context=self.node.context)
+        self.executor.add_node(self.node)
+        self.out = ""
+
+    def __enter__(self):
+        end = time.monotonic() + 30
+        while not (self.node.count_subscribers(ri.STATE) and self.node.count_subscribers(ri.REFERENCE)
+                   and self.node.count_publishers(ri.PRESSURE_CMD)):
+            assert time.monotonic() < end and self.proc.poll() is None, "the controller did not come up"
+            self.spin(0.05)
+        self.spin(0.5)  # its subscriptions matched the test's publishers too
+        return self
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def __exit__(self, *exc):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.proc.terminate()
+        self.out, _ = self.proc.communicate(timeout=20)
+
+
 def test_a_clock_jumping_ahead_and_back_does_not_make_a_controller_report_at_every_tick():
     """Its refusals are reported at most once a wall second: the report's timer on the node's own
     (sim) clock fired at every fake tick 50 000 s ahead and every real one after it. And the
     controller does not listen to /clock at all (its time is the states it answers)."""
     import math
-    import os
-    import subprocess
-
-    from finger_common.launcher import find_executable
 
     ns = "/jumping_clock"
-    proc = subprocess.Popen([str(find_executable("fmc_controller", "pi_controller")), "--ros-args",
-                             "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock",
-                             "--params-file", str(config_dir() / "pi_controller.yaml"),
-                             "-p", "simulator_dt:=0.05", "-p", "simulator_p_max:=25000.0"],
-                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, text=True)
-    node = rclpy.create_node("clock_jumper", namespace=ns)
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
     reports = []
-    node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: reports.extend(m.status), ri.LATEST_QOS)
-    clock = node.create_publisher(Clock, "clock", ri.CONTROL_QOS)
-    ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-    try:
-        end = time.monotonic() + 30
-        while ref.get_subscription_count() == 0:
-            assert time.monotonic() < end and proc.poll() is None, "the controller did not come up"
-            executor.spin_once(timeout_sec=0.05)
-        time.sleep(0.5)
+    with LoneController(ns, "-r", f"/clock:={ns}/clock") as pi:
+        pi.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: reports.extend(m.status), ri.LATEST_QOS)
+        clock = pi.node.create_publisher(Clock, "clock", ri.CONTROL_QOS)
+        ref = pi.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        pi.spin(0.5)
         assert clock.get_subscription_count() == 0, "the controller subscribes to /clock"
         began, k = time.monotonic(), 0
         while time.monotonic() - began < 3.0:
@@ -272,18 +297,11 @@ def test_a_clock_jumping_ahead_and_back_does_not_make_a_controller_report_at_eve
             clock.publish(Clock(clock=ri.time_msg(k * DT)))
             clock.publish(Clock(clock=ri.time_msg(k * DT + FUTURE)))
             ref.publish(ri.reference_msg(k * DT, 0.05, [math.nan, 0.1]))  # a refusal: something to report
-            executor.spin_once(timeout_sec=0.001)
+            pi.executor.spin_once(timeout_sec=0.001)
         lasted = time.monotonic() - began
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        proc.terminate()
-        out, _ = proc.communicate(timeout=20)
+        pi.spin(1.5)
     assert k > 100, k
-    assert 1 <= len(reports) <= lasted + 2.5, (len(reports), k, out[-2000:])
+    assert 1 <= len(reports) <= lasted + 2.5, (len(reports), k, pi.out[-2000:])
     assert all(s.name == f"{ns}/pi_controller" for s in reports)
 
 
@@ -291,51 +309,26 @@ def test_copies_of_an_answered_state_get_its_answer_at_most_every_reanswer_perio
     """A stranger's state and reference stamped 50 000 s ahead, before any real one, are answered
     (no node can tell them from a simulator's that far into a run); 2 000 copies of that state then
     get the answer again at most once a REANSWER_S, not 2 000 times."""
-    import os
-    import subprocess
-
     from finger_common.controller_node import REANSWER_S
-    from finger_common.launcher import find_executable
 
-    ns = "/copied_state"
-    proc = subprocess.Popen([str(find_executable("fmc_controller", "pi_controller")), "--ros-args",
-                             "-r", f"__ns:={ns}", "--params-file", str(config_dir() / "pi_controller.yaml"),
-                             "-p", "simulator_dt:=0.05", "-p", "simulator_p_max:=25000.0", "-p", "use_sim_time:=false"],
-                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, text=True)
-    node = rclpy.create_node("copier", namespace=ns)
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
     answers = []
-    node.create_subscription(FluidPressure, ri.PRESSURE_CMD, lambda m: answers.append(ri.stamp_ns(m.header.stamp)),
-                             ri.CONTROL_QOS)
-    state = node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
-    ref = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-    try:
-        end = time.monotonic() + 30
-        while state.get_subscription_count() == 0 or ref.get_subscription_count() == 0 or not node.count_publishers(
-                ri.PRESSURE_CMD):
-            assert time.monotonic() < end and proc.poll() is None, "the controller did not come up"
-            executor.spin_once(timeout_sec=0.05)
-        time.sleep(0.5)
+    with LoneController("/copied_state", "-p", "use_sim_time:=false") as pi:
+        pi.node.create_subscription(FluidPressure, ri.PRESSURE_CMD,
+                                    lambda m: answers.append(ri.stamp_ns(m.header.stamp)), ri.CONTROL_QOS)
+        state = pi.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
+        ref = pi.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        pi.spin(0.5)
         ref.publish(ri.reference_msg(FUTURE, 0.05, [0.2, 0.2]))
         state.publish(ri.state_msg(FUTURE, 0.1, 0.0, 0.0))
         end = time.monotonic() + 5
         while not answers and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
+            pi.executor.spin_once(timeout_sec=0.02)
         began = time.monotonic()
         for _ in range(2000):
             state.publish(ri.state_msg(FUTURE, 0.1, 0.0, 0.0))
         lasted = time.monotonic() - began
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        proc.terminate()
-        out, _ = proc.communicate(timeout=20)
-    assert answers and set(answers) == {FUTURE}, (answers[:5], out[-2000:])
+        pi.spin(1.0)
+    assert answers and set(answers) == {FUTURE}, (answers[:5], pi.out[-2000:])
     assert len(answers) <= 2 + (lasted + 1.0) / REANSWER_S, (len(answers), lasted)
 
 
