@@ -19,7 +19,6 @@ from typing import Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
@@ -82,11 +81,9 @@ class ControllerNode(Node):
             return
         kind, read_bytes, read_message, answer = self.readers[what]
         try:
-            values = read_bytes(data)
-            if values is None:  # not little-endian CDR: rclpy's own deserialization
-                values = read_message(deserialize_message(data, kind))
-        except (ValueError, RuntimeError) as exc:  # RuntimeError: rclpy's own refusal of bytes that do not parse
-            problem = " ".join(str(exc).split(", at ")[0].split())
+            values = ri.read_serialized(data, read_bytes, kind, read_message)
+        except ValueError as exc:
+            problem = str(exc)
             self.ignored(lambda n: f"ignored {what}: {problem} ({n} ignored so far)")
             return
         self._publish(answer(*values))

@@ -261,6 +261,19 @@ def live_writers(node, topics, wait: float = 2.0) -> dict[str, list[str]]:
         time.sleep(0.05)
 
 
+def read_serialized(data: bytes, read_bytes, kind, read_message):
+    """What ``read_bytes`` (finger_common.cdr) reads from a raw message, or, for another
+    encapsulation, ``read_message`` of rclpy's deserialization; ValueError, one line, for bytes
+    that do not parse (rclpy's own refusal is a RuntimeError naming its C++ source)."""
+    from rclpy.serialization import deserialize_message
+
+    try:
+        values = read_bytes(data)
+        return read_message(deserialize_message(data, kind)) if values is None else values
+    except RuntimeError as exc:
+        raise ValueError(" ".join(str(exc).split(", at ")[0].split())) from None
+
+
 def follow_loop_time(node):
     """For a ``use_sim_time`` node whose inputs carry the loop's time: drop rclpy's own /clock
     subscription (its TimeSource wakes the node at every /clock message, a flood's too: 81 % of a

@@ -19,7 +19,6 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 
@@ -215,13 +214,10 @@ class FingerSimNode(Node):
         problem = f"{len(data)} bytes (at most {lockstep.MESSAGE_BYTES_LIMIT})"
         if len(data) <= lockstep.MESSAGE_BYTES_LIMIT:
             try:
-                read = cdr.read_pressure(data)
-                if read is None:  # not little-endian CDR: rclpy's own deserialization
-                    msg = deserialize_message(data, FluidPressure)
-                    read = ri.stamp_ns(msg.header.stamp), msg.fluid_pressure
-                return read
-            except (ValueError, RuntimeError) as exc:  # RuntimeError: rclpy's own refusal of bytes that do not parse
-                problem = " ".join(str(exc).split(", at ")[0].split())
+                return ri.read_serialized(data, cdr.read_pressure, FluidPressure,
+                                          lambda msg: (ri.stamp_ns(msg.header.stamp), msg.fluid_pressure))
+            except ValueError as exc:
+                problem = str(exc)
         self.counts["refused"] += 1
         self.last_refusal = f"refused pressure command: {problem}; state unchanged"
         return None
