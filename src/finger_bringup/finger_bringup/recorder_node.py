@@ -6,9 +6,10 @@ strict readers accept it. Every topic of the design is recorded by default; ``to
 ``finger bag repair DIR`` recovers it up to its last complete chunk.
 
 The state topic is subscribed last, once every other listed topic has matched a publisher and
-the reference and /clock, which a waiting simulator keeps republishing, have delivered a message
-(or after ``match_timeout``): the simulator starts the loop when ``state`` has its
-subscribers, so the bag misses none of the run's references and commands.
+the reference and /clock, which a waiting simulator keeps republishing, have delivered a message,
+the reference one stamped with a tick heard on /clock (or after ``match_timeout``): the simulator
+starts the loop when ``state`` has its subscribers, so the bag misses none of the run's
+references and commands.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from finger_common import cdr
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
 from finger_common.memory import fix_mmap_threshold
@@ -83,6 +85,7 @@ class Recorder(Node):
         self.state_topic = self._resolve(ri.STATE)
         self.republished = {self._resolve(ri.REFERENCE), ri.CLOCK}
         self.heard: set[str] = set()
+        self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
@@ -106,7 +109,7 @@ class Recorder(Node):
         # a reader that sees its publisher may not be seen by it yet (DDS matches both ends apart):
         # the topics a waiting simulator keeps republishing (reference, /clock) count once a message came
         others_ready = all(sub.get_publisher_count() > 0 and (name not in self.republished or name in self.heard)
-                           for name, sub in self.subs.items() if name != self.state_topic)
+                           for name, sub in self.subs.items() if name != self.state_topic) and self._tick_heard()
         for name, type_name in self.wanted.items():
             if name in self.subs:
                 continue
@@ -118,6 +121,18 @@ class Recorder(Node):
             if name == self.state_topic and not (others_ready or self._waited()):
                 continue
             self._subscribe(name, type_name)
+
+    def _tick_heard(self) -> bool:
+        """Whether the reference of a tick heard on /clock came. The reference publisher sends the
+        references of t and t + dt at each tick, those of a repeated tick only RESEND_S apart: a
+        recorder that matched between the two had heard a reference, and the loop's first one (t)
+        came only to the controller (a fresh-clone CI run: "400 of 401 samples, missing 0.00 s")."""
+        reference, clock = self._resolve(ri.REFERENCE), ri.CLOCK
+        if reference not in self.wanted or clock not in self.wanted:
+            return True
+        if None in self.stamps_heard[reference] | self.stamps_heard[clock]:
+            return True  # not little-endian CDR: no stamp to compare, heard is all it can say
+        return bool(self.stamps_heard[reference] & self.stamps_heard[clock])
 
     def _waited(self) -> bool:
         return time.monotonic() - self.created > self.get_parameter("match_timeout").value
@@ -155,6 +170,11 @@ class Recorder(Node):
     def _on_message(self, name, stored, data: bytes, info):
         self.heard.add(name)
         self.written_since_flush = True
+        if name in self.stamps_heard and self.state_topic not in self.subs:
+            stamps = self.stamps_heard[name]
+            if len(stamps) > 1000:  # a flood before the loop starts: keep the newest
+                stamps.clear()
+            stamps.add(cdr.read_stamp(bytes(data)))
         received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
         source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
         self.writer.write(stored, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)

@@ -132,6 +132,14 @@ def read_reference(data: bytes) -> tuple[int, list[float]] | None:
     return stamp, preview
 
 
+def read_stamp(data: bytes) -> int | None:
+    """The stamp [ns] a serialized Clock or stamped message (its Header first) begins with; None if
+    not little-endian CDR or shorter than a stamp."""
+    if data[:2] != CDR_LE or len(data) < 12:
+        return None
+    return _Reader(data).stamp_ns()
+
+
 def read_pressure(data: bytes) -> tuple[int, float] | None:
     """(stamp [ns], pressure [Pa]) of a serialized FluidPressure, the simulator's command; ValueError
     if it does not parse; None if not little-endian CDR. (rclpy's deserialization: 17.9 us a message here, this: 2.3 us; timeit, 20 000 calls.)"""

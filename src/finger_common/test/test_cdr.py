@@ -103,3 +103,15 @@ def test_a_nan_command_reads_as_nan_and_a_cut_one_is_refused():
     for cut in (6, 12, len(data) - 9):
         with pytest.raises(ValueError, match="pressure_cmd message is truncated or malformed"):
             cdr.read_pressure(data[:cut])
+
+
+def test_the_leading_stamp_of_a_clock_and_of_stamped_messages():
+    from rosgraph_msgs.msg import Clock
+
+    ns = 12 * 1_000_000_000 + 345
+    for msg in (Clock(clock=ri.time_msg(ns)), ri.state_msg(ns, 0.1, 0.0, 5.0),
+                ri.reference_msg(ns, 0.05, [0.1, 0.2]), ri.pressure_msg(ns, 1.0)):
+        assert cdr.read_stamp(serialize_message(msg)) == ns, type(msg).__name__
+    data = serialize_message(Clock(clock=ri.time_msg(ns)))
+    assert cdr.read_stamp(data[:11]) is None
+    assert cdr.read_stamp(b"\x00\x00" + data[2:]) is None  # big-endian: not read
