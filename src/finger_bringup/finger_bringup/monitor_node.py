@@ -7,6 +7,7 @@ import numpy as np
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -19,9 +20,12 @@ class Monitor(Node):
         self.states: dict[int, tuple[float, float]] = {}  # stamp -> (theta, applied pressure)
         self.references: dict[int, float] = {}
         # The simulator starts the loop once `state` has its subscribers (start_after_subscribers),
-        # ticking /clock meanwhile; subscribing to the state only once a reference has arrived
-        # proves the reference publisher matched, so no reference of the run is missed.
+        # ticking /clock meanwhile; subscribing to the state only once the reference of a tick heard
+        # on /clock has arrived proves the reference publisher matched before that tick's
+        # references went out (those of t and t + dt go together; one of t + dt alone is not enough).
         self.create_subscription(JointTrajectory, ri.REFERENCE, self._on_reference, ri.CONTROL_QOS)
+        self._ticks: set[int] = set()
+        self._clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clock, ri.CONTROL_QOS)
         self._state_sub = None
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
@@ -49,8 +53,17 @@ class Monitor(Node):
     def _on_reference(self, msg):
         ns, points = ri.read_reference(msg)
         self.references[ns] = points[0]
-        if self._state_sub is None:
+        self._subscribe_state()
+
+    def _on_clock(self, msg):
+        if self._state_sub is None and len(self._ticks) < 1000:
+            self._ticks.add(ri.stamp_ns(msg.clock))
+        self._subscribe_state()
+
+    def _subscribe_state(self):
+        if self._state_sub is None and not self._ticks.isdisjoint(self.references):
             self._state_sub = self.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS)
+            self.destroy_subscription(self._clock_sub)
 
     def series(self):
         """(t [s], theta [rad], theta_ref [rad], pressure [Pa]) at the stamps that have both.

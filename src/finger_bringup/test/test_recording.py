@@ -311,38 +311,63 @@ def test_a_recorder_that_hears_nothing_says_so_and_exits_1(tmp_path):
     assert (tmp_path / "empty" / "metadata.yaml").is_file(), "the (empty) bag is still closed properly"
 
 
+class WaitingSimulatorSide:
+    """What a waiting simulator and the reference publisher send before the loop starts: /clock at
+    t = 0 and the reference of dt, with (or without) the one of t = 0."""
+
+    def __init__(self, namespace):
+        self.node = rclpy.create_node("simulator_side", namespace=namespace)
+        self.clock = self.node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS)
+        self.reference = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        self.state = self.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
+
+    def matched(self):
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not self.reference.get_subscription_count():
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return self.reference.get_subscription_count() > 0
+
+    def tick(self, seconds, with_first):
+        """Tick until the state is subscribed or ``seconds`` pass; whether it was subscribed."""
+        from finger_sim.reference_node import RESEND_S
+
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not self.state.get_subscription_count():
+            self.clock.publish(Clock(clock=ri.time_msg(0)))
+            if with_first:
+                self.reference.publish(ri.reference_msg(0, 0.05, [0.1, 0.2]))
+            self.reference.publish(ri.reference_msg(50_000_000, 0.05, [0.2, 0.3]))
+            rclpy.spin_once(self.node, timeout_sec=max(RESEND_S, 0.1))
+        return self.state.get_subscription_count() > 0
+
+
 def test_state_waits_for_the_reference_of_a_tick_the_recorder_heard(tmp_path):
     """A waiting simulator ticks t = 0; the reference publisher answers with the references of 0 and
     dt, the repeat of 0 only RESEND_S later. A recorder that heard only the one of dt must not let
     the loop start: its first sample would be missing from the bag."""
-    from finger_sim.reference_node import RESEND_S
-
-    bag = tmp_path / "tick"
-    rec = start_recorder("/tick", bag, topics="['/clock', 'reference', 'state']", match_timeout=60.0)
-    node = rclpy.create_node("simulator_side", namespace="/tick")
-    clock = node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS)
-    reference = node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-    state = node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
-
-    def tick(end, with_first):
-        while time.monotonic() < end and not state.get_subscription_count():
-            clock.publish(Clock(clock=ri.time_msg(0)))
-            if with_first:
-                reference.publish(ri.reference_msg(0, 0.05, [0.1, 0.2]))
-            reference.publish(ri.reference_msg(50_000_000, 0.05, [0.2, 0.3]))
-            rclpy.spin_once(node, timeout_sec=max(RESEND_S, 0.1))
-
+    rec = start_recorder("/tick", tmp_path / "tick", topics="['/clock', 'reference', 'state']", match_timeout=60.0)
+    side = WaitingSimulatorSide("/tick")
     try:
-        end = time.monotonic() + 20
-        while time.monotonic() < end and not (clock.get_subscription_count() and reference.get_subscription_count()):
-            rclpy.spin_once(node, timeout_sec=0.05)
-        assert clock.get_subscription_count() and reference.get_subscription_count(), "recorder did not start"
-        tick(time.monotonic() + 3.0, with_first=False)
-        assert state.get_subscription_count() == 0, "state subscribed with only the reference of dt heard"
-        tick(time.monotonic() + 20.0, with_first=True)
-        assert state.get_subscription_count() == 1, "state not subscribed once the reference of t = 0 came"
+        assert side.matched(), "recorder did not start"
+        assert not side.tick(3.0, with_first=False), "state subscribed with only the reference of dt heard"
+        assert side.tick(20.0, with_first=True), "state not subscribed once the reference of t = 0 came"
     finally:
-        node.destroy_node()
+        side.node.destroy_node()
         rec.send_signal(signal.SIGINT)
         out, _ = rec.communicate(timeout=20)
     assert rec.returncode == 0, out
+
+
+def test_the_monitor_waits_for_the_reference_of_a_tick_too():
+    """`finger run --no-record` measures from the monitor: the same race would drop t = 0 there."""
+    from finger_bringup.monitor_node import Monitor
+
+    monitor = Monitor("/tick_monitor").start()
+    side = WaitingSimulatorSide("/tick_monitor")
+    try:
+        assert side.matched(), "monitor did not subscribe"
+        assert not side.tick(2.0, with_first=False), "state subscribed with only the reference of dt heard"
+        assert side.tick(20.0, with_first=True), "state not subscribed once the reference of t = 0 came"
+    finally:
+        side.node.destroy_node()
+        monitor.stop()
