@@ -30,6 +30,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from finger_common import cdr
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
+from finger_common.loop_wait import LoopGroup
 from finger_common.memory import fix_mmap_threshold
 
 #: the design's topics (relative to the namespace) and their types
@@ -87,6 +88,7 @@ class Recorder(Node):
         self.heard: set[str] = set()
         self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
+        self.loop_group = LoopGroup()  # one reused wait set (loop_wait): a flood costs the recorder less
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
         ri.refuse_runtime_changes(self)  # the bag, its compression and topics are fixed when it opens
@@ -147,7 +149,7 @@ class Recorder(Node):
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self.subs[name] = self.create_subscription(
             message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
-            qos, raw=True)
+            qos, raw=True, callback_group=self.loop_group)
 
     def _check_idle(self):
         """A recorder that hears nothing (a graph that is not there, another namespace) must not

@@ -34,5 +34,5 @@ def test_events_is_chosen_by_the_variable_but_never_for_the_recorder(context, mo
 
 def test_a_bad_value_names_the_variable(context, monkeypatch):
     monkeypatch.setenv(ri.EXECUTOR_VARIABLE, "fast")
-    with pytest.raises(ValueError, match="FINGER_EXECUTOR='fast': must be 'events' or 'single'"):
+    with pytest.raises(ValueError, match="FINGER_EXECUTOR='fast': must be one of 'single', 'plain', 'events'"):
         ri.make_executor(context)

@@ -110,6 +110,7 @@ class Attacker:
         for pub in (self.ref, self.state, self.cmd):  # bytes that do not parse: big-endian junk, cut short
             pub.publish(b"\x00\x00\x00\x00" + b"\xff" * 40)
             pub.publish(b"\x00\x01\x00\x00\x01")
+        self.clock.publish(b"\x00\x01\x00\x00\x01")  # a Clock has a fixed size: DDS sends no more than 12 bytes
         self.ref.publish(ri.reference_msg(now, 0.05, [float("nan"), 0.3]))
         self.ref.publish(ri.reference_msg(now, 0.05, [1e300, 0.3]))
         if now // DT == STEPS - 9:  # 3.2 MB: its publication holds this node over a second, so last

@@ -145,25 +145,32 @@ def _program() -> str:
 
 
 EXECUTOR_VARIABLE = "FINGER_EXECUTOR"
-"""``single`` (the default) or ``events``: the executor of the loop's nodes."""
+"""``single`` (the default), ``plain`` or ``events``: how the loop's nodes are served."""
+EXECUTOR_CHOICES = ("single", "plain", "events")
+
+
+def executor_choice(events: bool = True) -> str:
+    """FINGER_EXECUTOR's choice; ``events`` False turns ``events`` into ``single``."""
+    import os
+
+    choice = os.environ.get(EXECUTOR_VARIABLE, "single")
+    if choice not in EXECUTOR_CHOICES:
+        raise ValueError(f"{EXECUTOR_VARIABLE}={choice!r}: must be one of {', '.join(map(repr, EXECUTOR_CHOICES))}")
+    return "single" if choice == "events" and not events else choice
 
 
 def make_executor(context, events: bool = True):
-    """The SingleThreadedExecutor, or, with ``FINGER_EXECUTOR=events`` (and ``events``), rclpy's
-    EventsExecutor (rclpy.experimental, Jazzy 7.1 and later): its wait loop is C++, where the
-    SingleThreadedExecutor rebuilds a wait set in Python at every wake-up; the lockstep loop's
-    overhead falls from about 1.5 to 0.8 ms a step here (benchmarks/bench_loop.py). Not the
-    default: a signal landing inside its wait can be lost (a SystemError in 8 of 36 signal tests
-    of the recorder, an exit by SIGINT in 1 of 45 of the loop's nodes), and every node must stop
-    cleanly on every signal. An rclpy without it gets the SingleThreadedExecutor."""
-    import os
-
+    """The SingleThreadedExecutor (``single``: with the loop's subscriptions served apart by
+    `loop_wait`, in `spin`; ``plain``: alone, as rclpy ships it), or, with
+    ``FINGER_EXECUTOR=events`` (and ``events``), rclpy's EventsExecutor (rclpy.experimental,
+    Jazzy 7.1 and later): its wait loop is C++; the lockstep loop's overhead falls from about
+    1.5 to 0.8 ms a step here (benchmarks/bench_loop.py). Not the default: a signal landing
+    inside its wait can be lost (a SystemError in 8 of 36 signal tests of the recorder, an exit
+    by SIGINT in 1 of 45 of the loop's nodes), and every node must stop cleanly on every signal.
+    An rclpy without it gets the SingleThreadedExecutor."""
     from rclpy.executors import SingleThreadedExecutor
 
-    choice = os.environ.get(EXECUTOR_VARIABLE, "single")
-    if choice not in ("events", "single"):
-        raise ValueError(f"{EXECUTOR_VARIABLE}={choice!r}: must be 'events' or 'single'")
-    if events and choice == "events":
+    if executor_choice(events) == "events":
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:
@@ -175,16 +182,23 @@ def make_executor(context, events: bool = True):
 
 def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05, events: bool = True) -> None:
     """Serve ``node`` until a signal, ``done()`` or shutdown; one executor for the node's whole life
-    (rclpy.spin_once(node) builds and tears one down at every call). ``events=False`` (the
-    recorder, which must close its bag on every signal and does not set the loop's speed) keeps
-    the SingleThreadedExecutor whatever FINGER_EXECUTOR says."""
+    (rclpy.spin_once(node) builds and tears one down at every call); with ``single`` the
+    subscriptions of a `LoopGroup` are served by `loop_wait.spin`'s one wait set. ``events=False``
+    (the recorder, which must close its bag on every signal and does not set the loop's speed)
+    keeps the SingleThreadedExecutor whatever FINGER_EXECUTOR says."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from . import loop_wait
 
     executor = make_executor(node.context, events)
     executor.add_node(node)
+    keep_going = lambda: rclpy.ok(context=node.context) and not stop and not done()  # noqa: E731
     try:
-        while rclpy.ok(context=node.context) and not stop and not done():
+        if (type(executor) is SingleThreadedExecutor and executor_choice(events) == "single"
+                and loop_wait.has_loop_subscriptions(node)):
+            loop_wait.spin(node, executor, keep_going, period)  # the loop's messages at a few us each
+        while keep_going():
             executor.spin_once(timeout_sec=period)
     except ExternalShutdownException:
         pass

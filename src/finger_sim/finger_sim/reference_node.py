@@ -21,8 +21,10 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from finger_common import cdr
 from finger_common import ros_interface as ri
 from finger_common.lockstep import ANGLE_LIMIT, HORIZON_NS
+from finger_common.loop_wait import LoopGroup
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
@@ -68,25 +70,32 @@ class ReferencePublisher(Node):
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
         self.follow = ri.follow_loop_time(self)  # one /clock subscription, not two: the TimeSource's goes
-        self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS)
+        # raw, in a LoopGroup (one reused wait set, loop_wait): a tick costs its stamp's read
+        self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS, raw=True,
+                                                  callback_group=LoopGroup())
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
 
-    def _on_clocks(self, msg: Clock):
+    def _on_clocks(self, data: bytes):
         """This tick, then every one already queued (ri.take_queued): a flood of fake ticks must not
         outrun the node and delay the real one."""
-        self._on_clock(msg)
+        self._on_clock(data)
         for queued in ri.take_queued(self.clock_sub):
             self._on_clock(queued)
 
-    def _on_clock(self, msg: Clock):
+    def _on_clock(self, data: bytes):
         """Publish the reference of this tick (once) and of the next one, ahead of time.
 
         In lockstep the next state comes only after this tick's command, so the reference for it
         is already with the controller when it arrives: the loop's critical path loses two hops.
         """
-        ns = ri.stamp_ns(msg.clock)
+        try:
+            ns = ri.read_serialized(data, cdr.read_stamp, Clock, lambda msg: ri.stamp_ns(msg.clock))
+        except ValueError as exc:
+            problem = str(exc)
+            self.ignored_ticks(lambda n: f"ignored a /clock message: {problem} ({n} so far)")
+            return
         # a simulator only steps by dt: a tick far ahead of every tick so far is no simulator's (one
         # behind them is a restarted simulator, or a replayed bag's clock: followed, so neither can
         # make the real ticks look far ahead afterwards)
