@@ -95,7 +95,7 @@ def main():
     ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
     args = ap.parse_args()
     final = run_loop(loop_spec(args.plant, args.steps, args.mesh_every))
-    executor = os.environ.get(ri.EXECUTOR_VARIABLE, "single")
+    executor = ri.executor_choice()
     print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {args.plant} plant, {final['step']} steps, "
           f"{executor} executor ({ri.EXECUTOR_VARIABLE}), {machine()}\n")
     overhead = 1e3 / float(final["loop_steps_per_s"]) - float(final["step_cpu_ms"])

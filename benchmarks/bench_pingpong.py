@@ -5,8 +5,8 @@
 Process A publishes a FluidPressure stamped k on ``ping``; process B answers it on ``pong``; A
 sends k+1 when the answer arrives. Nothing else runs: no simulation, no controller, no other
 topic. The median round trip is what any two-hop lockstep loop of rclpy nodes pays on this
-machine with this executor (``FINGER_EXECUTOR=events`` or ``single``, as the nodes use it), the
-floor under bench_loop.py's "loop overhead".
+machine with this executor (``FINGER_EXECUTOR=single``, ``plain`` or ``events``, served as the
+nodes serve their loop subscriptions), the floor under bench_loop.py's "loop overhead".
 """
 import argparse
 import os
@@ -21,7 +21,9 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import rclpy  # noqa: E402
 from sensor_msgs.msg import FluidPressure  # noqa: E402
 
+from finger_common import loop_wait  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
+from finger_common.loop_wait import LoopGroup  # noqa: E402
 
 
 def echo() -> None:
@@ -29,11 +31,18 @@ def echo() -> None:
     rclpy.init()
     node = rclpy.create_node("pong")
     pub = node.create_publisher(FluidPressure, "pong", ri.CONTROL_QOS)
-    node.create_subscription(FluidPressure, "ping", pub.publish, ri.CONTROL_QOS)
+    node.create_subscription(FluidPressure, "ping", pub.publish, ri.CONTROL_QOS, callback_group=LoopGroup())
+    serve(node, lambda: rclpy.ok())
+
+
+def serve(node, keep_going) -> None:
+    """Spin ``node`` while ``keep_going()`` as ri.spin would (loop_wait with ``single``)."""
     executor = ri.make_executor(node.context)
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        if ri.executor_choice() == "single":
+            loop_wait.spin(node, executor, keep_going, 0.1)
+        while keep_going():
             executor.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
         pass
@@ -63,26 +72,23 @@ def main():
             if len(trips) < args.rounds:
                 send(k + 1)
 
-    node.create_subscription(FluidPressure, "pong", on_pong, ri.CONTROL_QOS)
-    executor = ri.make_executor(node.context)
-    executor.add_node(node)
+    node.create_subscription(FluidPressure, "pong", on_pong, ri.CONTROL_QOS, callback_group=LoopGroup())
     try:
         end = time.monotonic() + 30
         while pub.get_subscription_count() < 1 or node.count_publishers("pong") < 1:
-            executor.spin_once(timeout_sec=0.05)
+            time.sleep(0.05)
             if time.monotonic() > end:
                 raise SystemExit("the echo process never matched")
         time.sleep(0.5)
         t0 = time.perf_counter()
         send(0)
-        while len(trips) < args.rounds and time.perf_counter() - t0 < 120:
-            executor.spin_once(timeout_sec=0.1)
+        serve(node, lambda: len(trips) < args.rounds and time.perf_counter() - t0 < 120)
         wall = time.perf_counter() - t0
     finally:
         peer.send_signal(2)
         peer.wait(timeout=10)
     trips.sort()
-    print(f"rclpy round trip, two processes, {os.environ.get(ri.EXECUTOR_VARIABLE, 'single')} executor, "
+    print(f"rclpy round trip, two processes, {ri.executor_choice()} executor, "
           f"rmw_fastrtps_cpp, {len(trips)} rounds\n")
     print("| round trips / s | median [ms] | p99 [ms] |")
     print("|---:|---:|---:|")

@@ -1,4 +1,4 @@
-"""The executor the nodes spin in: the SingleThreadedExecutor unless FINGER_EXECUTOR=events asks."""
+"""The executor the nodes spin in: the SingleThreadedExecutor (with loop_wait, or plain), or FINGER_EXECUTOR=events."""
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -6,14 +6,6 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from finger_common import ros_interface as ri  # noqa: E402
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def test_the_default_is_the_single_threaded_executor(context, monkeypatch):
@@ -36,3 +28,10 @@ def test_a_bad_value_names_the_variable(context, monkeypatch):
     monkeypatch.setenv(ri.EXECUTOR_VARIABLE, "fast")
     with pytest.raises(ValueError, match="FINGER_EXECUTOR='fast': must be one of 'single', 'plain', 'events'"):
         ri.make_executor(context)
+
+
+def test_plain_is_rclpys_executor_alone(context, monkeypatch):
+    monkeypatch.setenv(ri.EXECUTOR_VARIABLE, "plain")
+    assert ri.executor_choice() == "plain" and isinstance(ri.make_executor(context), SingleThreadedExecutor)
+    monkeypatch.delenv(ri.EXECUTOR_VARIABLE)
+    assert ri.executor_choice() == "single" and ri.executor_choice(events=False) == "single"

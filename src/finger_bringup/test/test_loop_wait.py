@@ -19,14 +19,6 @@ from finger_common import loop_wait  # noqa: E402
 from finger_common.loop_wait import LoopGroup  # noqa: E402
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 class Flood:
     """A thread publishing ``String`` on ``topic`` as fast as it can until stopped."""
 

@@ -1,10 +1,10 @@
 """The loop's own subscriptions served by one reused wait set; everything else by the executor.
 
 The SingleThreadedExecutor rebuilds its wait set in Python at every wake-up: a new wait set, every
-entity of the node entered and added (a Jazzy node has nine services of its own), a generator, a
-task per callback. That is about 150 us a message here (benchmarks/bench_wake.py), so a stranger
-flooding a controller's state topic at 6 000 messages a second took most of a core from the loop
-(issue 15). The loop's subscriptions (a controller's state and reference, the simulator's
+entity of the node entered and added (a Jazzy node has seven services of its own), a generator, a
+task per callback. A stranger flooding a controller's state topic at 6 000 messages a second
+took 57 % of a core from the loop that way (94 us a message; with this module 46 us, 27 %:
+benchmarks/bench_wake.py; issue 15). The loop's subscriptions (a controller's state and reference, the simulator's
 commands, the reference publisher's /clock) are put in a `LoopGroup`; `spin` waits on them and on
 the node's timers in one wait set kept from wake-up to wake-up, takes a ready loop message and
 calls its callback itself, and leaves every other entity (timers when due; services, parameter
@@ -43,7 +43,7 @@ Each costs the executor's full wait (about 0.15 ms): 0.75 % of a core."""
 class _WaitSet:
     """The loop's subscriptions, the node's timers and guard conditions, entered (kept alive) and
     counted once, rebuilt when they change. Services and events stay out: in rmw_fastrtps every
-    entity of a wait set is attached and detached at every wait, and a Jazzy node has nine services."""
+    entity of a wait set is attached and detached at every wait, and a Jazzy node has seven services."""
 
     def __init__(self, node):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy

@@ -163,8 +163,8 @@ def make_executor(context, events: bool = True):
     """The SingleThreadedExecutor (``single``: with the loop's subscriptions served apart by
     `loop_wait`, in `spin`; ``plain``: alone, as rclpy ships it), or, with
     ``FINGER_EXECUTOR=events`` (and ``events``), rclpy's EventsExecutor (rclpy.experimental,
-    Jazzy 7.1 and later): its wait loop is C++; the lockstep loop's overhead falls from about
-    1.5 to 0.8 ms a step here (benchmarks/bench_loop.py). Not the default: a signal landing
+    Jazzy 7.1 and later): its wait loop is C++ (a flooded message costs a controller 56 us,
+    against 46 with ``single`` and 94 with ``plain``: benchmarks/bench_wake.py). Not the default: a signal landing
     inside its wait can be lost (a SystemError in 8 of 36 signal tests of the recorder, an exit
     by SIGINT in 1 of 45 of the loop's nodes), and every node must stop cleanly on every signal.
     An rclpy without it gets the SingleThreadedExecutor."""
