@@ -20,9 +20,7 @@ import rclpy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
-from finger_common import loop_wait  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
-from finger_common.loop_wait import LoopGroup  # noqa: E402
 from finger_common.paths import child_env, config_dir  # noqa: E402
 from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.run_spec import load_run_spec  # noqa: E402
@@ -63,13 +61,13 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
             on_state(queued)
 
     node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, on_diag, ri.LATEST_QOS)
-    # served as the loop's nodes serve theirs (loop_wait): a listener is a subscriber like them
+    # served as the loop's nodes serve theirs (ri.loop_spin): a listener is a subscriber like them
     states = node.create_subscription(ri.JointState, ri.STATE, on_states, ri.CONTROL_QOS, raw=raw,
-                                      callback_group=LoopGroup())
+                                      callback_group=ri.LoopGroup())
     launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
     t0 = time.monotonic()
     try:
-        loop_wait.spin(node, executor, lambda: launcher.processes["finger_sim"].poll() is None
+        ri.loop_spin(node, executor, lambda: launcher.processes["finger_sim"].poll() is None
                        and time.monotonic() - t0 < timeout, 0.05)
         end = time.monotonic() + 2.0
         while not final and time.monotonic() < end:

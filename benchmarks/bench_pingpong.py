@@ -21,9 +21,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import rclpy  # noqa: E402
 from sensor_msgs.msg import FluidPressure  # noqa: E402
 
-from finger_common import loop_wait  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
-from finger_common.loop_wait import LoopGroup  # noqa: E402
 
 
 def echo() -> None:
@@ -31,17 +29,17 @@ def echo() -> None:
     rclpy.init()
     node = rclpy.create_node("pong")
     pub = node.create_publisher(FluidPressure, "pong", ri.CONTROL_QOS)
-    node.create_subscription(FluidPressure, "ping", pub.publish, ri.CONTROL_QOS, callback_group=LoopGroup())
+    node.create_subscription(FluidPressure, "ping", pub.publish, ri.CONTROL_QOS, callback_group=ri.LoopGroup())
     serve(node, lambda: rclpy.ok())
 
 
 def serve(node, keep_going) -> None:
-    """Spin ``node`` while ``keep_going()`` as ri.spin would (loop_wait with ``single``)."""
+    """Spin ``node`` while ``keep_going()`` as ri.spin would (ri.loop_spin with ``single``)."""
     executor = ri.make_executor(node.context)
     executor.add_node(node)
     try:
         if ri.executor_choice() == "single":
-            loop_wait.spin(node, executor, keep_going, 0.1)
+            ri.loop_spin(node, executor, keep_going, 0.1)
         while keep_going():
             executor.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
@@ -72,7 +70,7 @@ def main():
             if len(trips) < args.rounds:
                 send(k + 1)
 
-    node.create_subscription(FluidPressure, "pong", on_pong, ri.CONTROL_QOS, callback_group=LoopGroup())
+    node.create_subscription(FluidPressure, "pong", on_pong, ri.CONTROL_QOS, callback_group=ri.LoopGroup())
     try:
         end = time.monotonic() + 30
         while pub.get_subscription_count() < 1 or node.count_publishers("pong") < 1:

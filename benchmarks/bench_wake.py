@@ -4,7 +4,7 @@ is sent, by executor.
     .venv/bin/python benchmarks/bench_wake.py [--rate 6000] [--seconds 4] [--executors plain,single,events]
 
 For each ``FINGER_EXECUTOR`` (``plain``: rclpy's SingleThreadedExecutor alone; ``single``, the
-default: the loop's subscriptions served by finger_common.loop_wait's one reused wait set;
+default: the loop's subscriptions served by ros_interface.loop_spin's one reused wait set;
 ``events``: rclpy's EventsExecutor) a pi_controller is started in its own namespace, this process
 sends it ``--rate`` NaN states a second (refused, as a flood's are) for ``--seconds``, and the
 controller's CPU time (user + system, from /proc) is read before and after, less what it spends

@@ -30,7 +30,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from finger_common import cdr
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
-from finger_common.loop_wait import LoopGroup
 from finger_common.memory import fix_mmap_threshold
 
 #: the design's topics (relative to the namespace) and their types
@@ -88,7 +87,7 @@ class Recorder(Node):
         self.heard: set[str] = set()
         self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
-        self.loop_group = LoopGroup()  # one reused wait set (loop_wait): a flood costs the recorder less
+        self.loop_group = ri.LoopGroup()  # one reused wait set (ri.loop_spin): a flood costs the recorder less
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
         ri.refuse_runtime_changes(self)  # the bag, its compression and topics are fixed when it opens

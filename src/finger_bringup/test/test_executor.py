@@ -1,4 +1,4 @@
-"""The executor the nodes spin in: the SingleThreadedExecutor (with loop_wait, or plain), or FINGER_EXECUTOR=events."""
+"""The executor the nodes spin in: the SingleThreadedExecutor (with ri.loop_spin, or plain), or FINGER_EXECUTOR=events."""
 import pytest
 
 rclpy = pytest.importorskip("rclpy")

@@ -340,19 +340,25 @@ class WaitingSimulatorSide:
             rclpy.spin_once(self.node, timeout_sec=max(RESEND_S, 0.1))
         return self.state.get_subscription_count() > 0
 
+    def check(self, listener: str, seconds_without_first: float):
+        """The listener subscribes state only once the reference of t = 0 came."""
+        try:
+            assert self.matched(), f"{listener} did not subscribe"
+            assert not self.tick(seconds_without_first, with_first=False), \
+                "state subscribed with only the reference of dt heard"
+            assert self.tick(20.0, with_first=True), "state not subscribed once the reference of t = 0 came"
+        finally:
+            self.node.destroy_node()
+
 
 def test_state_waits_for_the_reference_of_a_tick_the_recorder_heard(tmp_path):
     """A waiting simulator ticks t = 0; the reference publisher answers with the references of 0 and
     dt, the repeat of 0 only RESEND_S later. A recorder that heard only the one of dt must not let
     the loop start: its first sample would be missing from the bag."""
     rec = start_recorder("/tick", tmp_path / "tick", topics="['/clock', 'reference', 'state']", match_timeout=60.0)
-    side = WaitingSimulatorSide("/tick")
     try:
-        assert side.matched(), "recorder did not start"
-        assert not side.tick(3.0, with_first=False), "state subscribed with only the reference of dt heard"
-        assert side.tick(20.0, with_first=True), "state not subscribed once the reference of t = 0 came"
+        WaitingSimulatorSide("/tick").check("recorder", 3.0)
     finally:
-        side.node.destroy_node()
         rec.send_signal(signal.SIGINT)
         out, _ = rec.communicate(timeout=20)
     assert rec.returncode == 0, out
@@ -363,11 +369,7 @@ def test_the_monitor_waits_for_the_reference_of_a_tick_too():
     from finger_bringup.monitor_node import Monitor
 
     monitor = Monitor("/tick_monitor").start()
-    side = WaitingSimulatorSide("/tick_monitor")
     try:
-        assert side.matched(), "monitor did not subscribe"
-        assert not side.tick(2.0, with_first=False), "state subscribed with only the reference of dt heard"
-        assert side.tick(20.0, with_first=True), "state not subscribed once the reference of t = 0 came"
+        WaitingSimulatorSide("/tick_monitor").check("monitor", 2.0)
     finally:
-        side.node.destroy_node()
         monitor.stop()

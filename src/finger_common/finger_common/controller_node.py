@@ -27,7 +27,6 @@ from trajectory_msgs.msg import JointTrajectory
 from . import cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
-from .loop_wait import LoopGroup
 
 
 REANSWER_S = 0.05
@@ -51,7 +50,7 @@ class ControllerNode(Node):
         self.readers = {"state": (JointState, cdr.read_state, ri.read_state, self.answerer.on_state),
                         "reference": (JointTrajectory, cdr.read_reference, ri.read_reference,
                                       self.answerer.on_reference)}
-        loop = LoopGroup()  # served by one reused wait set (loop_wait): a flood's wake-ups cost a few us
+        loop = ri.LoopGroup()  # served by one reused wait set (ri.loop_spin): a flood's wake-ups cost a few us
         self.subs = {what: self.create_subscription(self.readers[what][0], getattr(ri, what.upper()),
                                                     functools.partial(self._drain, what), ri.CONTROL_QOS, raw=True,
                                                     callback_group=loop)

@@ -24,7 +24,6 @@ from rclpy.node import Node
 from finger_common import cdr
 from finger_common import ros_interface as ri
 from finger_common.lockstep import ANGLE_LIMIT, HORIZON_NS
-from finger_common.loop_wait import LoopGroup
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
@@ -70,9 +69,9 @@ class ReferencePublisher(Node):
         self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
         self.follow = ri.follow_loop_time(self)  # one /clock subscription, not two: the TimeSource's goes
-        # raw, in a LoopGroup (one reused wait set, loop_wait): a tick costs its stamp's read
+        # raw, in a LoopGroup (one reused wait set, ri.loop_spin): a tick costs its stamp's read
         self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS, raw=True,
-                                                  callback_group=LoopGroup())
+                                                  callback_group=ri.LoopGroup())
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")

@@ -24,7 +24,6 @@ from rclpy.exceptions import ParameterException
 
 from finger_common import cdr, lockstep
 from finger_common.claims import Claim, TopicTaken
-from finger_common.loop_wait import LoopGroup
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
 from geometry_msgs.msg import Point, PointStamped
@@ -112,7 +111,7 @@ class FingerSimNode(Node):
         # raw: a command's size is checked and its stamp and value read from its bytes (cdr): a flood
         # of refused commands costs a few microseconds each
         self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, q, raw=True,
-                                                callback_group=LoopGroup())  # one reused wait set (loop_wait)
+                                                callback_group=ri.LoopGroup())  # one reused wait set (ri.loop_spin)
         self.create_service(Trigger, ri.RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.p("mode") == "realtime":

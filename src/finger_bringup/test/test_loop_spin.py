@@ -1,4 +1,4 @@
-"""loop_wait: the loop's subscriptions served by one reused wait set, the rest by the executor.
+"""ri.loop_spin: the loop's subscriptions served by one reused wait set, the rest by the executor.
 
 Under a flood of loop messages the node's timers, services and other subscriptions must still be
 served; entities made while it spins must be served too; outside it a LoopGroup is an ordinary group.
@@ -15,8 +15,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from finger_common import loop_wait  # noqa: E402
-from finger_common.loop_wait import LoopGroup  # noqa: E402
+from finger_common import ros_interface as ri  # noqa: E402
+from finger_common.ros_interface import LoopGroup  # noqa: E402
 
 
 class Flood:
@@ -50,7 +50,7 @@ def serve(node, seconds):
     executor.add_node(node)
     end = time.monotonic() + seconds
     try:
-        loop_wait.spin(node, executor, lambda: time.monotonic() < end, 0.05)
+        ri.loop_spin(node, executor, lambda: time.monotonic() < end, 0.05)
     finally:
         executor.remove_node(node)
         executor.shutdown(timeout_sec=0)
