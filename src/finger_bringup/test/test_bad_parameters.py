@@ -49,10 +49,17 @@ def test_a_parameter_set_at_run_time_is_refused_with_the_reason_not_ignored(pack
     try:
         client = AsyncParameterClient(node, f"{ns}/{executable}")
         assert client.wait_for_services(timeout_sec=30.0), "the node's parameter services never came up"
-        future = client.set_parameters([Parameter(name, value=value)])
-        end = time.monotonic() + 10
-        while not future.done() and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.1)
+        # a server seen by the client may not see the client's response reader yet (DDS matches
+        # both ends apart): a first answer can be lost, so the request goes again after 5 s
+        future = None
+        for _ in range(3):
+            future = client.set_parameters([Parameter(name, value=value)])
+            end = time.monotonic() + 5
+            while not future.done() and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.1)
+            if future.done():
+                break
+        assert future.done(), f"{executable} never answered set_parameters (3 tries of 5 s)"
         [result] = future.result().results
         assert not result.successful and f"{name}: read at start-up; restart {executable} to change it" in result.reason
     finally:
