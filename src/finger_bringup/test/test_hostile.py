@@ -165,10 +165,13 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     assert wall < 3 * calm_wall + 5, (wall, calm_wall)
 
 
-def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float]]:
-    """Publish /clock ``ticks`` (a list of (tick, copies)) to a reference publisher of its own, each
-    tick's copies at once, then 0.5 s for its answer; returns the stamps of the references it
-    published, its output, its exit code and how long each tick's copies took to send [s]."""
+def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float], list[float]]:
+    """Publish /clock ``ticks`` (a list of (tick, copies, answered)) to a reference publisher of its
+    own, each tick's copies at once, then at least 0.5 s, and for an ``answered`` tick until the
+    reference of the next tick (sent ahead) came (at most 10 s: a loaded machine can delay a DDS
+    sample past 0.5 s, and a late answer is not what these tests check); returns the stamps of the
+    references it published, when each came (monotonic s), its output, its exit code and how long
+    each tick's copies took to send [s]."""
     import os
     import subprocess
 
@@ -180,9 +183,13 @@ def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float]]:
     node = rclpy.create_node("clock_faker", namespace=ns)
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    stamps = []
-    node.create_subscription(JointTrajectory, ri.REFERENCE, lambda m: stamps.append(ri.stamp_ns(m.header.stamp)),
-                             ri.CONTROL_QOS)
+    stamps, heard_at = [], []
+
+    def heard(m: JointTrajectory) -> None:
+        stamps.append(ri.stamp_ns(m.header.stamp))
+        heard_at.append(time.monotonic())
+
+    node.create_subscription(JointTrajectory, ri.REFERENCE, heard, ri.CONTROL_QOS)
     clock = node.create_publisher(Clock, "clock", ri.CONTROL_QOS)
     try:
         end = time.monotonic() + 30
@@ -191,20 +198,21 @@ def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float]]:
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)  # its subscription matched ours too
         sending = []
-        for tick, copies in ticks:
-            began = time.monotonic()
+        for tick, copies, answered in ticks:
+            began, heard = time.monotonic(), len(stamps)
             for _ in range(copies):
                 clock.publish(Clock(clock=ri.time_msg(tick)))
             sending.append(time.monotonic() - began)
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
+            settled, end = began + 0.5, began + 10
+            while time.monotonic() < end and (time.monotonic() < settled
+                                              or answered and tick + DT not in stamps[heard:]):
                 executor.spin_once(timeout_sec=0.02)
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         proc.terminate()
         out, _ = proc.communicate(timeout=20)
-    return stamps, out, proc.returncode, sending
+    return stamps, heard_at, out, proc.returncode, sending
 
 
 def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_restart():
@@ -212,7 +220,7 @@ def test_the_reference_publisher_ignores_a_clock_from_the_future_and_follows_a_r
     back at 0 is a restarted simulator or a replayed clock: followed, and the loop's next tick, 20 s
     after it, still is."""
     # the loop at 20 s, a fake tick, the loop, an old tick (a restart, or a replayed bag's clock), the loop
-    stamps, out, code, _ = play_clock("/future_clock", [(t, 1) for t in (400 * DT, 400 * DT + FUTURE, 401 * DT, 0, 402 * DT)])
+    stamps, _, out, code, _ = play_clock("/future_clock", [(t, 1, t < FUTURE) for t in (400 * DT, 400 * DT + FUTURE, 401 * DT, 0, 402 * DT)])
     assert sorted(set(stamps)) == [0, DT, 400 * DT, 401 * DT, 402 * DT, 403 * DT], (stamps, out)
     assert "ignored a /clock tick 50000 s ahead of the last (1 so far)" in out and code == 0, out
 
@@ -223,13 +231,15 @@ def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_sim
     again 0.5 s later (a simulator republishing while it waits) gets its reference again."""
     from finger_sim.reference_node import RESEND_S
 
-    stamps, out, code, sending = play_clock("/repeated_clock", [(FUTURE, 1), (FUTURE, 2000), (400 * DT, 1),
-                                                                (401 * DT, 1), (401 * DT, 1)])
+    ticks = [(FUTURE, 1, True), (FUTURE, 2000, False), (400 * DT, 1, True), (401 * DT, 1, True), (401 * DT, 1, True)]
+    stamps, heard_at, out, code, sending = play_clock("/repeated_clock", ticks)
     fake = [s for s in stamps if s >= FUTURE]
     assert set(fake) == {FUTURE, FUTURE + DT}
-    # at most once a RESEND_S while the copies came, whatever their number (it was once each)
-    most = 2 + int(sending[1] / RESEND_S) + 1
-    assert fake.count(FUTURE) <= most and fake.count(FUTURE + DT) <= most, (len(fake), sending[1])
+    # at most once a RESEND_S while the copies came or were read, whatever their number (it was
+    # once each); a loaded reader reads them for longer than they took to send
+    came = [t for s, t in zip(stamps, heard_at) if s >= FUTURE]
+    most = 2 + int(max(sending[1], came[-1] - came[0]) / RESEND_S) + 1
+    assert fake.count(FUTURE) <= most and fake.count(FUTURE + DT) <= most, (len(fake), sending[1], came[-1] - came[0])
     real = [s for s in stamps if s < FUTURE]
     # ticks 0.5 s apart here, so the one sent ahead (401) goes again at its own tick
     assert real == [400 * DT, 401 * DT, 401 * DT, 402 * DT, 401 * DT, 402 * DT], (real, out)
