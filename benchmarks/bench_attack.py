@@ -19,7 +19,10 @@ what rclpy's TimeSource, which wakes every ``use_sim_time`` node at each /clock 
 
 Prints the loop's control steps per wall second, the loss against the first calm run, and
 whether every state the listener heard is the calm run's to the bit (under a flood of states the
-listener itself can miss some: it is a subscriber like any other).
+listener itself can miss some: it is a subscriber like any other), and where the CPU went over
+the loop: the machine's busy cores and each process's (the simulator, the PI, the reference
+publisher, this probe, the attacker), from /proc. A loop that needs about a core in sequence on a
+machine whose cores the flood's senders and readers fill loses rate to the CPU it cannot get.
 """
 import argparse
 import math
@@ -110,30 +113,40 @@ def attacker(kind: str, namespace: str, rate: float) -> None:
 
 
 def attacked_run(spec, kind: str | None, rate: float):
-    """(final diagnostics, {stamp: tip angle}, the attacker's report) of one run."""
-    states = {}
+    """(final diagnostics, {stamp: tip angle}, the attacker's report, the CPU cores each process and
+    the machine used over the loop: bench_loop.CpuMeter) of one run."""
+    states, cpu = {}, {}
     proc = None
 
-    def on_state(data):  # the loop's states, not the attacker's (NaN, inf, far ahead), read as the controllers do
+    def on_state(data) -> bool:  # the loop's states, not the attacker's (NaN, inf, far ahead), read as the controllers do
         try:
             stamp, theta = cdr.read_state(data)
         except (ValueError, TypeError):  # TypeError: not little-endian CDR (None)
-            return
-        if math.isfinite(theta) and stamp < FUTURE:
-            states.setdefault(stamp, theta)
+            return False
+        if not (math.isfinite(theta) and stamp < FUTURE):
+            return False
+        states.setdefault(stamp, theta)
+        return True
 
     if kind:
         proc = subprocess.Popen([sys.executable, __file__, "--attacker", kind, "--namespace", spec.namespace,
                                  "--rate", str(rate)], stdout=subprocess.PIPE, text=True)
         time.sleep(2.0)  # the attacker is up and matched before the loop starts
     try:
-        final = run_loop(spec, on_state=on_state, raw=True)
+        final = run_loop(spec, on_state=on_state, raw=True, watch={"attacker": proc.pid} if proc else None, cpu=cpu)
     finally:
         report = ""
         if proc:
             proc.send_signal(2)
             report = proc.communicate(timeout=30)[0].strip()
-    return final, states, report
+    return final, states, report, cpu
+
+
+def cpu_cell(cpu: dict) -> str:
+    """``machine: sim + controller + reference + probe + attacker`` in cores (of os.cpu_count())."""
+    parts = [f"{cpu.get(name, 0.0):.2f}" for name in ("finger_sim", "pi_controller", "reference_publisher", "probe")]
+    attacker = f" + {cpu['attacker']:.2f}" if "attacker" in cpu else ""
+    return f"{cpu['machine']:.2f}: {' + '.join(parts)}{attacker}"
 
 
 def main():
@@ -161,11 +174,11 @@ def main():
           f"messages/s, lockstep_timeout {args.lockstep_timeout or 'as shipped'}, "
           f"{'PI on wall time, ' if args.controller_wall_time else ''}{machine()}\n")
     print("| run | control steps / s (wall) | loss vs calm | states equal to calm's | sim refused / stale "
-          "| lockstep timeouts | attacker |")
-    print("|---|---:|---:|---:|---:|---:|---|")
+          "| lockstep timeouts | CPU [cores]: machine: sim + PI + reference + probe (+ attacker) | attacker |")
+    print("|---|---:|---:|---:|---:|---:|---|---|")
     calm = None
     for kind in (None, *args.kinds.split(","), None):
-        final, states, report = attacked_run(spec, kind, args.rate)
+        final, states, report, cpu = attacked_run(spec, kind, args.rate)
         rate = float(final["loop_steps_per_s"])
         if calm is None:
             calm = (rate, states)
@@ -175,7 +188,7 @@ def main():
         print(f"| {kind or 'calm'} | {rate:.1f} | {100 * (1 - rate / calm[0]):.1f} % | "
               f"{len(heard) - differ} / {len(heard)} heard ({differ} differ) | "
               f"{final.get('refused', '?')} / {final.get('stale', '?')} | {final.get('timeouts', '?')} "
-              f"| {report or '-'} |", flush=True)
+              f"| {cpu_cell(cpu)} | {report or '-'} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -38,37 +38,110 @@ def loop_spec(plant: str = "physical", steps: int = 2000, mesh_every: int = 0, n
     return spec.with_parameters("reference_publisher", {"trajectory": "{kind: sine, duration: 1000}"})
 
 
-def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool = False) -> dict:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far [s], from /proc."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def machine_busy_seconds() -> tuple[float, float]:
+    """(busy, all) CPU time of the whole machine so far [s], summed over its cores, from /proc/stat."""
+    ticks = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    idle = ticks[3] + ticks[4]  # idle, iowait
+    return (sum(ticks) - idle) / os.sysconf("SC_CLK_TCK"), sum(ticks) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuMeter:
+    """Where the CPU went during a run: each named process's CPU time and the machine's busy time,
+    sampled from /proc (the simulator exits at the run's end, so its last sample is its figure).
+    ``cores()`` gives each as cores used over the run's wall time."""
+
+    def __init__(self, pids: dict[str, int]):
+        self.pids = dict(pids)
+        self.restart()
+
+    def restart(self) -> None:
+        """Count from now (the loop's first state: not the nodes' start-up)."""
+        self.first = {name: self._read(pid) for name, pid in self.pids.items()}
+        self.last = dict(self.first)
+        self.machine0, self.machine = machine_busy_seconds(), None
+        self.t0, self.t = time.monotonic(), None
+        self.next_sample = 0.0
+
+    @staticmethod
+    def _read(pid: int):
+        try:
+            return cpu_seconds(pid)
+        except (OSError, IndexError, ValueError):  # gone
+            return None
+
+    def sample(self, every: float = 0.25) -> None:
+        now = time.monotonic()
+        if now < self.next_sample:
+            return
+        self.next_sample = now + every
+        for name, pid in self.pids.items():
+            value = self._read(pid)
+            if value is not None:
+                self.last[name] = value
+        self.machine, self.t = machine_busy_seconds(), now
+
+    def cores(self) -> dict[str, float]:
+        """{name: cores}, with ``machine`` the whole machine's busy cores and ``wall`` the seconds."""
+        wall = self.t - self.t0
+        out = {name: (self.last[name] - self.first[name]) / wall for name in self.pids
+               if self.first[name] is not None and self.last[name] is not None}
+        out["machine"] = (self.machine[0] - self.machine0[0]) / wall
+        out["wall"] = wall
+        return out
+
+
+def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool = False,
+             watch: dict[str, int] | None = None, cpu: dict | None = None) -> dict:
     """Run ``spec`` to its end; the simulator's final diagnostics values. ``on_state`` gets every
-    state (the listener is the state's second subscriber, as a recorder would be), as its bytes if
-    ``raw`` (a listener under a flood: rclpy's message objects took it 0.65 core at 6 000 a second)."""
+    state (the listener is the state's second subscriber, as a recorder would be; it returns False
+    for one that is not the loop's), as its bytes if
+    ``raw`` (a listener under a flood: rclpy's message objects took it 0.65 core at 6 000 a second).
+    ``cpu``, if given, is filled with `CpuMeter.cores` of the nodes, this process (``probe``) and
+    the processes in ``watch`` ({name: pid}) over the loop."""
     from rclpy.executors import SingleThreadedExecutor
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: a KeyboardInterrupt, the finally stops the nodes
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
     executor = SingleThreadedExecutor(context=node.context)  # one for the run: rclpy.spin_once builds one per call
     executor.add_node(node)
-    final = {}
+    final, started, meter = {}, [], None
 
     def on_diag(msg):
         for s in msg.status:
             if s.message.startswith("done"):
                 final.update({kv.key: kv.value for kv in s.values})
 
+    def on_one(msg):
+        if on_state(msg) is not False and not started:  # the loop's first state: the CPU counts from here
+            started.append(meter.restart())
+
     def on_states(msg):
-        on_state(msg)
+        on_one(msg)
         for queued in ri.take_queued(states):
-            on_state(queued)
+            on_one(queued)
 
     node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, on_diag, ri.LATEST_QOS)
     # served as the loop's nodes serve theirs (ri.loop_spin): a listener is a subscriber like them
     states = node.create_subscription(ri.JointState, ri.STATE, on_states, ri.CONTROL_QOS, raw=raw,
                                       callback_group=ri.LoopGroup())
     launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
+    meter = CpuMeter({**{name: p.pid for name, p in launcher.processes.items()}, "probe": os.getpid(), **(watch or {})})
     t0 = time.monotonic()
+
+    def keep_going() -> bool:
+        meter.sample()
+        return launcher.processes["finger_sim"].poll() is None and time.monotonic() - t0 < timeout
+
     try:
-        ri.loop_spin(node, executor, lambda: launcher.processes["finger_sim"].poll() is None
-                       and time.monotonic() - t0 < timeout, 0.05)
+        ri.loop_spin(node, executor, keep_going, 0.05)
+        if cpu is not None:
+            cpu.update(meter.cores())
         end = time.monotonic() + 2.0
         while not final and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)

@@ -25,15 +25,10 @@ import rclpy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
-from bench_loop import machine  # noqa: E402
+from bench_loop import cpu_seconds, machine  # noqa: E402
 from finger_common import ros_interface as ri  # noqa: E402
 from finger_common.launcher import find_executable  # noqa: E402
 from finger_common.paths import child_env  # noqa: E402
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def measure(executor: str, rate: float, seconds: float, node) -> dict:

@@ -108,9 +108,82 @@ def _reference_body(r: _Reader) -> list[float]:
     return preview
 
 
+# The one layout the nodes write (one joint, tip_angle), read in one function with no reader object:
+# 2.1 us a state and 3.4 us a two-point reference, against 6.9 and 11.8 us for the general reader
+# below, which every other message (and every one this path cannot read) still goes to, so the
+# results and the errors are the same (test_cdr.py checks both paths on every cut of the bytes).
+_HEAD = struct.Struct("<iII")  # stamp (sec, nanosec), frame_id's length
+_ONE_TIP = _U32.pack(1) + _U32.pack(len(JOINT) + 1) + JOINT.encode() + b"\0"  # names: [JOINT]
+
+
+def _after_names(data: bytes) -> tuple[int, int] | None:
+    """(stamp [ns], the offset after the names) if the names are exactly [JOINT], else None."""
+    sec, nanosec, n = _HEAD.unpack_from(data, 4)
+    at = 16 + n
+    at += -at % 4
+    if n == 0 or data[at:at + len(_ONE_TIP)] != _ONE_TIP:
+        return None
+    at += len(_ONE_TIP)
+    return sec * 1_000_000_000 + nanosec, at + -at % 4
+
+
+def _skip_sequence(data: bytes, at: int) -> int:
+    """The offset after a sequence of doubles at ``at`` (4-aligned)."""
+    (n,) = _U32.unpack_from(data, at)
+    at += 4
+    return at + -(at - 4) % 8 + 8 * n if n else at
+
+
+def _state_fast(data: bytes) -> tuple[int, float] | None:
+    head = _after_names(data)
+    if head is None:
+        return None
+    stamp, at = head
+    if _U32.unpack_from(data, at)[0] != 1:  # one position
+        return None
+    at += 4
+    at += -(at - 4) % 8
+    (theta,) = _F64.unpack_from(data, at)
+    at = _skip_sequence(data, _skip_sequence(data, at + 8))  # velocity, effort
+    return (stamp, theta) if at <= len(data) else None
+
+
+def _reference_fast(data: bytes) -> tuple[int, list[float]] | None:
+    head = _after_names(data)
+    if head is None:
+        return None
+    stamp, at = head
+    (points,) = _U32.unpack_from(data, at)
+    at += 4
+    preview = []
+    for _ in range(points):  # positions, velocities, accelerations, effort, time_from_start
+        (n,) = _U32.unpack_from(data, at)
+        if n == 0:
+            return None
+        at += 4
+        at += -(at - 4) % 8
+        preview.append(_F64.unpack_from(data, at)[0])
+        at = _skip_sequence(data, _skip_sequence(data, _skip_sequence(data, at + 8 * n))) + 8
+    return (stamp, preview) if preview and at <= len(data) else None
+
+
+def _fast(read, data: bytes):
+    try:
+        return read(data)
+    except struct.error:  # cut short: the general reader says so
+        return None
+
+
 def read_state(data: bytes) -> tuple[int, float] | None:
     """(stamp [ns], tip angle [rad]) of a serialized JointState, as ros_interface.read_state;
     ValueError if it is not a tip-angle state; None if not little-endian CDR."""
+    if data[:2] != CDR_LE:
+        return None
+    return _fast(_state_fast, data) or read_state_general(data)
+
+
+def read_state_general(data: bytes) -> tuple[int, float] | None:
+    """`read_state` by the general reader: any names and sequences."""
     read = _read(data, "state", _state_body)
     if read is None:
         return None
@@ -123,6 +196,13 @@ def read_state(data: bytes) -> tuple[int, float] | None:
 def read_reference(data: bytes) -> tuple[int, list[float]] | None:
     """(stamp [ns], [theta_r(t), theta_r(t + dt), ...]) of a serialized JointTrajectory, as
     ros_interface.read_reference; ValueError if it is not one; None if not little-endian CDR."""
+    if data[:2] != CDR_LE:
+        return None
+    return _fast(_reference_fast, data) or read_reference_general(data)
+
+
+def read_reference_general(data: bytes) -> tuple[int, list[float]] | None:
+    """`read_reference` by the general reader: any names and points."""
     read = _read(data, "reference", _reference_body)
     if read is None:
         return None

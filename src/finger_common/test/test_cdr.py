@@ -79,6 +79,37 @@ def test_a_point_without_positions_and_truncated_bytes_are_refused_with_one_line
             cdr.read_state(data[:cut])
 
 
+def result(read, data):
+    try:
+        return read(data)
+    except ValueError as exc:
+        return ("error", str(exc))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_fast_path_reads_what_the_general_reader_does_on_every_cut_of_the_bytes(seed):
+    """read_state/read_reference take a shortcut for the nodes' own layout: on every prefix of a
+    message (and the whole), with any frame_id, names and sequences, it gives the general reader's
+    result or its error."""
+    rng = random.Random(seed)
+    state = ri.state_msg(rng.randrange(0, 10**15), rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0, 1e4))
+    reference = ri.reference_msg(rng.randrange(0, 10**15), 0.05, [rng.uniform(-1, 1) for _ in range(rng.randrange(1, 5))])
+    state.header.frame_id = reference.header.frame_id = "b" * rng.randrange(0, 9)
+    if seed % 3 == 1:
+        state.velocity, state.effort = [], [1.0] * rng.randrange(0, 3)
+        for p in reference.points:
+            p.velocities, p.accelerations = [rng.random()] * rng.randrange(0, 3), [0.5] * rng.randrange(0, 2)
+    if seed % 3 == 2:
+        state.name = reference.joint_names = ["tip_angle"[:rng.randrange(0, 10)]]
+    for message, read, general in ((state, cdr.read_state, cdr.read_state_general),
+                                   (reference, cdr.read_reference, cdr.read_reference_general)):
+        data = serialize_message(message)
+        for cut in range(len(data) + 1):
+            assert result(read, data[:cut]) == result(general, data[:cut]), (type(message).__name__, cut)
+        if seed % 3 != 2:  # the nodes' layout: the shortcut, not the general reader, read it
+            assert (cdr._state_fast if read is cdr.read_state else cdr._reference_fast)(data) == read(data)
+
+
 def test_another_encapsulation_is_left_to_rclpy():
     data = bytearray(serialize_message(JointState()))
     data[1] = 0  # big-endian CDR
