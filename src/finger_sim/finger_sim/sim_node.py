@@ -212,13 +212,14 @@ class FingerSimNode(Node):
 
     def _read_command(self, data: bytes) -> tuple[int, float] | None:
         """(stamp, pressure), or None for a command no controller sends (counted and reported)."""
-        problem = f"{len(data)} bytes (at most {lockstep.MESSAGE_BYTES_LIMIT})"
         if len(data) <= lockstep.MESSAGE_BYTES_LIMIT:
             try:
                 return ri.read_serialized(data, cdr.read_pressure, FluidPressure,
                                           lambda msg: (ri.stamp_ns(msg.header.stamp), msg.fluid_pressure))
             except ValueError as exc:
                 problem = str(exc)
+        else:
+            problem = f"{len(data)} bytes (at most {lockstep.MESSAGE_BYTES_LIMIT})"
         self.counts["refused"] += 1
         self.last_refusal = f"refused pressure command: {problem}; state unchanged"
         return None
