@@ -343,6 +343,40 @@ def test_copies_of_an_answered_state_get_its_answer_at_most_every_reanswer_perio
     assert len(answers) <= 2 + (lasted + 1.0) / REANSWER_S, (len(answers), lasted)
 
 
+def answers_to(pi: LoneController, stream) -> list[tuple[int, float]]:
+    """Send ``stream`` ((stamp, reference, tip angle) each) to ``pi``, each step once the last was
+    answered; its answers (stamp, pressure), in order."""
+    answers = []
+    pi.node.create_subscription(FluidPressure, ri.PRESSURE_CMD,
+                                lambda m: answers.append((ri.stamp_ns(m.header.stamp), m.fluid_pressure)), ri.CONTROL_QOS)
+    state = pi.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
+    ref = pi.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+    pi.spin(0.5)
+    for stamp, reference, angle in stream:  # as in the loop: the state, then the reference its tick brings
+        state.publish(ri.state_msg(stamp, angle, 0.0, 0.0))
+        ref.publish(ri.reference_msg(stamp, 0.05, [reference, reference]))
+        end = time.monotonic() + 10
+        while not any(s == stamp for s, _ in answers) and time.monotonic() < end:
+            pi.executor.spin_once(timeout_sec=0.01)
+    return answers
+
+
+def test_a_coherent_fake_stream_before_the_loop_leaves_nothing_in_the_controllers_memory():
+    """A stranger's state and reference stamped 50 000 s ahead, before the loop's first state, are
+    answered (nothing tells them from a simulator's): the PI integrates their error. The loop's
+    first state, 50 000 s back, is a new simulator's: the memory starts over, and the loop gets the
+    answers a fresh PI gives it, to the bit (before, the fake step's error stayed in the integral)."""
+    real = [(k * DT, 0.3, 0.01 * k) for k in range(6)]
+    with LoneController("/coherent_fake", "-p", "use_sim_time:=false") as faked:
+        attacked = answers_to(faked, [(FUTURE, 1.0, 0.1)] + real)
+    with LoneController("/coherent_calm", "-p", "use_sim_time:=false") as fresh:
+        calm = answers_to(fresh, real)
+    assert [s for s, _ in calm] == [s for s, _, _ in real], calm
+    assert attacked[0][0] == FUTURE and attacked[1:] == calm, (attacked, calm)
+    assert ("the loop's time went back 50000 s (a new simulator, or a replayed clock): controller memory "
+            "cleared (1 so far)") in faked.out, faked.out
+
+
 def test_a_sim_time_node_follows_the_stamps_it_accepts_and_not_clock():
     from rclpy.parameter import Parameter
 

@@ -41,7 +41,7 @@ class ControllerNode(Node):
         self.controller = build(self)
         ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
-        self.answerer = Answerer(self._decide)
+        self.answerer = Answerer(self._decide, on_restart=self._on_restart)
         self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
         self.last_answer, self.last_answer_at = None, -math.inf
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -56,6 +56,7 @@ class ControllerNode(Node):
                                                     callback_group=loop)
                      for what in self.readers}
         self.ignored = ri.RareWarning(self.get_logger())
+        self.restarts = ri.RareWarning(self.get_logger())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
         # at most one report a wall second, however many arrive: on the steady clock, as the node's
@@ -69,6 +70,13 @@ class ControllerNode(Node):
         self.answerer.forget_pending()
         response.success, response.message = True, "controller memory cleared"
         return response
+
+    def _on_restart(self, seconds_back: float):
+        """The loop's time went back: a new simulator's first state (or a replayed clock). The
+        memory of the stream answered before is not this loop's: it starts over, as at start."""
+        self.memory = self.controller.initial_state()
+        self.restarts(lambda n: f"the loop's time went back {seconds_back:.0f} s (a new simulator, or a replayed "
+                                f"clock): controller memory cleared ({n} so far)")
 
     def _drain(self, what: str, data: bytes):
         """This message, then every one already queued on its topic: a flood of inputs the

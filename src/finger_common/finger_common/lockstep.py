@@ -172,11 +172,15 @@ class Answerer:
     it, and states just older than the last answer are ignored. What no finger sends (NaN, inf,
     beyond `ANGLE_LIMIT`, stamps from the future, references far from the states, an answer that is
     no pressure) is refused and counted in ``refused``: it never reaches the controller's memory.
-    Each method returns the (stamp, pressure) to publish, or None.
+    Each method returns the (stamp, pressure) to publish, or None. A state more than `HORIZON_NS`
+    behind the last answer is a new simulator (or a replayed clock) and is followed, after
+    ``on_restart(seconds back)``: its node clears the controller's memory there, so nothing of the
+    stream answered before (a stranger's coherent fake one too) reaches the new loop's answers.
     """
 
-    def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT):
-        self.decide, self.keep = decide, keep
+    def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT,
+                 on_restart: Callable[[float], None] = lambda seconds_back: None):
+        self.decide, self.keep, self.on_restart = decide, keep, on_restart
         self.references: OrderedDict[int, list[float]] = OrderedDict()
         self.pending: tuple[int, float] | None = None
         self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
@@ -206,6 +210,8 @@ class Answerer:
                 return self.answered
             if -HORIZON_NS <= ahead < 0:
                 return None  # a late duplicate of an older state
+            if ahead < -HORIZON_NS:
+                self.on_restart(-ahead * 1e-9)
         self.latest_state = stamp
         self.pending = (stamp, theta)
         return self._answer()
