@@ -173,9 +173,10 @@ class Answerer:
     beyond `ANGLE_LIMIT`, stamps from the future, references far from the states, an answer that is
     no pressure) is refused and counted in ``refused``: it never reaches the controller's memory.
     Each method returns the (stamp, pressure) to publish, or None. A state more than `HORIZON_NS`
-    behind the last answer is a new simulator (or a replayed clock) and is followed, after
-    ``on_restart(seconds back)``: its node clears the controller's memory there, so nothing of the
-    stream answered before (a stranger's coherent fake one too) reaches the new loop's answers.
+    behind the last answer is a new simulator (or a replayed clock) and is followed; when it is
+    answered (its reference came too), ``on_restart(seconds back)`` comes first: its node clears
+    the controller's memory there, so nothing of the stream answered before (a stranger's coherent
+    fake one too) reaches the new loop's answers, and a lone old state clears nothing.
     """
 
     def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT,
@@ -210,8 +211,6 @@ class Answerer:
                 return self.answered
             if -HORIZON_NS <= ahead < 0:
                 return None  # a late duplicate of an older state
-            if ahead < -HORIZON_NS:
-                self.on_restart(-ahead * 1e-9)
         self.latest_state = stamp
         self.pending = (stamp, theta)
         return self._answer()
@@ -247,6 +246,9 @@ class Answerer:
         preview = self.references.get(stamp)
         if preview is None:
             return None
+        if self.answered is not None and stamp < self.answered[0] - HORIZON_NS:
+            # a new loop, told when it is answered: a lone old state (a stranger's) never is
+            self.on_restart((self.answered[0] - stamp) * 1e-9)
         pressure = self.decide(theta, preview)
         self.pending = None
         if not math.isfinite(pressure):

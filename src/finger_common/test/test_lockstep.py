@@ -308,20 +308,29 @@ def test_a_restarted_simulator_is_followed_but_a_late_duplicate_is_not():
     assert a.on_state(0, 0.0) == (0, 2e3), "30 s back: the simulator was reset"
 
 
-def test_a_followed_restart_is_told_once_and_nothing_else_is():
-    """on_restart (where a node clears its controller's memory) hears of a state far behind the
-    last answer, with how far; not of the next step, a republished state or a late duplicate."""
-    c = Controller()
+def test_a_followed_restart_is_told_once_it_is_answered_and_nothing_else_is():
+    """on_restart (where a node clears its controller's memory) hears of an answered state far
+    behind the last answer, with how far, before the controller decides; not of the next step, a
+    republished state, a late duplicate, or a lone old state without its reference (a stranger's:
+    clearing the memory there would change the run)."""
     backs = []
-    a = ls.Answerer(c, on_restart=backs.append)
-    t = 50_000 * 10**9
+
+    def decide(theta, preview):
+        return 1e3 * (len(backs) + 1)  # which side of on_restart the controller decided on
+
+    a = ls.Answerer(decide, on_restart=backs.append)
+    t = 100 * 10**9
     a.on_reference(t, [0.1])
-    a.on_reference(0, [0.2])
-    a.on_reference(DT_NS, [0.2])
+    a.on_reference(t + DT_NS, [0.1])
     assert a.on_state(t, 0.0) == (t, 1e3)
     assert a.on_state(t, 0.0) == (t, 1e3) and a.on_state(t - DT_NS, 0.0) is None and backs == []
-    assert a.on_state(0, 0.0) == (0, 2e3) and backs == [50_000.0]
-    assert a.on_state(DT_NS, 0.0) == (DT_NS, 3e3) and backs == [50_000.0]
+    assert a.on_state(0, 0.5) is None and backs == []  # 100 s back, no reference: a stranger's, or not yet
+    assert a.on_state(t + DT_NS, 0.0) == (t + DT_NS, 1e3) and backs == []  # the loop goes on, memory kept
+    # a new loop, as the loop sends it: the state, then its tick's references
+    assert a.on_state(0, 0.0) is None and backs == []
+    assert a.on_reference(0, [0.2]) == (0, 2e3) and backs == [pytest.approx(100.05)]  # told, then decided
+    a.on_reference(DT_NS, [0.2])
+    assert a.on_state(DT_NS, 0.0) == (DT_NS, 2e3) and len(backs) == 1
 
 
 def test_an_answer_that_is_no_pressure_is_not_published():
