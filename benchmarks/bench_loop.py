@@ -44,11 +44,10 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def machine_busy_seconds() -> tuple[float, float]:
-    """(busy, all) CPU time of the whole machine so far [s], summed over its cores, from /proc/stat."""
+def machine_busy_seconds() -> float:
+    """Busy CPU time of the whole machine so far [s], summed over its cores, from /proc/stat."""
     ticks = [int(x) for x in open("/proc/stat").readline().split()[1:]]
-    idle = ticks[3] + ticks[4]  # idle, iowait
-    return (sum(ticks) - idle) / os.sysconf("SC_CLK_TCK"), sum(ticks) / os.sysconf("SC_CLK_TCK")
+    return (sum(ticks) - ticks[3] - ticks[4]) / os.sysconf("SC_CLK_TCK")  # less idle and iowait
 
 
 class CpuMeter:
@@ -87,12 +86,11 @@ class CpuMeter:
         self.machine, self.t = machine_busy_seconds(), now
 
     def cores(self) -> dict[str, float]:
-        """{name: cores}, with ``machine`` the whole machine's busy cores and ``wall`` the seconds."""
+        """{name: cores}, with ``machine`` the whole machine's busy cores."""
         wall = self.t - self.t0
         out = {name: (self.last[name] - self.first[name]) / wall for name in self.pids
                if self.first[name] is not None and self.last[name] is not None}
-        out["machine"] = (self.machine[0] - self.machine0[0]) / wall
-        out["wall"] = wall
+        out["machine"] = (self.machine - self.machine0) / wall
         return out
 
 
@@ -110,7 +108,8 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
     node = rclpy.create_node("bench_probe", namespace=spec.namespace)
     executor = SingleThreadedExecutor(context=node.context)  # one for the run: rclpy.spin_once builds one per call
     executor.add_node(node)
-    final, started, meter = {}, [], None
+    final, meter = {}, None
+    started = False
 
     def on_diag(msg):
         for s in msg.status:
@@ -118,8 +117,10 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
                 final.update({kv.key: kv.value for kv in s.values})
 
     def on_one(msg):
+        nonlocal started
         if on_state(msg) is not False and not started:  # the loop's first state: the CPU counts from here
-            started.append(meter.restart())
+            started = True
+            meter.restart()
 
     def on_states(msg):
         on_one(msg)
