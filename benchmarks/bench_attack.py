@@ -138,7 +138,7 @@ def attacked_run(spec, kind: str | None, rate: float):
         report = ""
         if proc:
             proc.send_signal(2)
-            report = proc.communicate(timeout=30)[0].strip()
+            report = proc.communicate(timeout=30)[0].strip() or f"died (exit code {proc.returncode})"
     return final, states, report, cpu
 
 

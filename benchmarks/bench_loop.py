@@ -131,7 +131,7 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
     # served as the loop's nodes serve theirs (ri.loop_spin): a listener is a subscriber like them
     states = node.create_subscription(ri.JointState, ri.STATE, on_states, ri.CONTROL_QOS, raw=raw,
                                       callback_group=ri.LoopGroup())
-    launcher = Launcher(spec, env=child_env(), output=open(os.devnull, "w")).start()
+    launcher = Launcher(spec, env=child_env(), output=open(os.environ.get("BENCH_LOG", os.devnull), "a")).start()
     meter = CpuMeter({**{name: p.pid for name, p in launcher.processes.items()}, "probe": os.getpid(), **(watch or {})})
     t0 = time.monotonic()
 
@@ -147,12 +147,14 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
         while not final and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
     finally:
+        code = launcher.processes["finger_sim"].poll()
         launcher.stop()
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     if not final:
-        raise SystemExit("no final diagnostics from finger_sim")
+        ended = "still running" if code is None else f"exit code {code}"
+        raise SystemExit(f"no final diagnostics from finger_sim ({ended}, {time.monotonic() - t0:.1f} s after the start)")
     return final
 
 

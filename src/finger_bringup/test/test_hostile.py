@@ -62,6 +62,7 @@ class Attacker:
         self.executor.add_node(self.listener)
         self.failure = None
         self.hostile, self.sent, self.latest = hostile, 0, -1
+        self.writers = {}
         self.commands, self.diagnostics = {}, []
         self.ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
         self.state = self.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
@@ -102,9 +103,20 @@ class Attacker:
         while not stop.is_set():
             time.sleep(0.002)
             k = self.latest // DT
+            if k >= 20 and not self.writers:
+                self.writers = self._loop_writers()
             if self.hostile and 20 <= k <= STEPS - 10 and k != attacked:  # one volley per step of the loop
                 self._send((k + 1) * DT)
                 attacked = k
+
+    def _loop_writers(self) -> dict[str, list[tuple[str, float]]]:
+        """{topic: [(writer's node, liveliness lease [s])]} of the loop's topics, the attacker's left out."""
+        writers = {}
+        for topic in (ri.STATE, ri.PRESSURE_CMD, ri.REFERENCE, ri.CLOCK):
+            infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
+            writers[topic] = [(i.node_name, i.qos_profile.liveliness_lease_duration.nanoseconds * 1e-9)
+                              for i in infos if i.node_name != "attacker"]
+        return writers
 
     def _send(self, now):
         for pub in (self.ref, self.state, self.cmd):  # bytes that do not parse: big-endian junk, cut short
@@ -153,6 +165,11 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     calm, calm_wall = run("/calm", hostile=False)
     hostile, wall = run("/hostile", hostile=True)
     assert calm.failure is None and hostile.failure is None, (calm.failure, hostile.failure)
+    # the loop's writers offer a lease: a stranger's content-filtered reader cannot crash them
+    # (ri.CONTROL_WRITER_QOS; test_content_filter.py)
+    lease = ri.WRITER_LEASE_S
+    assert calm.writers == {ri.STATE: [("finger_sim", lease)], ri.PRESSURE_CMD: [("pi_controller", lease)],
+                            ri.REFERENCE: [("reference_publisher", lease)], ri.CLOCK: [("finger_sim", lease)]}, calm.writers
     assert hostile.sent >= 10, f"the attack ran {hostile.sent} times"
     assert sorted(calm.commands) == [k * DT for k in range(STEPS + 1)]  # the last state is answered too
     real = {s: u for s, u in hostile.commands.items() if s < FUTURE}

@@ -42,7 +42,7 @@ class ControllerNode(Node):
         ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
         self.answerer = Answerer(self._decide, on_restart=self._on_restart)
-        self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+        self.pub = self.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_WRITER_QOS)
         self.last_answer, self.last_answer_at = None, -math.inf
         self.create_service(Trigger, "~/reset", self._on_reset)
         # raw: a message's size is checked, and its stamp and angles read (finger_common.cdr), before

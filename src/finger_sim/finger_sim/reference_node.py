@@ -66,7 +66,7 @@ class ReferencePublisher(Node):
             self.get_logger().warning(warning)
         self.sent: collections.OrderedDict[int, float] = collections.OrderedDict()  # stamp -> when (monotonic s)
         self.newest_tick = None
-        self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        self.pub = self.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_WRITER_QOS)
         self.ignored_ticks = ri.RareWarning(self.get_logger())
         self.follow = ri.follow_loop_time(self)  # one /clock subscription, not two: the TimeSource's goes
         # raw, in a LoopGroup (one reused wait set, ri.loop_spin): a tick costs its stamp's read

@@ -102,7 +102,7 @@ class FingerSimNode(Node):
         self.latencies = collections.deque(maxlen=LATENCY_WINDOW)
         self.first_command_at = None
 
-        q = ri.CONTROL_QOS
+        q = ri.CONTROL_WRITER_QOS  # a stranger's content-filtered reader cannot crash these writers (ri)
         self.pub_clock = self.create_publisher(Clock, ri.CLOCK, q)
         self.pub_state = self.create_publisher(ri.JointState, ri.STATE, q)
         self.pub_tip = self.create_publisher(PointStamped, ri.TIP, q)
@@ -110,7 +110,7 @@ class FingerSimNode(Node):
         self.pub_diag = self.create_publisher(ri.DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         # raw: a command's size is checked and its stamp and value read from its bytes (cdr): a flood
         # of refused commands costs a few microseconds each
-        self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, q, raw=True,
+        self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, ri.CONTROL_QOS, raw=True,
                                                 callback_group=ri.LoopGroup())  # one reused wait set (ri.loop_spin)
         self.create_service(Trigger, ri.RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)

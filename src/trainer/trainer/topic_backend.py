@@ -170,7 +170,7 @@ class TopicBackend:
             node.create_subscription(JointState, f"{ns}/{ri.STATE}", self._on_state, ri.CONTROL_QOS),
             node.create_subscription(PointStamped, f"{ns}/{ri.TIP}", self._on_tip, ri.CONTROL_QOS),
         ]
-        self._pub = node.create_publisher(FluidPressure, f"{ns}/{ri.PRESSURE_CMD}", ri.CONTROL_QOS)
+        self._pub = node.create_publisher(FluidPressure, f"{ns}/{ri.PRESSURE_CMD}", ri.CONTROL_WRITER_QOS)
         self._reset_client = node.create_client(Trigger, f"{ns}/{ri.RESET}")
         self._params_client = node.create_client(GetParameters, f"{self.node_fqn}/get_parameters")
 
