@@ -132,6 +132,9 @@ def attacked_run(spec, kind: str | None, rate: float):
         proc = subprocess.Popen([sys.executable, __file__, "--attacker", kind, "--namespace", spec.namespace,
                                  "--rate", str(rate)], stdout=subprocess.PIPE, text=True)
         time.sleep(2.0)  # the attacker is up and matched before the loop starts
+        # it hears the loop's states too: the simulator starts once the PI, the probe and it are
+        # matched (with 2, a probe matched late missed the loop's first states: "11 / 11 heard")
+        spec = spec.with_parameters("finger_sim", {"start_after_subscribers": 3})
     try:
         final = run_loop(spec, on_state=on_state, raw=True, watch={"attacker": proc.pid} if proc else None, cpu=cpu)
     finally:
