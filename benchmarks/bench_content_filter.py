@@ -84,7 +84,8 @@ def reader(mode: str, seconds: float) -> None:
     print(received[0], f"{cpu_seconds(os.getpid()) - cpu0:.2f}", k, flush=True)
 
 
-def pair(rate: float, seconds: float, lease: bool, mode: str) -> tuple[subprocess.CompletedProcess, ...]:
+def pair(rate: float, seconds: float, lease: bool, mode: str) -> tuple[tuple[int, list[str]], tuple[int, list[str]]]:
+    """((writer's exit code, its printed words), (reader's exit code, its printed words))."""
     me = [sys.executable, __file__]
     w = subprocess.Popen(me + ["--role", "writer", "--rate", str(rate), "--seconds", str(seconds + 1),
                                *(["--lease"] if lease else [])], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

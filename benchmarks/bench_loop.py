@@ -7,6 +7,8 @@ publication to the arrival of the command that answers it (median, p99), as the 
 measures them, the simulator's own CPU time per step, and the loop's overhead: the loop period
 less that step time, what DDS and the nodes add. Run after scripts/bootstrap.sh (the nodes are
 the installed ones); `--plant linear` makes the step small, so the overhead dominates.
+``BENCH_LOG=FILE`` appends the nodes' output to FILE (here and in the benchmarks built on
+`run_loop`), to see why a node died.
 """
 import argparse
 import os

@@ -21,29 +21,26 @@ Fast DDS 2.14):
 from __future__ import annotations
 
 import ctypes
+import functools
 
-_RCL = None
 
-
+@functools.cache
 def _rcl():
     """librcl as rclpy loaded it (dlopen by its soname finds the loaded library), or None."""
-    global _RCL
-    if _RCL is None:
-        try:
-            lib = ctypes.CDLL("librcl.so")
-            pointer = ctypes.c_void_p
-            lib.rcl_subscription_content_filter_options_init.argtypes = [
-                pointer, ctypes.c_char_p, ctypes.c_size_t, pointer, pointer]
-            lib.rcl_subscription_set_content_filter.argtypes = [pointer, pointer]
-            lib.rcl_subscription_content_filter_options_fini.argtypes = [pointer, pointer]
-            lib.rcl_subscription_is_cft_enabled.argtypes = [pointer]
-            lib.rcl_subscription_is_cft_enabled.restype = ctypes.c_bool
-            lib.reset_error = ctypes.CDLL("librcutils.so").rcutils_reset_error  # rcl_reset_error is a macro
-            lib.reset_error.argtypes = []
-            _RCL = lib
-        except (OSError, AttributeError):
-            _RCL = False
-    return _RCL or None
+    try:
+        lib = ctypes.CDLL("librcl.so")
+        pointer = ctypes.c_void_p
+        lib.rcl_subscription_content_filter_options_init.argtypes = [
+            pointer, ctypes.c_char_p, ctypes.c_size_t, pointer, pointer]
+        lib.rcl_subscription_set_content_filter.argtypes = [pointer, pointer]
+        lib.rcl_subscription_content_filter_options_fini.argtypes = [pointer, pointer]
+        lib.rcl_subscription_is_cft_enabled.argtypes = [pointer]
+        lib.rcl_subscription_is_cft_enabled.restype = ctypes.c_bool
+        lib.reset_error = ctypes.CDLL("librcutils.so").rcutils_reset_error  # rcl_reset_error is a macro
+        lib.reset_error.argtypes = []
+    except (OSError, AttributeError):
+        return None
+    return lib
 
 
 class _Options(ctypes.Structure):

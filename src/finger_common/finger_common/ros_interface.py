@@ -5,6 +5,7 @@ RELIABLE so bags and any subscriber connect; a best-effort subscriber still rece
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from contextlib import ExitStack
@@ -36,16 +37,12 @@ CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliabilit
                          durability=DurabilityPolicy.VOLATILE)
 WRITER_LEASE_S = 10.0
 #: what the loop's own writers offer: CONTROL_QOS with a finite liveliness lease (asserted by the
-#: participant, automatically). Fast DDS filters in the writer, for a reader with a content filter,
-#: only a writer whose lease is infinite, and in Fast DDS 2.14 that writer crashes
-#: (SIGSEGV) when the reader changes its filter (eProsima/Fast-DDS#4878; benchmarks/
-#: bench_content_filter.py, docs/ros-graph.md): with a lease the reader filters, and a stranger's
-#: filtered reader of the loop's topics cannot crash the loop's writers. The nodes filter nothing
-#: themselves. Readers keep CONTROL_QOS: one asking for a lease would not hear a writer that
-#: offers none (a user's node with default QoS).
-CONTROL_WRITER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE,
-                                liveliness_lease_duration=Duration(seconds=WRITER_LEASE_S))
+#: participant). Fast DDS 2.14 filters for a content-filtered reader only in a writer whose lease is
+#: infinite, and such a writer crashes when the reader's filter changes (content_filter.py): with a
+#: lease, a stranger's filtered reader cannot crash the loop. Readers keep CONTROL_QOS: one asking
+#: for a lease would not hear a writer that offers none (a user's node with default QoS).
+CONTROL_WRITER_QOS = copy.copy(CONTROL_QOS)
+CONTROL_WRITER_QOS.liveliness_lease_duration = Duration(seconds=WRITER_LEASE_S)
 #: visualisation and diagnostics: the latest is what counts
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
