@@ -12,6 +12,7 @@ from finger_common.settings import field_docs
 from .errors import ConfigError
 from .geometry import FingerGeometry
 from .materials import LAWS
+from .stepping import TOLERANCE_RANGE
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,12 @@ class SolverConfig:
     dt: float = 0.05
     """Control period [s]: one call of step() advances by dt."""
     substeps: int = 2
-    """Implicit steps of the scheme per control period."""
+    """Implicit steps of the scheme per control period when ``tolerance`` is 0; with error
+    control, the substeps of the first period (later periods start from the last one's)."""
+    tolerance: float = 0.0
+    """[rad] error-controlled stepping: the local error each substep may make in the tip angle
+    (and in the rms displacement over the finger's length), from the scheme's embedded
+    estimate (finger_sim.stepping); 0: ``substeps`` fixed substeps, the earlier behaviour."""
     scheme: str = "sdirk2"
     """'sdirk2' (default; Alexander's two-stage SDIRK: second order, L-stable, two solves per
     substep) or 'euler' (backward Euler: first order, one Newton solve per substep)."""
@@ -221,6 +227,8 @@ def _check(c: FingerConfig):
          "material.limiting_stiffness_ratio", m.limiting_stiffness_ratio, "> 0")
     need(math.isfinite(s.dt) and 0 < s.dt <= 1.0, "solver.dt", s.dt, "in (0, 1] s")
     need(1 <= s.substeps <= 1000, "solver.substeps", s.substeps, "in [1, 1000]")
+    need(s.tolerance == 0.0 or TOLERANCE_RANGE[0] <= s.tolerance <= TOLERANCE_RANGE[1], "solver.tolerance",
+         s.tolerance, f"0 (fixed substeps) or in [{TOLERANCE_RANGE[0]:g}, {TOLERANCE_RANGE[1]:g}] rad")
     need(s.mode in ("newton", "linearized"), "solver.mode", s.mode, "'newton' or 'linearized'")
     need(s.scheme in SCHEMES, "solver.scheme", s.scheme, " or ".join(repr(k) for k in SCHEMES))
     need(c.mesh_order in (1, 2), "mesh_order", c.mesh_order, "1 (linear) or 2 (quadratic triangles)")
@@ -248,7 +256,7 @@ RANGES = {
     "mesh_nodes": (50, 200_000), "mesh_min_angle": (10.0, 33.0),
     "material.young": (1.0, 1e10), "material.poisson": (-0.99, 0.499), "material.density": (1.0, 1e5),
     "material.limiting_stiffness_ratio": (1e-3, 1e4), "material.limiting_poisson": (-0.99, 0.499),
-    "solver.dt": (1e-5, 1.0), "solver.substeps": (1, 1000), "solver.newton_rtol": (1e-14, 0.1),
+    "solver.dt": (1e-5, 1.0), "solver.substeps": (1, 1000), "solver.tolerance": (0.0, TOLERANCE_RANGE[1]), "solver.newton_rtol": (1e-14, 0.1),
     "solver.newton_atol": (1e-15, 1.0), "solver.max_iterations": (1, 1000),
     "solver.rayleigh_mass": (0.0, 1e3), "solver.rayleigh_stiffness": (0.0, 10.0),
     "limits.p_max": (1.0, 1e7), "limits.max_rate": (0.0, 1e9), "mesh_order": (1, 2),
@@ -277,7 +285,7 @@ def setting_table(config: FingerConfig | None = None) -> list[tuple[str, Any, st
 
 
 LINEAR = {"mesh_order": 1, "mesh_nodes": 500, "contact.enabled": False, "solver.scheme": "euler",
-          "solver.substeps": 1, "limits.p_max": 25e3, "rom_file": ""}
+          "solver.substeps": 1, "solver.tolerance": 0.0, "limits.p_max": 25e3, "rom_file": ""}
 """The linear model's settings over the default's (dotted names: FingerConfig.replace, a
 simulator node's parameters, `--set`)."""
 PLANTS = ("physical", "linear")

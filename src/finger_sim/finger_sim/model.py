@@ -26,6 +26,7 @@ from .errors import ConfigError, ElementInversionError, FingerSimError, InvalidC
 from .geometry import LIMITING, Mesh, build_mesh
 from .materials import COROTATIONAL as COROTATIONAL_LAW
 from .materials import LAWS, lame
+from .stepping import MAX_REFINEMENT, SDIRK_GAMMA, advance, sdirk2_second_stage, substep  # noqa: F401 (re-exported)
 
 
 @dataclass
@@ -42,22 +43,25 @@ class FingerState:
     """Simulated time [s]."""
     step: int = 0
     model_id: str = ""
+    substep: float = 0.0
+    """[s] where error-controlled stepping starts the next period (0: the configured substeps)."""
 
     def copy(self) -> "FingerState":
-        return FingerState(self.x.copy(), self.v.copy(), self.pressure, self.time, self.step, self.model_id)
+        return FingerState(self.x.copy(), self.v.copy(), self.pressure, self.time, self.step, self.model_id,
+                           self.substep)
 
     def save(self, path) -> None:
         """Write an .npz archive to exactly this path (numpy would append .npz to a bare name)."""
         with open(path, "wb") as f:
             np.savez(f, x=self.x, v=self.v, pressure=self.pressure, time=self.time, step=self.step,
-                     model_id=self.model_id)
+                     model_id=self.model_id, substep=self.substep)
 
     @classmethod
     def load(cls, path) -> "FingerState":
         try:
             with np.load(path, allow_pickle=False) as f:
                 return cls(f["x"].copy(), f["v"].copy(), float(f["pressure"]), float(f["time"]), int(f["step"]),
-                           str(f["model_id"]))
+                           str(f["model_id"]), float(f["substep"]) if "substep" in f.files else 0.0)
         except (OSError, KeyError, ValueError) as exc:
             raise FingerSimError(f"{path}: not a saved finger state ({exc})") from None
 
@@ -102,32 +106,20 @@ class StepResult:
     min_J: float
     """Smallest element area ratio after the step (1 at rest; <= 0 is inverted)."""
     refinements: int = 0
-    """Substeps that Newton could not solve whole and that were split in two (0 normally)."""
+    """Substeps tried and not kept: split in two after a Newton failure, or (error control)
+    over the tolerance."""
+    substeps: int = 0
+    """Substeps the period took (accepted ones)."""
+    error: float = 0.0
+    """[rad] the largest local error estimate of the period's substeps (0 for fixed substeps)."""
 
 
-MAX_REFINEMENT = 4  # a failing substep is halved at most four times (1/16 of it)
 STATIC_RTOL = 1e-10
-SDIRK_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)  # the L-stable choice of the two-stage SDIRK
-
-
-def sdirk2_second_stage(x1_minus_xn, v_n, h):
-    """(c_v, b_v, c_a, b_a) of SDIRK2's second stage from its first (x1 - x_n) and v_n, and v1.
-
-    Stage 2: x2 = x_n + h ((1-g) v1 + g v2), v2 = v_n + h ((1-g) a1 + g a2), with v1 and a1 of
-    stage 1; so v2 = (x2 - x_n)/(g h) - b_v and a2 = (x2 - x_n)/(g h)^2 - b_a. The same for full
-    positions or reduced coordinates.
-    """
-    gh = SDIRK_GAMMA * h
-    v1 = x1_minus_xn / gh
-    a1 = (v1 - v_n) / gh
-    b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
-    b_a = (b_v + v_n + (1.0 - SDIRK_GAMMA) * h * a1) / gh
-    return (1.0 / gh, b_v, 1.0 / gh ** 2, b_a), v1
   # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
 # solver settings that only choose how time is stepped, not what is simulated
-TIME_STEPPING = ("dt", "substeps", "scheme", "mode", "newton_rtol", "newton_atol", "max_iterations")
+TIME_STEPPING = ("dt", "substeps", "tolerance", "scheme", "mode", "newton_rtol", "newton_atol", "max_iterations")
 
 
 class FingerModel:
@@ -174,6 +166,7 @@ class FingerModel:
         self._tributary = tributary
         self.node_mass = node_mass = assembly.lumped_mass(e, c.material.density, m.n_nodes)
         self.mass_free = np.repeat(node_mass, 2)[pat.dof_of_free]
+        self._total_mass = float(node_mass.sum())
         # pressure: A(x) as weighted cross products; its stiffness has constant entries, scaled by -p * depth
         self._area_terms = pressure.all_cross_terms(m.chambers, m.order)
         r, cl, v = pressure.area_hessian_entries(*self._area_terms)
@@ -313,62 +306,48 @@ class FingerModel:
         """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
         requested, p, why = self.accept(state, command)
         s = self.config.solver
-        h = s.dt / s.substeps
-        x, v, iterations, refinements = state.x, state.v, 0, 0
-        for _ in range(s.substeps):
-            x, v, its, splits = self._substep(state, x, v, p, h)
-            iterations += its
-            refinements += splits
-        new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id)
+        period = advance(self, s, state, state.x, state.v, p, state.substep)
+        new = FingerState(period.x, period.v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
         mj = self.min_J(new)
         if not mj > 0.0:
             raise ElementInversionError(
                 f"element inverted (min J = {mj:.3g}) at p = {p:.6g} Pa, t = {new.time:.4g} s: "
                 f"the {self.config.material.law} law or the mesh is past its validity",
                 state.copy(), p, dict(min_J=mj))
-        return StepResult(new, self.observe(new), requested, p, why, iterations, mj, refinements)
+        return StepResult(new, self.observe(new), requested, p, why, period.iterations, mj, period.rejected,
+                          period.substeps, period.error)
 
-    def _substep(self, state0, x, v, p, h, depth=0):
-        """One substep of the scheme; if Newton fails, it is done as two halves (down to 1/16)."""
+    # ---- the plant protocol of finger_sim.stepping ---------------------------------------
+    def stage(self, state0, x_n, p, h, coef, candidate, fallback, backward_euler):
+        """One implicit stage from x_n: (x, Newton iterations, damping point). SDIRK2 starts Newton
+        at ``candidate`` where it is valid (else at ``fallback``, else x_n) and takes the damping
+        tangent there; backward Euler takes it at x_n."""
+        if backward_euler:
+            x, its = self._implicit_step(state0, x_n, p, h, coef, start=candidate)
+            return x, its, x_n
+        pred = self._valid_or(candidate, x_n if fallback is None else fallback)
         try:
-            if self._scheme == "euler":
-                x_new, its = self._implicit_step(state0, x, p, h, (1.0 / h, None, 1.0 / h ** 2, v / h), start=x + h * v)
-                return x_new, (x_new - x) / h, its, 0
-            return (*self._sdirk2(state0, x, v, p, h), 0)
-        except NewtonDivergenceError:
-            if depth >= MAX_REFINEMENT:
+            x, its = self._implicit_step(state0, x_n, p, h, coef, start=pred, damping_at=pred)
+        except NewtonDivergenceError:  # the predictor overshoots after a sudden jump: start from stage 1
+            if fallback is None:
                 raise
-        x1, v1, i1, r1 = self._substep(state0, x, v, p, h / 2, depth + 1)
-        x2, v2, i2, r2 = self._substep(state0, x1, v1, p, h / 2, depth + 1)
-        return x2, v2, i1 + i2, 1 + r1 + r2
+            x, its = self._implicit_step(state0, x_n, p, h, coef, start=fallback, damping_at=pred)
+        return x, its, pred
+
+    def angle_error(self, x, dx) -> float:
+        """[rad] the size of a position error dx at x: the tip angle's change, or the rms (mass-
+        weighted) displacement over the finger's length, whichever is larger."""
+        d = x[self._tip_top] - x[self._tip_bottom]
+        dd = dx[self._tip_top] - dx[self._tip_bottom]
+        tip = abs(d[0] * dd[1] - d[1] * dd[0]) / (d @ d)
+        rms = math.sqrt(float(self.node_mass @ np.einsum("ij,ij->i", dx, dx)) / self._total_mass)
+        return max(tip, rms / self.config.geometry.length)
 
     def _sdirk2(self, state0, x_n, v_n, p, h, stages=None):
-        """Alexander's two-stage SDIRK (gamma = 1 - 1/sqrt 2): second order, L-stable and stiffly
-        accurate, and one-step. Both stages are implicit (backward-Euler-like) solves, so the
-        stiff wall modes are damped in each; a multistep BDF2 would be only first order here,
-        since its history straddles the jump of the pressure command at every control period,
-        and TR-BDF2's trapezoidal stage rings on that jump.
-
-            stage 1: x1 = x_n + g h v1,                  v1 = v_n + g h a1
-            stage 2: x2 = x_n + h ((1-g) v1 + g v2),     v2 = v_n + h ((1-g) a1 + g a2)
-
-        Each stage is one incremental potential with v = c_v (x - x_n) - b_v and a = c_a (x - x_n) - b_a.
-        ``stages``, a list, receives (x, damping point, velocity) of each stage (the sensitivities' replay).
-        """
-        gh = SDIRK_GAMMA * h
-        pred1 = self._valid_or(x_n + gh * v_n, x_n)
-        x1, i1 = self._implicit_step(state0, x_n, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v_n / gh),
-                                     start=pred1, damping_at=pred1)
-        coef, v1 = sdirk2_second_stage(x1 - x_n, v_n, h)
-        pred2 = self._valid_or(x_n + h * v1, x1)
-        try:
-            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=pred2, damping_at=pred2)
-        except NewtonDivergenceError:  # the predictor overshoots after a sudden jump: start from x1
-            x2, i2 = self._implicit_step(state0, x_n, p, h, coef, start=x1, damping_at=pred2)
-        v2 = (x2 - x_n) / gh - coef[1]
-        if stages is not None:
-            stages += [(x1, pred1, v1), (x2, pred2, v2)]
-        return x2, v2, i1 + i2
+        """One SDIRK2 substep (finger_sim.stepping.substep); ``stages``, a list, receives (x,
+        damping point, velocity) of each stage, for the sensitivities' replay."""
+        x2, v2, its, _ = substep(self, "sdirk2", state0, x_n, v_n, p, h, stages)
+        return x2, v2, its
 
     def _valid_or(self, x, fallback):
         """x if no element is inverted there and it crosses no wall from fallback, else fallback."""

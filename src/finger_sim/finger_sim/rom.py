@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,8 @@ import numpy as np
 
 from . import contact
 from .errors import ElementInversionError, FingerSimError, NewtonDivergenceError
-from .model import MAX_REFINEMENT, SDIRK_GAMMA, FingerModel, FingerState, StepResult, sdirk2_second_stage
+from .model import FingerModel, FingerState, StepResult
+from .stepping import advance
 from .rom_build import (RomError, RomReport, build_rom, collect_snapshots, greedy_cubature, pod_basis,
                         point_gradients, training_pressures)
 from .rom_kernels import (NEAR_MARGIN, NEWTON_MAX_ITERATIONS, NEWTON_NO_DESCENT, NEWTON_NONFINITE, NEWTON_OK,
@@ -108,6 +110,10 @@ class ReducedFinger:
         self._dhat, self._kappa = full._dhat, full._kappa
         self._energy_resolution = full._energy_resolution
         self._converged = (None, None, np.inf)  # (q, reduced tangent, min J) of the last converged stage
+        top, bottom = full._tip_top, full._tip_bottom
+        self._tip_rest = X[top] - X[bottom]
+        self._tip_phi = np.ascontiguousarray(self._phi_nodes[top] - self._phi_nodes[bottom])  # (2, r)
+        self._sqrt_mass = math.sqrt(full._total_mass)
         self._min_J = np.inf
 
     @property
@@ -193,41 +199,33 @@ class ReducedFinger:
     def _step(self, state: FingerState, command: float) -> StepResult:
         requested, p, why = self.full.accept(state, command)
         s = self.config.solver
-        h = s.dt / s.substeps
         q = self.to_q(state.x)
         qd = self._Mphi.T @ state.v.ravel()[self.full.pattern.dof_of_free]
-        iterations, refinements = 0, 0
-        for _ in range(s.substeps):
-            q, qd, its, splits = self._substep(state, q, qd, p, h)
-            iterations += its
-            refinements += splits
-        x = self.to_x(q)
+        period = advance(self, s, state, q, qd, p, state.substep)
+        x = self.to_x(period.x)
         v = np.zeros_like(x)
-        v.ravel()[self.full.pattern.dof_of_free] = self.phi @ qd
-        new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id)
+        v.ravel()[self.full.pattern.dof_of_free] = self.phi @ period.v
+        new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
         mj = self._converged[2]
         if not mj > 0.0:
             raise ElementInversionError(f"element inverted (min J = {mj:.3g}) at p = {p:.6g} Pa in the reduced model",
                                         state.copy(), p, dict(min_J=mj))
-        return StepResult(new, self.observe(new), requested, p, why, iterations, mj, refinements)
+        return StepResult(new, self.observe(new), requested, p, why, period.iterations, mj, period.rejected,
+                          period.substeps, period.error)
 
-    def _substep(self, state0, q, qd, p, h, depth=0):
-        try:
-            if self.config.solver.scheme == "euler":
-                q1, its = self._stage(state0, q, p, h, (1.0 / h, None, 1.0 / h ** 2, qd / h), q + h * qd,
-                                      damping_at_start=False)
-                return q1, (q1 - q) / h, its, 0
-            gh = SDIRK_GAMMA * h
-            q1, i1 = self._stage(state0, q, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, qd / gh), q + gh * qd)
-            coef, v1 = sdirk2_second_stage(q1 - q, qd, h)
-            q2, i2 = self._stage(state0, q, p, h, coef, q + h * v1, fallback=q1)
-            return q2, (q2 - q) / gh - coef[1], i1 + i2, 0
-        except NewtonDivergenceError:
-            if depth >= MAX_REFINEMENT:
-                raise
-        q1, v1, i1, r1 = self._substep(state0, q, qd, p, h / 2, depth + 1)
-        q2, v2, i2, r2 = self._substep(state0, q1, v1, p, h / 2, depth + 1)
-        return q2, v2, i1 + i2, 1 + r1 + r2
+    # ---- the plant protocol of finger_sim.stepping -----------------------------------------------
+    def stage(self, state0, q_n, p, h, coef, candidate, fallback, backward_euler):
+        """One implicit stage in q: (q, Newton iterations, None); see _stage."""
+        q, its = self._stage(state0, q_n, p, h, coef, candidate, fallback, damping_at_start=not backward_euler)
+        return q, its, None
+
+    def angle_error(self, q, dq) -> float:
+        """[rad] the size of an error dq at q: the tip angle's change, or the rms displacement
+        (|dq| over the square root of the mass: Phi is mass-orthonormal) over the finger's length."""
+        d = self._tip_rest + self._tip_phi @ q
+        dd = self._tip_phi @ dq
+        tip = abs(d[0] * dd[1] - d[1] * dd[0]) / (d @ d)
+        return max(tip, float(np.linalg.norm(dq)) / self._sqrt_mass / self.config.geometry.length)
 
     def _stage(self, state0, q_n, p, h, coef, start, fallback=None, damping_at_start=True):
         """Newton on the stage's incremental potential in q (see FingerModel._implicit_step); the

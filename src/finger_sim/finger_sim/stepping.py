@@ -1,0 +1,146 @@
+"""Time stepping, written once for the full and the reduced model.
+
+A plant (``FingerModel`` or ``ReducedFinger``) provides one implicit stage, ``stage``: the
+minimum of an incremental potential in its own coordinates (node positions or reduced
+coordinates), and ``angle_error``: how large a displacement error is, as an angle. This module
+turns stages into substeps (Alexander's SDIRK2, or backward Euler) and substeps into a control
+period:
+
+- fixed: ``solver.substeps`` equal substeps, each halved (down to 1/16) where Newton fails;
+- error-controlled (``solver.tolerance`` > 0): substeps whose length is chosen from a local error
+  estimate, so that each substep's error in the tip angle (and in the rms displacement over the
+  finger's length) stays below the tolerance. A step to p_max needs substeps of a few ms in its
+  first period (the linearisation at rest is unstable under pressure: the walls balloon faster
+  than 1/64 s), while steady tracking takes the whole period in one.
+
+The error estimate is the embedded first-order solution of each scheme: for SDIRK2 (stiffly
+accurate, b = (1 - g, g)) it is x2 - (x_n + h v1) = g h (v2 - v1); for backward Euler the
+difference from the trapezoidal rule, h (v1 - v_n) / 2. Both are O(h^2), so the next substep is
+h (tol / err)^(1/2) with a safety factor. The last accepted length is kept in the state
+(``FingerState.substep``), so a period starts where the last one ended and a state restored
+from a file steps exactly as the one saved.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import NewtonDivergenceError
+
+SDIRK_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)  # the L-stable choice of the two-stage SDIRK
+MAX_REFINEMENT = 4  # a failing fixed substep is halved at most four times (1/16 of it)
+MIN_FRACTION = 1.0 / 1024  # error control never takes a substep shorter than dt / 1024
+TOLERANCE_RANGE = (1e-7, 0.1)  # [rad] solver.tolerance, when not 0
+SAFETY, GROWTH, SHRINK = 0.9, 4.0, 0.2
+
+
+def sdirk2_second_stage(x1_minus_xn, v_n, h):
+    """(c_v, b_v, c_a, b_a) of SDIRK2's second stage from its first (x1 - x_n) and v_n, and v1.
+
+    Stage 2: x2 = x_n + h ((1-g) v1 + g v2), v2 = v_n + h ((1-g) a1 + g a2), with v1 and a1 of
+    stage 1; so v2 = (x2 - x_n)/(g h) - b_v and a2 = (x2 - x_n)/(g h)^2 - b_a. The same for full
+    positions or reduced coordinates.
+    """
+    gh = SDIRK_GAMMA * h
+    v1 = x1_minus_xn / gh
+    a1 = (v1 - v_n) / gh
+    b_v = (1.0 - SDIRK_GAMMA) / SDIRK_GAMMA * v1
+    b_a = (b_v + v_n + (1.0 - SDIRK_GAMMA) * h * a1) / gh
+    return (1.0 / gh, b_v, 1.0 / gh ** 2, b_a), v1
+
+
+@dataclass
+class Period:
+    """What advancing one control period took."""
+
+    x: object
+    v: object
+    iterations: int
+    """Newton iterations, rejected substeps included."""
+    substeps: int
+    """Accepted substeps."""
+    rejected: int
+    """Substeps tried and not kept: halved after a Newton failure, or over the tolerance."""
+    last_substep: float
+    """[s] the length error control starts the next period with (0 for fixed substeps)."""
+    error: float
+    """[rad] the largest accepted local error estimate (0 for fixed substeps)."""
+
+
+def substep(plant, scheme: str, state0, x, v, p: float, h: float, stages=None):
+    """One substep of the scheme: (x, v, Newton iterations, error estimate in x's coordinates).
+
+    ``stages``, a list, receives (x, damping point, velocity) of each SDIRK2 stage where the
+    plant reports its damping point (the full model's sensitivities replay them)."""
+    if scheme == "euler":
+        x1, its, _ = plant.stage(state0, x, p, h, (1.0 / h, None, 1.0 / h ** 2, v / h), x + h * v, None, True)
+        v1 = (x1 - x) / h
+        return x1, v1, its, 0.5 * h * (v1 - v)
+    gh = SDIRK_GAMMA * h
+    x1, i1, d1 = plant.stage(state0, x, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v / gh), x + gh * v, None, False)
+    coef, v1 = sdirk2_second_stage(x1 - x, v, h)
+    x2, i2, d2 = plant.stage(state0, x, p, h, coef, x + h * v1, x1, False)
+    v2 = (x2 - x) / gh - coef[1]
+    if stages is not None:
+        stages += [(x1, d1, v1), (x2, d2, v2)]
+    return x2, v2, i1 + i2, gh * (v2 - v1)
+
+
+def _halving(plant, scheme, state0, x, v, p, h, depth=0):
+    """A fixed substep; where Newton fails, two halves (down to 1/16). (x, v, iterations, splits)."""
+    try:
+        x1, v1, its, _ = substep(plant, scheme, state0, x, v, p, h)
+        return x1, v1, its, 0
+    except NewtonDivergenceError:
+        if depth >= MAX_REFINEMENT:
+            raise
+    x1, v1, i1, r1 = _halving(plant, scheme, state0, x, v, p, h / 2, depth + 1)
+    x2, v2, i2, r2 = _halving(plant, scheme, state0, x1, v1, p, h / 2, depth + 1)
+    return x2, v2, i1 + i2, 1 + r1 + r2
+
+
+def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0) -> Period:
+    """One control period of ``solver.dt`` under pressure p, fixed or error-controlled (see the module)."""
+    dt, scheme = solver.dt, solver.scheme
+    if not solver.tolerance > 0.0:
+        h = dt / solver.substeps
+        iterations = splits = 0
+        for _ in range(solver.substeps):
+            x, v, its, s = _halving(plant, scheme, state0, x, v, p, h)
+            iterations += its
+            splits += s
+        return Period(x, v, iterations, solver.substeps + splits, splits, 0.0, 0.0)
+    tol, h_min = solver.tolerance, dt * MIN_FRACTION
+    h = start_substep if 0.0 < start_substep <= dt else dt / solver.substeps
+    t, iterations, accepted, rejected, worst = 0.0, 0, 0, 0, 0.0
+    while dt - t > 1e-12 * dt:
+        left = dt - t
+        if h >= 0.99 * left:
+            h_try = left
+        elif h > 0.5 * left:
+            h_try = 0.5 * left  # two even pieces rather than one long and one sliver
+        else:
+            h_try = h
+        try:
+            x1, v1, its, est = substep(plant, scheme, state0, x, v, p, h_try)
+            iterations += its
+            err = plant.angle_error(x1, est)
+        except NewtonDivergenceError:
+            if h_try <= h_min:
+                raise
+            rejected += 1
+            h = max(0.25 * h_try, h_min)
+            continue
+        if not math.isfinite(err):
+            err = math.inf
+        if err > tol and h_try > h_min:
+            rejected += 1
+            h = max(h_try * max(SHRINK, SAFETY * math.sqrt(tol / err)), h_min)
+            continue
+        x, v, t = x1, v1, t + h_try
+        accepted += 1
+        worst = max(worst, err)
+        grow = GROWTH if err == 0.0 else min(GROWTH, max(1.0, SAFETY * math.sqrt(tol / err)))
+        # a substep cut short by the period's end does not limit the next one
+        h = max(h_try * grow, h if h_try < h else 0.0)
+    return Period(x, v, iterations, accepted, rejected, min(h, dt), worst)
