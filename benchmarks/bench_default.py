@@ -1,8 +1,11 @@
 """The default plant as users get it (FingerSim(FingerConfig()): the physical finger by its shipped
-reduced model): steps per second on one core, and its transient at the control period against
-the same model with 64 SDIRK2 substeps.
+reduced model), beside its error-controlled and finer-stepped variants and the linear toy: steps
+per second on one core, and each variant's error against the same model with 64 SDIRK2 substeps
+(the time-converged reference) on three things: the validation history, the command history of a
+PI tracking `test` (a closed-loop history the reduced model was not built on), and steps from rest.
 
-    PYTHONPATH=src/finger_sim python benchmarks/bench_default.py [--steps 200] [--no-transient]
+    PYTHONPATH=src/finger_sim:src/finger_common:src/fmc_controller python benchmarks/bench_default.py \
+        [--steps 200] [--no-transient]
 """
 import os
 
@@ -17,51 +20,108 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "finger_sim"))
+for _pkg in ("finger_sim", "finger_common", "fmc_controller"):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / _pkg))
 
-from finger_sim import FingerConfig, FingerSim  # noqa: E402
+from finger_sim import FingerConfig, FingerSim, linear_finger  # noqa: E402
 from finger_sim.characterize import rise_time  # noqa: E402
+from finger_sim.reference import trajectory_from_spec  # noqa: E402
 from finger_sim.rom import validation_history  # noqa: E402
+from fmc_controller.fmc import pi_controller  # noqa: E402
 
-SCHEMES = (("sdirk2", 64), ("sdirk2", 2), ("sdirk2", 4), ("sdirk2", 8), ("euler", 2))
+REFERENCE = {"solver.tolerance": 0.0, "solver.substeps": 64}
+VARIANTS = (
+    ("SDIRK2 × 2 (default)", {}),
+    ("SDIRK2 × 8", {"solver.tolerance": 0.0, "solver.substeps": 8}),
+    ("error control, tol 1e-3 rad", {"solver.tolerance": 1e-3}),
+    ("error control, tol 3e-4 rad", {"solver.tolerance": 3e-4}),
+    ("error control, tol 1e-4 rad", {"solver.tolerance": 1e-4}),
+)
+PI_GAINS = (4000.0, 640000.0)  # kp [Pa/rad], ki [Pa/(rad s)]: the shipped pi_controller.yaml
+
+
+def replay(changes, commands):
+    """(tip angles [deg], steps/s, Newton iterations/step, substeps/step) along a command history."""
+    sim = FingerSim(FingerConfig().replace(**changes))
+    sim.step(0.0)  # compile and warm up, then start from rest
+    sim.reset()
+    theta, iterations, substeps = [], 0, 0
+    t0 = time.perf_counter()
+    for p in commands:
+        r = sim.step(float(p))
+        theta.append(r.observation.tip_angle)
+        iterations += r.newton_iterations
+        substeps += r.substeps
+    seconds = time.perf_counter() - t0
+    n = len(commands)
+    return np.degrees(theta), n / seconds, iterations / n, substeps / n
+
+
+def pi_on_test(steps):
+    """The PI's commands tracking `test` on the default plant, and its steps/s in process."""
+    sim = FingerSim(FingerConfig())
+    dt, p_max = sim.model.config.solver.dt, sim.model.config.limits.p_max
+    controller = pi_controller(*PI_GAINS, dt, p_max)
+    reference = trajectory_from_spec("test")
+    sim.step(0.0)
+    sim.reset()
+    memory, theta, commands = controller.initial_state(), sim.observe().tip_angle, []
+    t0 = time.perf_counter()
+    for k in range(steps):
+        r = float(reference(k * dt))
+        u, memory = controller.act(memory, theta, [r, float(reference((k + 1) * dt))])
+        theta = sim.step(u).observation.tip_angle
+        commands.append(u)
+    return np.array(commands), steps / (time.perf_counter() - t0)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=200, help="steps of the validation history (default 200)")
-    ap.add_argument("--no-transient", action="store_true", help="only the speed")
+    ap.add_argument("--steps", type=int, default=200, help="steps of the validation history and of the PI (default 200)")
+    ap.add_argument("--no-transient", action="store_true", help="leave out the steps from rest")
     a = ap.parse_args()
     if a.steps < 1:
         ap.error(f"--steps {a.steps}: must be >= 1")
-    t0 = time.perf_counter()
     sim = FingerSim(FingerConfig())
-    start = time.perf_counter() - t0
     c = sim.model.config
     print(f"machine: {platform.processor() or platform.machine()}, 1 thread; {sim.model.description}; "
-          f"p_max {c.limits.p_max:g} Pa; built in {start:.2f} s")
-    history = validation_history(c.limits.p_max, c.solver.dt, a.steps)
-    sim.step(0.0)
-    sim.reset()
-    iterations, t0 = 0, time.perf_counter()
-    for p in history:
-        iterations += sim.step(float(p)).newton_iterations
-    seconds = time.perf_counter() - t0
-    print(f"validation history ({a.steps} steps): {a.steps / seconds:.1f} steps/s, "
-          f"{iterations / a.steps:.2f} Newton iterations/step")
+          f"p_max {c.limits.p_max:g} Pa")
+    toy = FingerSim(linear_finger())
+    toy_history = validation_history(toy.model.config.limits.p_max, c.solver.dt, a.steps)
+    toy.step(0.0)
+    toy.reset()
+    t0 = time.perf_counter()
+    for p in toy_history:
+        toy.step(float(p))
+    print(f"linear toy ({toy.model.description}), its validation history: {a.steps / (time.perf_counter() - t0):.0f} steps/s")
+    commands, pi_rate = pi_on_test(a.steps)
+    print(f"PI tracking `test` in process on the default plant ({a.steps} steps): {pi_rate:.0f} steps/s")
+    histories = (("validation history", validation_history(c.limits.p_max, c.solver.dt, a.steps)),
+                 ("PI's commands on `test`", commands))
+    print("\n| history | plant | steps/s | Newton it./step | substeps/step | mean / max abs(Δθ) vs 64 substeps [deg] |")
+    print("|---|---|---:|---:|---:|---|")
+    for name, history in histories:
+        ref = replay(REFERENCE, history)[0]
+        for label, changes in VARIANTS:
+            theta, rate, its, subs = replay(changes, history)
+            d = np.abs(theta - ref)
+            print(f"| {name} | {label} | {rate:.0f} | {its:.1f} | {subs:.2f} | {d.mean():.3f} / {d.max():.3f} |",
+                  flush=True)
     if a.no_transient:
         return
-    print("\n| step to | scheme × substeps | θ(0.25 s) | θ(0.5 s) | θ(1 s) | 63 % rise [s] | error at 0.25 / 0.5 / 1 s, rise |")
+    print("\n| step to | plant | θ(0.25 s) | θ(0.5 s) | θ(1 s) | 63 % rise [s] | error at 0.25 / 0.5 / 1 s, rise |")
     print("|---:|---|---:|---:|---:|---:|---|")
     for p in (c.limits.p_max / 2, c.limits.p_max):
         ref = None
-        for scheme, sub in SCHEMES:
-            s = FingerSim(FingerConfig().replace(**{"solver.scheme": scheme, "solver.substeps": sub}))
+        for label, changes in (("SDIRK2 × 64", REFERENCE),) + VARIANTS:
+            s = FingerSim(FingerConfig().replace(**changes))
             theta = np.array([s.step(p).observation.tip_angle for _ in range(40)])
             row = np.array([theta[4], theta[9], theta[19], rise_time(theta, c.solver.dt)])
             ref = row if ref is None else ref
             err = " / ".join(f"{e:+.1f} %" for e in 100 * (row / ref - 1))
-            print(f"| {p / 1e3:g} kPa | {scheme} × {sub} | {np.degrees(row[0]):.2f} | {np.degrees(row[1]):.2f} | "
-                  f"{np.degrees(row[2]):.2f} | {row[3]:.3f} | {err if sub < 64 else 'reference'} |", flush=True)
+            print(f"| {p / 1e3:g} kPa | {label} | {np.degrees(row[0]):.2f} | {np.degrees(row[1]):.2f} | "
+                  f"{np.degrees(row[2]):.2f} | {row[3]:.3f} | {err if changes is not REFERENCE else 'reference'} |",
+                  flush=True)
 
 
 if __name__ == "__main__":

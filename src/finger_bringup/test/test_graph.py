@@ -126,7 +126,8 @@ def test_the_physical_model_runs_as_a_node_and_reports_contact_on_diagnostics():
             assert probe.spin_until(lambda: any(
                 kv.key == "contact_force_N" and float(kv.value) > 0 for st in probe.diagnostics for kv in st.values))
             keys = {kv.key for st in probe.diagnostics for kv in st.values}
-            assert {"contact_force_N", "contact_pressure_Pa", "min_gap_m"} <= keys
+            assert {"contact_force_N", "contact_pressure_Pa", "min_gap_m", "newton_iterations", "substeps",
+                    "rejected_substeps", "step_error_rad"} <= keys
             gaps = [float(kv.value) for st in probe.diagnostics for kv in st.values if kv.key == "min_gap_m"]
             assert min(gaps) > 0
     finally:

@@ -79,15 +79,19 @@ def contact_positions(q, X_c, phi_c, out):
 def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
     """The barrier over every candidate pair at the wall positions xc: returns its energy [J] and
     adds its reduced gradient (r,) and, with_hessian, its exact reduced Hessian Phi^T H Phi (r, r).
-    Only active pairs (d < dhat) cost more than a distance; inf as soon as one pair touches."""
+    Only active pairs (d < dhat) cost more than a distance; inf as soon as one pair touches. The
+    Hessian is one BLAS product over the active pairs, B^T (H B) with B the pairs' 6 x r rows of
+    Phi stacked: a scalar loop over each pair's r x r block cost 70 % of a Newton iteration."""
     r = phi_c.shape[2]
     g = np.empty(6)
     H = np.empty((6, 6))
     Hp = np.empty((6, 6))
-    B = np.empty((6, r))
-    HB = np.empty((6, r))
+    n_pairs = pairs.shape[0]
+    B = np.empty((6 * n_pairs if with_hessian else 6, r))
+    HB = np.empty((6 * n_pairs if with_hessian else 0, r))
+    active = 0
     total = 0.0
-    for k in range(pairs.shape[0]):
+    for k in range(n_pairs):
         i, a, b = pairs[k, 0], pairs[k, 1], pairs[k, 2]
         d = contact._distance(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1])
         if d >= dhat:
@@ -97,16 +101,17 @@ def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
         d = contact._distance_derivs(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1], g, H)
         b0, b1, b2 = contact.barrier_derivatives(d, dhat)
         total += b0
+        row = 6 * active if with_hessian else 0
         for n in range(3):
             node = pairs[k, n]
             for c in range(2):
                 for j in range(r):
-                    B[2 * n + c, j] = phi_c[node, c, j]
+                    B[row + 2 * n + c, j] = phi_c[node, c, j]
         k1 = kappa * b1
         for j in range(r):
             t = 0.0
             for e in range(6):
-                t += B[e, j] * g[e]
+                t += B[row + e, j] * g[e]
             grad[j] += k1 * t
         if not with_hessian:
             continue
@@ -118,16 +123,12 @@ def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
             for j in range(r):
                 t = 0.0
                 for f in range(6):
-                    t += Hp[e, f] * B[f, j]
-                HB[e, j] = t
-        for i2 in range(r):
-            for j in range(i2, r):
-                t = 0.0
-                for e in range(6):
-                    t += B[e, i2] * HB[e, j]
-                hess[i2, j] += t
-                if j != i2:
-                    hess[j, i2] += t
+                    t += Hp[e, f] * B[row + f, j]
+                HB[row + e, j] = t
+        active += 1
+    if with_hessian and active:
+        n = 6 * active
+        hess += np.ascontiguousarray(B[:n].T) @ HB[:n]
     return kappa * total
 
 

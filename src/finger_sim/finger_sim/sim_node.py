@@ -370,7 +370,9 @@ class FingerSimNode(Node):
             values["loop_steps_per_s"] = f"{len(lat) / loop:.1f}" if loop > 0 else "0"
         if result is not None:
             o = result.observation
-            values.update(newton_iterations=result.newton_iterations, min_J=f"{result.min_J:.4f}",
+            values.update(newton_iterations=result.newton_iterations, substeps=result.substeps,
+                          rejected_substeps=result.refinements, step_error_rad=f"{result.error:.3g}",
+                          min_J=f"{result.min_J:.4f}",
                           pressure=f"{result.pressure_applied:.1f}", contact_force_N=f"{o.contact_force:.4g}",
                           contact_pressure_Pa=f"{o.contact_pressure:.4g}", min_gap_m=f"{o.min_gap:.4g}")
         values.update(extra or {})

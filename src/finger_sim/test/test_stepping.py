@@ -1,0 +1,99 @@
+"""Error-controlled time stepping (finger_sim.stepping): the error it promises, what it reports,
+its refusals, and that it keeps save and restore bit-exact."""
+import math
+
+import numpy as np
+import pytest
+
+from finger_sim import FingerConfig, FingerModel, FingerSim
+from finger_sim.config import linear_finger
+from finger_sim.errors import ConfigError
+from finger_sim.model import FingerState
+
+
+@pytest.fixture(scope="module")
+def toy_configs():
+    base = linear_finger(mesh_nodes=200)
+    return base, base.replace(**{"solver.tolerance": 1e-4})
+
+
+def run(model, pressures):
+    state, out = model.initial_state(), []
+    for p in pressures:
+        r = model.step(state, p)
+        state = r.state
+        out.append(r)
+    return out
+
+
+@pytest.mark.parametrize("value", [-1e-3, 1e-9, 0.5, math.nan, math.inf])
+def test_a_tolerance_out_of_range_is_refused_naming_the_setting_and_its_limits(value):
+    with pytest.raises(ConfigError, match=r"solver\.tolerance.*0 \(fixed substeps\) or in \[1e-07, 0\.1\] rad"):
+        FingerConfig().replace(**{"solver.tolerance": value})
+
+
+def test_error_control_shortens_the_substeps_after_a_jump_and_lengthens_them_at_rest(toy_configs):
+    _, adaptive = toy_configs
+    results = run(FingerModel(adaptive), [20e3] * 100)  # the toy settles in about 3 s
+    first, last = results[0], results[-1]
+    assert first.substeps > 1, "a step from rest to 20 kPa in one substep is not within 1e-4 rad"
+    assert last.substeps == 1, "a finger at rest under constant pressure needs no substeps"
+    assert all(0.0 <= r.error <= 1e-4 for r in results)
+    assert results[-1].state.substep == pytest.approx(adaptive.solver.dt)
+
+
+def test_error_control_is_closer_to_the_converged_transient_than_one_fixed_substep(toy_configs):
+    fixed, adaptive = toy_configs
+    pressures = [20e3] * 6 + [5e3] * 6
+    converged = [r.observation.tip_angle for r in run(FingerModel(fixed.replace(**{"solver.substeps": 64})), pressures)]
+    coarse = [r.observation.tip_angle for r in run(FingerModel(fixed), pressures)]
+    controlled = [r.observation.tip_angle for r in run(FingerModel(adaptive), pressures)]
+    err_coarse = np.abs(np.subtract(coarse, converged)).max()
+    err_controlled = np.abs(np.subtract(controlled, converged)).max()
+    assert err_controlled < 0.25 * err_coarse
+    assert np.degrees(err_controlled) < 1.0  # the local tolerance, 1e-4 rad a substep, summed over ~60 substeps
+
+
+def test_the_default_plant_with_error_control_meets_the_transient_target():
+    """θ 0.25 s after a step to p_max within 5 % of 64 fixed SDIRK2 substeps (it is 24 % short
+    with the two fixed ones)."""
+    config = FingerConfig()
+    p = config.limits.p_max
+    reference = FingerSim(config.replace(**{"solver.tolerance": 0.0, "solver.substeps": 64}))
+    controlled = FingerSim(config.replace(**{"solver.tolerance": 1e-3}))
+    for _ in range(5):
+        want = reference.step(p).observation.tip_angle
+        got = controlled.step(p)
+    assert got.observation.tip_angle == pytest.approx(want, rel=0.05)
+    assert got.substeps >= 1 and got.newton_iterations > 0
+
+
+def test_a_restored_state_steps_exactly_as_the_saved_one_under_error_control(tmp_path, toy_configs):
+    _, adaptive = toy_configs
+    model = FingerModel(adaptive)
+    state = model.initial_state()
+    for p in (20e3, 20e3, 3e3):
+        state = model.step(state, p).state
+    assert 0.0 < state.substep <= adaptive.solver.dt
+    path = tmp_path / "state.npz"
+    state.save(path)
+    restored = FingerState.load(path)
+    assert restored.substep == state.substep
+    a, b = model.step(state, 12e3), model.step(restored, 12e3)
+    assert np.array_equal(a.state.x, b.state.x) and np.array_equal(a.state.v, b.state.v)
+    assert a.substeps == b.substeps and a.state.substep == b.state.substep
+
+
+def test_a_state_saved_before_error_control_existed_still_loads(tmp_path, toy_configs):
+    fixed, _ = toy_configs
+    state = FingerModel(fixed).initial_state()
+    path = tmp_path / "old.npz"
+    with open(path, "wb") as f:  # the earlier format: no 'substep'
+        np.savez(f, x=state.x, v=state.v, pressure=0.0, time=0.0, step=0, model_id=state.model_id)
+    assert FingerState.load(path).substep == 0.0
+
+
+def test_fixed_substeps_report_their_count(toy_configs):
+    fixed, _ = toy_configs
+    r = run(FingerModel(fixed.replace(**{"solver.substeps": 3})), [10e3])[0]
+    assert (r.substeps, r.refinements, r.error, r.state.substep) == (3, 0, 0.0, 0.0)
