@@ -179,7 +179,6 @@ class FingerModel:
         self._rest_tip_dir = m.nodes[self._tip_top] - m.nodes[self._tip_bottom]
         self._solver = None
         self._converged_tangent = (None, None)  # (x, K(x)) of the last converged stage
-        self._scheme = c.solver.scheme
         # energies below this are round-off: the element terms of E cancel to ~eps * sum V mu
         self._energy_resolution = 1e4 * np.finfo(float).eps * float(np.sum(e.volume * (e.mu + e.lam)))
         settings = c.to_dict()

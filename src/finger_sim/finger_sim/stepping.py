@@ -70,6 +70,14 @@ class Period:
 def substep(plant, scheme: str, state0, x, v, p: float, h: float, stages=None):
     """One substep of the scheme: (x, v, Newton iterations, error estimate in x's coordinates).
 
+    SDIRK2 is Alexander's two-stage SDIRK (g = 1 - 1/sqrt 2): second order, L-stable, stiffly
+    accurate and one-step; both stages are implicit solves, so the stiff wall modes are damped in
+    each. A multistep BDF2 is only first order here (its history straddles the jump of the
+    pressure command at every period), and TR-BDF2's trapezoidal stage rings on that jump.
+
+        stage 1: x1 = x_n + g h v1,                  v1 = v_n + g h a1
+        stage 2: x2 = x_n + h ((1-g) v1 + g v2),     v2 = v_n + h ((1-g) a1 + g a2)
+
     ``stages``, a list, receives (x, damping point, velocity) of each SDIRK2 stage where the
     plant reports its damping point (the full model's sensitivities replay them)."""
     if scheme == "euler":
