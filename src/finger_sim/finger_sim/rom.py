@@ -28,12 +28,12 @@ import numpy as np
 
 from . import contact
 from .errors import ElementInversionError, FingerSimError, NewtonDivergenceError
-from .model import FingerModel, FingerState, StepResult
+from .model import FingerModel, FingerState, Observation, StepResult
 from .stepping import advance
 from .rom_build import (RomError, RomReport, build_rom, collect_snapshots, greedy_cubature, pod_basis,
                         point_gradients, training_pressures)
 from .rom_kernels import (NEAR_MARGIN, NEWTON_MAX_ITERATIONS, NEWTON_NO_DESCENT, NEWTON_NONFINITE, NEWTON_OK,
-                          NEWTON_TOUCH, contact_positions, newton_stage, point_force_columns, reduced_contact,
+                          NEWTON_TOUCH, contact_positions, near_step, newton_stage, point_force_columns, reduced_contact,
                           reduced_energy, reduced_force_and_tangent)
 
 __all__ = [
@@ -59,6 +59,45 @@ def one_blas_thread():
 
         _blas = ThreadpoolController().select(user_api="blas")
     return _blas.limit(limits=1)
+
+
+class ReducedState(FingerState):
+    """A reduced model's state: its coordinates q and velocities qd, with the full positions and
+    velocities reconstructed only when something reads them (the mesh topic, a save, a bag).
+
+    Reconstructing x = X + Phi q and v reads the whole basis (about 4 MB) and cost as much as
+    the Newton iterations of a steady step. The arrays it gives are read-only, so q stays the
+    truth; ``copy()`` gives an ordinary, writable FingerState. Assigning x or v is allowed and
+    makes the reduced model project the new arrays at its next step."""
+
+    def __init__(self, rom: "ReducedFinger", q, qd, pressure, time, step, model_id, substep):
+        self._rom, self.q, self.qd, self._x, self._v = rom, q, qd, None, None
+        self.pressure, self.time, self.step, self.model_id, self.substep = pressure, time, step, model_id, substep
+
+    @property
+    def x(self):
+        if self._x is None:
+            self._x = self._rom.to_x(self.q)
+            self._x.flags.writeable = False
+        return self._x
+
+    @x.setter
+    def x(self, value):
+        self._x, self.q = value, None
+
+    @property
+    def v(self):
+        if self._v is None:
+            self._v = self._rom.to_v(self.qd)
+            self._v.flags.writeable = False
+        return self._v
+
+    @v.setter
+    def v(self, value):
+        self._v, self.qd = value, None
+
+    def __reduce__(self):  # pickled (ray, multiprocessing) as the ordinary state it stands for
+        return FingerState, (self.x, self.v, self.pressure, self.time, self.step, self.model_id, self.substep)
 
 
 class ReducedFinger:
@@ -108,11 +147,16 @@ class ReducedFinger:
         self._pair_seg = np.ascontiguousarray(self._pair_local[:, 1:])
         self._GT = np.ascontiguousarray(self.G.reshape(-1, r).T)  # (r, 4 m): one BLAS product per sum
         self._dhat, self._kappa = full._dhat, full._kappa
+        # the pairs near the walls' positions at an anchor, kept from stage to stage (rom_kernels.near_step)
+        self._anchor = np.full((len(self._contact_nodes), 2), np.inf)
+        self._near = self._pair_local[:0].copy()
         self._energy_resolution = full._energy_resolution
         self._converged = (None, None, np.inf)  # (q, reduced tangent, min J) of the last converged stage
         top, bottom = full._tip_top, full._tip_bottom
         self._tip_rest = X[top] - X[bottom]
         self._tip_phi = np.ascontiguousarray(self._phi_nodes[top] - self._phi_nodes[bottom])  # (2, r)
+        self._tip_nodes = tuple((X[n].copy(), np.ascontiguousarray(self._phi_nodes[n])) for n in (top, bottom))
+        self._tributary = full._tributary[self._contact_nodes] if len(pairs) else np.zeros(0)
         self._sqrt_mass = math.sqrt(full._total_mass)
         self._min_J = np.inf
 
@@ -137,16 +181,50 @@ class ReducedFinger:
         return self.full.initial_state()
 
     def check_state(self, state: FingerState) -> None:
+        if isinstance(state, ReducedState) and state._rom is self and state.q is not None:
+            if state.model_id != self.id:
+                raise FingerSimError(f"state belongs to another model (model id {state.model_id!r}, this one {self.id!r})")
+            return
         self.full.check_state(state)
 
     def observe(self, state):
-        return self.full.observe(state)
+        """The full model's observation, computed from q where the state keeps it: the tip's two
+        nodes, the exact chamber area and the wall nodes, without the whole mesh."""
+        if not (isinstance(state, ReducedState) and state._rom is self and state.q is not None and state.qd is not None):
+            return self.full.observe(state)
+        full, q = self.full, state.q
+        top, bottom = self._tip_nodes
+        x_top, x_bottom = top[0] + top[1] @ q, bottom[0] + bottom[1] @ q
+        d = x_top - x_bottom
+        d0 = full._rest_tip_dir
+        theta = -math.atan2(d0[0] * d[1] - d0[1] * d[0], d0 @ d)
+        dv = self._tip_phi @ state.qd
+        omega = -(d[0] * dv[1] - d[1] * dv[0]) / (d @ d)
+        tip = 0.5 * (x_top + x_bottom)
+        chord = tip - full._base_centre
+        volume = self.config.geometry.depth * self._area(q)
+        force, peak, gap = self._contact_state(q)
+        return Observation(state.time, theta, omega, -math.atan2(chord[1], chord[0]), tip, volume, state.pressure,
+                           force, peak, gap)
+
+    def _contact_state(self, q) -> tuple[float, float, float]:
+        """FingerModel.contact_state on the reconstructed wall nodes only."""
+        if not len(self._pair_local):
+            return 0.0, 0.0, math.inf
+        xc = self._contact_x(q)
+        f = contact.pair_forces(xc, self._pair_node, self._pair_seg, self._dhat, self._kappa)
+        per_node = np.bincount(self._pair_node, weights=f, minlength=len(xc))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pressure_of_node = np.where(self._tributary > 0, per_node / (self._tributary * self.config.geometry.depth), 0.0)
+        return float(f.sum()), float(pressure_of_node.max()), float(contact.min_distance(xc, self._pair_node, self._pair_seg))
 
     def limit(self, command, previous):
         return self.full.limit(command, previous)
 
+    accept = FingerModel.accept  # with this model's limit and check_state, which keep x unread
+
     def min_J(self, state) -> float:
-        return float(self._internal(self.to_q(state.x), False)[2])
+        return float(self._internal(self._coordinates(state)[0], False)[2])
 
     # ---- coordinates -------------------------------------------------------------------------
     def to_q(self, x) -> np.ndarray:
@@ -156,6 +234,18 @@ class ReducedFinger:
         x = self.mesh.nodes.copy()
         x.ravel()[self.full.pattern.dof_of_free] += self.phi @ q
         return x
+
+    def to_v(self, qd) -> np.ndarray:
+        v = np.zeros_like(self.mesh.nodes)
+        v.ravel()[self.full.pattern.dof_of_free] = self.phi @ qd
+        return v
+
+    def _coordinates(self, state: FingerState):
+        """(q, qd) of a state: kept by this model's own states, projected otherwise."""
+        mine = isinstance(state, ReducedState) and state._rom is self
+        q = state.q if mine and state.q is not None else self.to_q(state.x)
+        qd = state.qd if mine and state.qd is not None else self._Mphi.T @ state.v.ravel()[self.full.pattern.dof_of_free]
+        return q, qd
 
     def _contact_x(self, q):
         out = np.empty_like(self._X_c)
@@ -183,12 +273,15 @@ class ReducedFinger:
         return self._area0 + self._area_grad @ q + 0.5 * q @ self._area_hess @ q
 
     def _cross_free_fraction(self, q, dq) -> float:
+        """contact.max_step of the motion q + t dq over the near pairs where they cover it."""
         if not len(self._pair_local):
             return 1.0
         xc = self._contact_x(q)
         dxc = np.empty_like(xc)
         contact_positions(dq, np.zeros_like(xc), self._phi_c, dxc)
-        return float(contact.max_step(xc, dxc, self._pair_node, self._pair_seg))
+        t, self._near = near_step(xc, dxc, self._pair_local, self._anchor, self._near, self._dhat + NEAR_MARGIN,
+                                  0.5 * NEAR_MARGIN)
+        return float(t)
 
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, state: FingerState, command: float) -> StepResult:
@@ -197,15 +290,11 @@ class ReducedFinger:
             return self._step(state, command)
 
     def _step(self, state: FingerState, command: float) -> StepResult:
-        requested, p, why = self.full.accept(state, command)
+        requested, p, why = self.accept(state, command)
         s = self.config.solver
-        q = self.to_q(state.x)
-        qd = self._Mphi.T @ state.v.ravel()[self.full.pattern.dof_of_free]
+        q, qd = self._coordinates(state)
         period = advance(self, s, state, q, qd, p, state.substep)
-        x = self.to_x(period.x)
-        v = np.zeros_like(x)
-        v.ravel()[self.full.pattern.dof_of_free] = self.phi @ period.v
-        new = FingerState(x, v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
+        new = ReducedState(self, period.x, period.v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
         mj = self._converged[2]
         if not mj > 0.0:
             raise ElementInversionError(f"element inverted (min J = {mj:.3g}) at p = {p:.6g} Pa in the reduced model",
@@ -262,11 +351,11 @@ class ReducedFinger:
         K_n = K_n if K_n is not None else np.zeros((self.modes, self.modes))
         f, K = f.copy(), K.copy()
         min_J = np.array([mj])
-        status, x, its, rnorm = newton_stage(
+        status, x, its, rnorm, self._near = newton_stage(
             self.law, self.G, self._GT, self.w, self.mu, self.lam, self._X_c, self._phi_c, self._pair_local,
             self._pair_node, self._pair_seg, self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
             q_n, x, f, K, min_J, diag, rhs + self._grav, p * depth, K_n, bcv,
-            s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution)
+            s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution, self._anchor, self._near)
         if status == NEWTON_OK:
             self._converged = (x, K, float(min_J[0]))
             return x, its

@@ -162,6 +162,18 @@ def _near_pairs(xc, pairs, limit):
 
 
 @nb.njit(cache=True)
+def near_step(xc, dxc, pairs, anchor, near, limit, half):
+    """(largest safe step fraction of the motion xc + t dxc, near pairs): contact.max_step over the
+    near list where it covers the motion, over every pair otherwise; the list is remade at xc
+    (and anchor overwritten) when xc has moved more than ``half`` from the anchor."""
+    if _moved(xc, anchor, np.zeros_like(xc)) > half:
+        anchor[:, :] = xc
+        near = _near_pairs(xc, pairs, limit)
+    use = near if _moved(xc, anchor, dxc) <= half else pairs
+    return contact.max_step(xc, dxc, use[:, 0].copy(), use[:, 1:].copy()), near
+
+
+@nb.njit(cache=True)
 def _moved(xc, anchor, dxc):
     """The farthest any wall node is from ``anchor`` along xc + t dxc, t in [0, 1] (a bound)."""
     far = 0.0
@@ -201,12 +213,14 @@ NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TO
 @nb.njit(cache=True)
 def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg, dhat, kappa,
                  area0, area_grad, area_hess, q_n, x0, f, K, min_J, diag, rhs, pA, K_n, bcv,
-                 atol, rtol, max_iterations, energy_resolution):
+                 atol, rtol, max_iterations, energy_resolution, anchor, near):
     """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
     iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
     where the step does not descend, a continuous collision test before an Armijo line search.
     f, K, min_J: the internal force, tangent and smallest J at x0, overwritten with those at the
-    result. Returns (status, x, iterations, residual norm); status is one of NEWTON_*."""
+    result. anchor and near: the wall positions at which the list of near pairs was made, and
+    that list; both carry over from stage to stage (anchor is updated in place, the list returned).
+    Returns (status, x, iterations, residual norm, near pairs); status is one of NEWTON_*."""
     r = q_n.shape[0]
     n_pairs = pairs.shape[0]
     x = x0.copy()
@@ -221,8 +235,6 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
     rnorm = np.inf
     E_x = np.nan
     half = 0.5 * NEAR_MARGIN
-    anchor = np.full((X_c.shape[0], 2), np.inf)  # no near list yet
-    near = pairs[:0].copy()
     for it in range(1, max_iterations + 1):
         if it > 1:
             f[:] = 0.0
@@ -236,7 +248,7 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
                 anchor[:, :] = xc
                 near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
             if not np.isfinite(reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)):
-                return NEWTON_TOUCH, x, it - 1, rnorm
+                return NEWTON_TOUCH, x, it - 1, rnorm, near
         dq = x - q_n
         load = pA * (area_grad + area_hess @ x)
         res = diag * dq - rhs + f + gc - load
@@ -246,9 +258,9 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
             ref = max(np.linalg.norm(load), np.linalg.norm(rhs), atol)
         rnorm = np.linalg.norm(res)
         if not np.isfinite(rnorm):
-            return NEWTON_NONFINITE, x, it - 1, rnorm
+            return NEWTON_NONFINITE, x, it - 1, rnorm, near
         if rnorm <= atol or rnorm <= rtol * ref:
-            return NEWTON_OK, x, it - 1, rnorm
+            return NEWTON_OK, x, it - 1, rnorm, near
         A = K + Hc + diag * eye - pA * area_hess
         if bcv != 0.0:
             A += bcv * K_n
@@ -284,6 +296,6 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
                 break
             t *= 0.5
         if not accepted:
-            return NEWTON_NO_DESCENT, x, it - 1, rnorm
+            return NEWTON_NO_DESCENT, x, it - 1, rnorm, near
         x, E_x = trial, E1  # the true energy either way: pairs off the near list add 0 where it covers
-    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm
+    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near
