@@ -342,12 +342,6 @@ class FingerModel:
         rms = math.sqrt(float(self.node_mass @ np.einsum("ij,ij->i", dx, dx)) / self._total_mass)
         return max(tip, rms / self.config.geometry.length)
 
-    def _sdirk2(self, state0, x_n, v_n, p, h, stages=None):
-        """One SDIRK2 substep (finger_sim.stepping.substep); ``stages``, a list, receives (x,
-        damping point, velocity) of each stage, for the sensitivities' replay."""
-        x2, v2, its, _ = substep(self, "sdirk2", state0, x_n, v_n, p, h, stages)
-        return x2, v2, its
-
     def _valid_or(self, x, fallback):
         """x if no element is inverted there and it crosses no wall from fallback, else fallback."""
         ok = (assembly.min_jacobian(x, self.elements.tris, self.elements.grad) > 0.0

@@ -34,7 +34,7 @@ from .rom_build import (RomError, RomReport, build_rom, collect_snapshots, greed
                         point_gradients, training_pressures)
 from .rom_kernels import (NEAR_MARGIN, NEWTON_MAX_ITERATIONS, NEWTON_NO_DESCENT, NEWTON_NONFINITE, NEWTON_OK,
                           NEWTON_TOUCH, contact_positions, near_step, newton_stage, point_force_columns, reduced_contact,
-                          reduced_energy, reduced_force_and_tangent)
+                          reduced_energy, reduced_energy_force_tangent, reduced_force_and_tangent)
 
 __all__ = [
     "NEAR_MARGIN", "NEWTON_MAX_ITERATIONS", "NEWTON_NO_DESCENT", "NEWTON_NONFINITE", "NEWTON_OK", "NEWTON_TOUCH",
@@ -253,11 +253,13 @@ class ReducedFinger:
         return out
 
     # ---- physics in q --------------------------------------------------------------------------
-    def _internal(self, q, with_tangent=True):
+    def _internal(self, q, with_tangent=True, with_energy=False):
+        """(force, tangent, smallest J[, strain energy]) of the cubature at q."""
         r = self.modes
         f, K = np.zeros(r), np.zeros((r, r))
-        mj = reduced_force_and_tangent(self.law, q, self.G, self._GT, self.w, self.mu, self.lam, f, K, with_tangent)
-        return f, K, mj
+        mj, W = reduced_energy_force_tangent(self.law, q, self.G, self._GT, self.w, self.mu, self.lam, f, K,
+                                             with_tangent)
+        return (f, K, mj, W) if with_energy else (f, K, mj)
 
     def _contact(self, q, with_hessian=True):
         """(barrier energy, gradient (r,), Hessian (r, r)) over every candidate pair."""
@@ -304,9 +306,8 @@ class ReducedFinger:
 
     # ---- the plant protocol of finger_sim.stepping -----------------------------------------------
     def stage(self, state0, q_n, p, h, coef, candidate, fallback, backward_euler):
-        """One implicit stage in q: (q, Newton iterations, None); see _stage."""
-        q, its = self._stage(state0, q_n, p, h, coef, candidate, fallback, damping_at_start=not backward_euler)
-        return q, its, None
+        """One implicit stage in q: (q, Newton iterations, damping point); see _stage."""
+        return self._stage(state0, q_n, p, h, coef, candidate, fallback, damping_at_start=not backward_euler)
 
     def angle_error(self, q, dq) -> float:
         """[rad] the size of an error dq at q: the tip angle's change, or the rms displacement
@@ -318,7 +319,8 @@ class ReducedFinger:
 
     def _stage(self, state0, q_n, p, h, coef, start, fallback=None, damping_at_start=True):
         """Newton on the stage's incremental potential in q (see FingerModel._implicit_step); the
-        damping matrix at Newton's first iterate (SDIRK2's predictor) or at q_n (backward Euler)."""
+        damping matrix at Newton's first iterate (SDIRK2's predictor) or at q_n (backward Euler).
+        Returns (q, Newton iterations, the point the damping matrix was taken at)."""
         s = self.config.solver
         depth = self.config.geometry.depth
         alpha, beta = s.rayleigh_mass, s.rayleigh_stiffness
@@ -331,10 +333,11 @@ class ReducedFinger:
             if candidate is not None and self._cross_free_fraction(q_n, candidate - q_n) >= 1.0:
                 x = candidate
                 break
-        f, K, mj = self._internal(x, True)
+        f, K, mj, W = self._internal(x, True, with_energy=True)
         if not mj > 0.0:  # the predictor inverts an element at a cubature point: start at q_n
             x = q_n
-            f, K, mj = self._internal(x, True)
+            f, K, mj, W = self._internal(x, True, with_energy=True)
+        damping_point = x if damping_at_start else q_n
         K_n = None
         if beta > 0:
             cq, cK, _ = self._converged
@@ -353,12 +356,12 @@ class ReducedFinger:
         min_J = np.array([mj])
         status, x, its, rnorm, self._near = newton_stage(
             self.law, self.G, self._GT, self.w, self.mu, self.lam, self._X_c, self._phi_c, self._pair_local,
-            self._pair_node, self._pair_seg, self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
-            q_n, x, f, K, min_J, diag, rhs + self._grav, p * depth, K_n, bcv,
+            self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
+            q_n, x, f, K, min_J, W, diag, rhs + self._grav, p * depth, K_n, bcv,
             s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution, self._anchor, self._near)
         if status == NEWTON_OK:
             self._converged = (x, K, float(min_J[0]))
-            return x, its
+            return x, its, damping_point
         why = {NEWTON_NONFINITE: "non-finite residual",
                NEWTON_NO_DESCENT: "no Newton step reduces the energy",
                NEWTON_TOUCH: "a wall node touched its segment",

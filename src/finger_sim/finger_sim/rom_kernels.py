@@ -36,6 +36,13 @@ def reduced_force_and_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_ta
 
     GT is G reshaped to (4 m, r) and transposed: both sums are one BLAS product over the points,
     which is what makes a fresh tangent cheap enough to take at every Newton iteration."""
+    return reduced_energy_force_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_tangent)[0]
+
+
+@nb.njit(cache=True)
+def reduced_energy_force_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_tangent):
+    """reduced_force_and_tangent and the strain energy (reduced_energy's sum, in its order) in
+    one pass over the points: (smallest J, energy; inf where an element is inverted)."""
     m, r = G.shape[0], q.shape[0]
     F = np.empty(4)
     P = np.empty(4)
@@ -43,14 +50,16 @@ def reduced_force_and_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_ta
     WP = np.empty(4 * m)
     CG = np.empty((4 * m if with_tangent else 0, r))
     min_J = np.inf
+    W = 0.0
     for p in range(m):
         _point_F(q, G, p, F)
         J = stress_and_tangent(law, F, mu[p], lam[p], P, C)
         if J < min_J:
             min_J = J
             if J <= 0.0 and law == 1:
-                return J
+                return J, np.inf
         wp = w[p]
+        W += wp * energy_density(law, F, mu[p], lam[p])
         for a in range(4):
             WP[4 * p + a] = wp * P[a]
         if with_tangent:
@@ -61,7 +70,7 @@ def reduced_force_and_tangent(law, q, G, GT, w, mu, lam, force, tangent, with_ta
     force += GT @ WP
     if with_tangent:
         tangent += GT @ CG
-    return min_J
+    return min_J, W
 
 
 @nb.njit(cache=True)
@@ -191,19 +200,13 @@ distance falls by at most the motion of its node plus that of its segment's fast
 
 
 @nb.njit(cache=True)
-def _stage_potential(law, q, q_n, G, w, mu, lam, X_c, phi_c, pair_node, pair_seg, dhat, kappa, xc,
-                     diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv):
-    """The stage's incremental potential in q (see ReducedFinger._stage); inf where it is undefined."""
-    W = reduced_energy(law, q, G, w, mu, lam)
-    if not np.isfinite(W):
-        return np.inf
+def _inertial_terms(q, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv):
+    """The stage potential's terms other than the strain energy and the barrier: inertia, the
+    stage's right-hand side, the pressure's work on the exact chamber area, Rayleigh damping."""
     dq = q - q_n
-    E = 0.5 * diag * (dq @ dq) - dq @ rhs + W - pA * (area0 + area_grad @ q + 0.5 * (q @ (area_hess @ q)))
+    E = 0.5 * diag * (dq @ dq) - dq @ rhs - pA * (area0 + area_grad @ q + 0.5 * (q @ (area_hess @ q)))
     if bcv != 0.0:
         E += 0.5 * bcv * (dq @ (K_n @ dq))
-    if pair_node.shape[0]:
-        contact_positions(q, X_c, phi_c, xc)
-        E += contact.energy(xc, pair_node, pair_seg, dhat, kappa)
     return E
 
 
@@ -211,15 +214,20 @@ NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TO
 
 
 @nb.njit(cache=True)
-def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg, dhat, kappa,
-                 area0, area_grad, area_hess, q_n, x0, f, K, min_J, diag, rhs, pA, K_n, bcv,
+def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
+                 area0, area_grad, area_hess, q_n, x0, f, K, min_J, W0, diag, rhs, pA, K_n, bcv,
                  atol, rtol, max_iterations, energy_resolution, anchor, near):
     """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
     iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
     where the step does not descend, a continuous collision test before an Armijo line search.
-    f, K, min_J: the internal force, tangent and smallest J at x0, overwritten with those at the
-    result. anchor and near: the wall positions at which the list of near pairs was made, and
-    that list; both carry over from stage to stage (anchor is updated in place, the list returned).
+
+    Each line-search trial is evaluated in one pass: the strain energy with the force and the
+    tangent, the barrier with its gradient and Hessian. A trial is accepted about 97 % of the
+    time, and then the next iteration needs exactly those; only a rejected trial wastes them.
+    f, K, min_J, W0: the internal force, tangent, smallest J and strain energy at x0; f, K and
+    min_J are overwritten with those at the result. anchor and near: the wall positions at which
+    the list of near pairs was made, and that list; both carry over from stage to stage (anchor
+    is updated in place, the list returned).
     Returns (status, x, iterations, residual norm, near pairs); status is one of NEWTON_*."""
     r = q_n.shape[0]
     n_pairs = pairs.shape[0]
@@ -228,27 +236,25 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
     xt = np.empty((X_c.shape[0], 2))
     dxc = np.empty((X_c.shape[0], 2))
     zero_c = np.zeros((X_c.shape[0], 2))
-    gc = np.empty(r)
-    Hc = np.empty((r, r))
+    gc = np.zeros(r)
+    Hc = np.zeros((r, r))
+    f_t, K_t, g_t, H_t = np.empty(r), np.empty((r, r)), np.empty(r), np.empty((r, r))
     eye = np.eye(r)
     ref = -1.0
     rnorm = np.inf
-    E_x = np.nan
     half = 0.5 * NEAR_MARGIN
+    E_x = np.inf
+    if n_pairs:
+        contact_positions(x, X_c, phi_c, xc)
+        if _moved(xc, anchor, zero_c) > half:
+            anchor[:, :] = xc
+            near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
+        Ec = reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)
+        if not np.isfinite(Ec):
+            return NEWTON_TOUCH, x, 0, rnorm, near
+        E_x = Ec
+    E_x += W0 + _inertial_terms(x, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
     for it in range(1, max_iterations + 1):
-        if it > 1:
-            f[:] = 0.0
-            K[:, :] = 0.0
-            min_J[0] = reduced_force_and_tangent(law, x, G, GT, w, mu, lam, f, K, True)
-        gc[:] = 0.0
-        Hc[:, :] = 0.0
-        if n_pairs:
-            contact_positions(x, X_c, phi_c, xc)
-            if _moved(xc, anchor, zero_c) > half:
-                anchor[:, :] = xc
-                near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
-            if not np.isfinite(reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)):
-                return NEWTON_TOUCH, x, it - 1, rnorm, near
         dq = x - q_n
         load = pA * (area_grad + area_hess @ x)
         res = diag * dq - rhs + f + gc - load
@@ -272,30 +278,42 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, pair_node, pair_seg,
                 if res @ step < 0.0:
                     break
         t = 1.0
-        covered = True  # the whole step stays where the near list holds every pair that matters
+        use = near
         if n_pairs:
             contact_positions(step, zero_c, phi_c, dxc)
-            covered = _moved(xc, anchor, dxc) <= half
-            use = near if covered else pairs
+            if _moved(xc, anchor, dxc) > half:  # the step leaves where the near list holds every pair that matters
+                use = pairs
             t = contact.max_step(xc, dxc, use[:, 0].copy(), use[:, 1:].copy())
-        use = near if covered else pairs
-        node_use, seg_use = use[:, 0].copy(), use[:, 1:].copy()
-        if np.isnan(E_x):
-            E_x = _stage_potential(law, x, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
-                                   diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
         slope = res @ step
         accepted = False
         trial = x
         E1 = np.inf
+        mj = np.inf
         for _ in range(30):
             trial = x + t * step
-            E1 = _stage_potential(law, trial, q_n, G, w, mu, lam, X_c, phi_c, node_use, seg_use, dhat, kappa, xt,
-                                  diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+            f_t[:] = 0.0
+            K_t[:, :] = 0.0
+            mj, W = reduced_energy_force_tangent(law, trial, G, GT, w, mu, lam, f_t, K_t, True)
+            E1 = W
+            if np.isfinite(W) and n_pairs:
+                g_t[:] = 0.0
+                H_t[:, :] = 0.0
+                contact_positions(trial, X_c, phi_c, xt)
+                E1 += reduced_contact(xt, phi_c, use, dhat, kappa, g_t, H_t, True)
+            if np.isfinite(E1):
+                E1 += _inertial_terms(trial, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
             if E1 <= E_x + 1e-4 * t * slope or (-slope <= energy_resolution and np.isfinite(E1)):
                 accepted = True
                 break
             t *= 0.5
         if not accepted:
             return NEWTON_NO_DESCENT, x, it - 1, rnorm, near
-        x, E_x = trial, E1  # the true energy either way: pairs off the near list add 0 where it covers
+        # the true energy either way: pairs off the near list add 0 where it covers
+        x, E_x = trial, E1
+        f[:], K[:, :], min_J[0] = f_t, K_t, mj
+        if n_pairs:
+            gc[:], Hc[:, :], xc[:, :] = g_t, H_t, xt
+            if _moved(xc, anchor, zero_c) > half:
+                anchor[:, :] = xc
+                near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
     return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near

@@ -78,11 +78,14 @@ def substep(plant, scheme: str, state0, x, v, p: float, h: float, stages=None):
         stage 1: x1 = x_n + g h v1,                  v1 = v_n + g h a1
         stage 2: x2 = x_n + h ((1-g) v1 + g v2),     v2 = v_n + h ((1-g) a1 + g a2)
 
-    ``stages``, a list, receives (x, damping point, velocity) of each SDIRK2 stage where the
-    plant reports its damping point (the full model's sensitivities replay them)."""
+    ``stages``, a list, receives (x, damping point, velocity, which point that is) of each stage,
+    for the sensitivities' replay (finger_sim.sensitivity); the last is "x_n", "predictor"
+    (x_n + g h v_n for stage 1, x_n + h v1 for stage 2) or "stage1"."""
     if scheme == "euler":
         x1, its, _ = plant.stage(state0, x, p, h, (1.0 / h, None, 1.0 / h ** 2, v / h), x + h * v, None, True)
         v1 = (x1 - x) / h
+        if stages is not None:
+            stages.append((x1, x, v1, "x_n"))
         return x1, v1, its, 0.5 * h * (v1 - v)
     gh = SDIRK_GAMMA * h
     x1, i1, d1 = plant.stage(state0, x, p, gh, (1.0 / gh, None, 1.0 / gh ** 2, v / gh), x + gh * v, None, False)
@@ -90,31 +93,46 @@ def substep(plant, scheme: str, state0, x, v, p: float, h: float, stages=None):
     x2, i2, d2 = plant.stage(state0, x, p, h, coef, x + h * v1, x1, False)
     v2 = (x2 - x) / gh - coef[1]
     if stages is not None:
-        stages += [(x1, d1, v1), (x2, d2, v2)]
+        stages += [(x1, d1, v1, _kind(d1, x)), (x2, d2, v2, _kind(d2, x, x1))]
     return x2, v2, i1 + i2, gh * (v2 - v1)
 
 
-def _halving(plant, scheme, state0, x, v, p, h, depth=0):
+def _kind(d, x_n, x1=None):
+    """Which point a stage's damping tangent was taken at (the plant returns that very array)."""
+    return "x_n" if d is x_n else "stage1" if d is x1 else "predictor"
+
+
+def _recorded(plant, scheme, state0, x, v, p, h, record):
+    """substep, appending (h, its stages) to ``record`` (a list, or None) once it has succeeded."""
+    stages = None if record is None else []
+    out = substep(plant, scheme, state0, x, v, p, h, stages)
+    if record is not None:
+        record.append((h, stages))
+    return out
+
+
+def _halving(plant, scheme, state0, x, v, p, h, depth=0, record=None):
     """A fixed substep; where Newton fails, two halves (down to 1/16). (x, v, iterations, splits)."""
     try:
-        x1, v1, its, _ = substep(plant, scheme, state0, x, v, p, h)
+        x1, v1, its, _ = _recorded(plant, scheme, state0, x, v, p, h, record)
         return x1, v1, its, 0
     except NewtonDivergenceError:
         if depth >= MAX_REFINEMENT:
             raise
-    x1, v1, i1, r1 = _halving(plant, scheme, state0, x, v, p, h / 2, depth + 1)
-    x2, v2, i2, r2 = _halving(plant, scheme, state0, x1, v1, p, h / 2, depth + 1)
+    x1, v1, i1, r1 = _halving(plant, scheme, state0, x, v, p, h / 2, depth + 1, record)
+    x2, v2, i2, r2 = _halving(plant, scheme, state0, x1, v1, p, h / 2, depth + 1, record)
     return x2, v2, i1 + i2, 1 + r1 + r2
 
 
-def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0) -> Period:
-    """One control period of ``solver.dt`` under pressure p, fixed or error-controlled (see the module)."""
+def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0, record=None) -> Period:
+    """One control period of ``solver.dt`` under pressure p, fixed or error-controlled (see the
+    module). ``record``, a list, receives (h, stages) of each accepted substep (see substep)."""
     dt, scheme = solver.dt, solver.scheme
     if not solver.tolerance > 0.0:
         h = dt / solver.substeps
         iterations = splits = 0
         for _ in range(solver.substeps):
-            x, v, its, s = _halving(plant, scheme, state0, x, v, p, h)
+            x, v, its, s = _halving(plant, scheme, state0, x, v, p, h, record=record)
             iterations += its
             splits += s
         return Period(x, v, iterations, solver.substeps + splits, splits, 0.0, 0.0)
@@ -129,8 +147,9 @@ def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0) -
             h_try = 0.5 * left  # two even pieces rather than one long and one sliver
         else:
             h_try = h
+        stages = None if record is None else []
         try:
-            x1, v1, its, est = substep(plant, scheme, state0, x, v, p, h_try)
+            x1, v1, its, est = substep(plant, scheme, state0, x, v, p, h_try, stages)
             iterations += its
             err = plant.angle_error(x1, est)
         except NewtonDivergenceError:
@@ -146,6 +165,8 @@ def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0) -
             h = max(h_try * max(SHRINK, SAFETY * math.sqrt(tol / err)), h_min)
             continue
         x, v, t = x1, v1, t + h_try
+        if record is not None:
+            record.append((h_try, stages))
         accepted += 1
         worst = max(worst, err)
         grow = GROWTH if err == 0.0 else min(GROWTH, max(1.0, SAFETY * math.sqrt(tol / err)))

@@ -1,0 +1,95 @@
+"""Sensitivities of the reduced model's steps (the default plant): forward against finite
+differences of whole steps, the adjoint as the forward's transpose, the tracking gradient."""
+import numpy as np
+import pytest
+
+from finger_sim import FingerConfig, FingerSim, NewtonDivergenceError
+from finger_sim.rom import ReducedFinger
+from finger_sim.sensitivity import SensitivityError, StepSensitivity, tracking_cost_and_gradient
+
+TIGHT = {"solver.newton_rtol": 1e-12, "solver.newton_atol": 1e-12, "solver.max_iterations": 60}
+
+
+def _plant(**changes):
+    sim = FingerSim(FingerConfig().replace(**{**TIGHT, **changes}))
+    assert isinstance(sim.model, ReducedFinger)
+    return sim
+
+
+@pytest.fixture(scope="module")
+def moving():
+    """The default plant mid-motion with its walls in contact."""
+    sim = _plant()
+    for k in range(8):
+        sim.step(8e3 * min(1.0, (k + 1) / 5))
+    assert sim.observe().contact_force > 0
+    return sim.model, sim.state
+
+
+def _direction(model, seed):
+    """A smooth change of the full state: a random combination of the basis (mass-scaled)."""
+    q = np.random.default_rng(seed).standard_normal(model.modes)
+    return model.to_v(q / np.linalg.norm(q))
+
+
+def test_forward_sensitivities_match_finite_differences_of_whole_steps(moving):
+    model, state = moving
+    p = 8.5e3
+    result = model.step(state, p)
+    sens = StepSensitivity(model, state, result)
+    # the barrier is stiff where the walls nearly touch (gaps of 60 um here): a difference quotient
+    # is only accurate for state changes far below the gap, 1e-8 m here
+    dx_dir, dv_dir = _direction(model, 1), _direction(model, 2)
+    for dp, dx, dv, eps in ((1.0, None, None, 20.0), (0.0, dx_dir, None, 1e-9), (0.0, None, dv_dir, 1e-7)):
+        jx, jv = sens.jvp(dp, dx, dv)
+        outs = []
+        for sign in (1.0, -1.0):
+            s = state.copy()
+            if dx is not None:
+                s.x = s.x + sign * eps * dx
+            if dv is not None:
+                s.v = s.v + sign * eps * dv
+            r = model.step(s, p + sign * eps * dp)
+            outs.append((np.asarray(r.state.x), np.asarray(r.state.v)))
+        fx = (outs[0][0] - outs[1][0]) / (2 * eps)
+        fv = (outs[0][1] - outs[1][1]) / (2 * eps)
+        assert np.abs(jx).max() > 0
+        np.testing.assert_allclose(jx, fx, rtol=0, atol=1e-4 * np.abs(fx).max())
+        np.testing.assert_allclose(jv, fv, rtol=0, atol=1e-4 * np.abs(fv).max())
+
+
+def test_the_adjoint_is_the_transpose_of_the_forward(moving):
+    model, state = moving
+    sens = StepSensitivity(model, state, model.step(state, 8.5e3))
+    dx, dv = _direction(model, 3), _direction(model, 4)
+    gx, gv = np.random.default_rng(5).standard_normal((2,) + state.x.shape)
+    jx, jv = sens.jvp(0.7, dx, dv)
+    gp, ax, av = sens.vjp(gx, gv)
+    forward = np.sum(gx * jx) + np.sum(gv * jv)
+    adjoint = 0.7 * gp + np.sum(ax * dx) + np.sum(av * dv)
+    assert adjoint == pytest.approx(forward, rel=1e-9)
+
+
+def test_the_tracking_gradient_matches_finite_differences_on_the_default_plant():
+    """With fixed substeps, to 1e-5. (Error control differentiates with its substep lengths held
+    fixed, while a finite difference also sees them move with the command: on these commands the
+    two differ by 10-13 % in the first steps from rest and 0.7 % in the last; docs/simulator.md.)"""
+    model = _plant().model
+    commands = 5e3 + 3e3 * np.sin(np.arange(6) * 0.9)
+    reference = np.radians(np.linspace(10.0, 40.0, 6))
+    cost, grad = tracking_cost_and_gradient(model, model.initial_state(), commands, reference)
+    for k in (0, 3, 5):
+        e = np.zeros(6)
+        e[k] = 2.0
+        cp = tracking_cost_and_gradient(model, model.initial_state(), commands + e, reference)[0]
+        cm = tracking_cost_and_gradient(model, model.initial_state(), commands - e, reference)[0]
+        assert grad[k] == pytest.approx((cp - cm) / 4.0, rel=1e-5, abs=1e-5 * np.abs(grad).max())
+
+
+def test_a_failed_step_has_no_sensitivity():
+    model = _plant(**{"solver.max_iterations": 1}).model
+    state = model.initial_state()
+    with pytest.raises(NewtonDivergenceError) as failed:
+        model.step(state, model.config.limits.p_max)
+    with pytest.raises(SensitivityError, match="no sensitivity of a failed step"):
+        StepSensitivity(model, state, failed.value)
