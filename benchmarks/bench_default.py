@@ -31,9 +31,9 @@ from fmc_controller.fmc import pi_controller  # noqa: E402
 
 REFERENCE = {"solver.tolerance": 0.0, "solver.substeps": 64}
 VARIANTS = (
-    ("SDIRK2 × 2 (default)", {}),
-    ("SDIRK2 × 8", {"solver.tolerance": 0.0, "solver.substeps": 8}),
-    ("error control, tol 1e-3 rad", {"solver.tolerance": 1e-3}),
+    ("error control, tol 1e-3 rad (default)", {}),
+    ("SDIRK2 × 2 fixed", {"solver.tolerance": 0.0}),
+    ("SDIRK2 × 8 fixed", {"solver.tolerance": 0.0, "solver.substeps": 8}),
     ("error control, tol 3e-4 rad", {"solver.tolerance": 3e-4}),
     ("error control, tol 1e-4 rad", {"solver.tolerance": 1e-4}),
 )

@@ -23,7 +23,7 @@
       dt: 0.05
       scheme: sdirk2
       substeps: 2
-      tolerance: 0.0          # [rad] > 0: error-controlled substeps (docs/simulator.md, "Time stepping"); 0: fixed
+      tolerance: 0.001        # [rad] > 0: error-controlled substeps (docs/simulator.md, "Time stepping"); 0: fixed
       mode: newton
     limits:
       p_max: 10000.0

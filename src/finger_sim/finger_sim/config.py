@@ -38,10 +38,11 @@ class SolverConfig:
     substeps: int = 2
     """Implicit steps of the scheme per control period when ``tolerance`` is 0; with error
     control, the substeps of the first period (later periods start from the last one's)."""
-    tolerance: float = 0.0
+    tolerance: float = 1e-3
     """[rad] error-controlled stepping: the local error each substep may make in the tip angle
     (and in the rms displacement over the finger's length), from the scheme's embedded
-    estimate (finger_sim.stepping); 0: ``substeps`` fixed substeps, the earlier behaviour."""
+    estimate (finger_sim.stepping); 0: ``substeps`` fixed substeps. 1e-3 keeps θ within 3.1 %
+    of the time-converged plant 0.25 s after a step to p_max (two fixed substeps: -24 %)."""
     scheme: str = "sdirk2"
     """'sdirk2' (default; Alexander's two-stage SDIRK: second order, L-stable, two solves per
     substep) or 'euler' (backward Euler: first order, one Newton solve per substep)."""

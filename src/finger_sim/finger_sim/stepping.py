@@ -9,7 +9,9 @@ period:
 - fixed: ``solver.substeps`` equal substeps, each halved (down to 1/16) where Newton fails;
 - error-controlled (``solver.tolerance`` > 0): substeps whose length is chosen from a local error
   estimate, so that each substep's error in the tip angle (and in the rms displacement over the
-  finger's length) stays below the tolerance. A step to p_max needs substeps of a few ms in its
+  finger's length) stays below the tolerance. Lengths are whole ticks of dt/1024, proposed on a
+  grid (powers of two and 1.5 times them), so that a small change of the command leaves them
+  unchanged and the sensitivities, which hold them fixed, stay exact. A step to p_max needs substeps of a few ms in its
   first period (the linearisation at rest is unstable under pressure: the walls balloon faster
   than 1/64 s), while steady tracking takes the whole period in one.
 
@@ -29,7 +31,11 @@ from .errors import NewtonDivergenceError
 
 SDIRK_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)  # the L-stable choice of the two-stage SDIRK
 MAX_REFINEMENT = 4  # a failing fixed substep is halved at most four times (1/16 of it)
-MIN_FRACTION = 1.0 / 1024  # error control never takes a substep shorter than dt / 1024
+TICKS = 1024  # error control takes substeps of whole ticks of dt / 1024, never shorter than one
+GRID = sorted({1 << k for k in range(11)} | {3 << k for k in range(9)})
+"""The substep lengths error control proposes, in ticks: powers of two and 1.5 times them. On a
+grid, the lengths of a period are piecewise constant in the command and the state, so the
+sensitivities (which hold them fixed) are the exact derivative wherever the choice stays."""
 TOLERANCE_RANGE = (1e-7, 0.1)  # [rad] solver.tolerance, when not 0
 SAFETY, GROWTH, SHRINK = 0.9, 4.0, 0.2
 
@@ -102,6 +108,15 @@ def _kind(d, x_n, x1=None):
     return "x_n" if d is x_n else "stage1" if d is x1 else "predictor"
 
 
+def _on_grid(ticks: float) -> int:
+    """The longest grid length not above ``ticks`` (at least one tick, at most the period)."""
+    best = GRID[0]
+    for g in GRID:
+        if g <= ticks:
+            best = g
+    return best
+
+
 def _recorded(plant, scheme, state0, x, v, p, h, record):
     """substep, appending (h, its stages) to ``record`` (a list, or None) once it has succeeded."""
     stages = None if record is None else []
@@ -136,40 +151,42 @@ def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0, r
             iterations += its
             splits += s
         return Period(x, v, iterations, solver.substeps + splits, splits, 0.0, 0.0)
-    tol, h_min = solver.tolerance, dt * MIN_FRACTION
-    h = start_substep if 0.0 < start_substep <= dt else dt / solver.substeps
-    t, iterations, accepted, rejected, worst = 0.0, 0, 0, 0, 0.0
-    while dt - t > 1e-12 * dt:
-        left = dt - t
-        if h >= 0.99 * left:
-            h_try = left
-        elif h > 0.5 * left:
-            h_try = 0.5 * left  # two even pieces rather than one long and one sliver
+    tol = solver.tolerance
+    # lengths in ticks of dt/1024; the controller's proposals are rounded down onto the grid
+    n = _on_grid(start_substep / dt * TICKS if 0.0 < start_substep <= dt else TICKS / solver.substeps)
+    t, iterations, accepted, rejected, worst = 0, 0, 0, 0, 0.0
+    while t < TICKS:
+        left = TICKS - t
+        if n >= 0.99 * left:
+            n_try = left
+        elif n > 0.5 * left:
+            n_try = left // 2  # two even pieces rather than one long and one sliver
         else:
-            h_try = h
+            n_try = n
+        h_try = dt * n_try / TICKS
         stages = None if record is None else []
         try:
             x1, v1, its, est = substep(plant, scheme, state0, x, v, p, h_try, stages)
             iterations += its
             err = plant.angle_error(x1, est)
         except NewtonDivergenceError:
-            if h_try <= h_min:
+            if n_try <= 1:
                 raise
             rejected += 1
-            h = max(0.25 * h_try, h_min)
+            n = _on_grid(0.25 * n_try)
             continue
         if not math.isfinite(err):
             err = math.inf
-        if err > tol and h_try > h_min:
+        if err > tol and n_try > 1:
             rejected += 1
-            h = max(h_try * max(SHRINK, SAFETY * math.sqrt(tol / err)), h_min)
+            n = min(_on_grid(n_try * max(SHRINK, SAFETY * math.sqrt(tol / err))), _on_grid(n_try - 1))
             continue
-        x, v, t = x1, v1, t + h_try
+        x, v, t = x1, v1, t + n_try
         if record is not None:
             record.append((h_try, stages))
         accepted += 1
         worst = max(worst, err)
         grow = GROWTH if err == 0.0 else min(GROWTH, max(1.0, SAFETY * math.sqrt(tol / err)))
         # a substep cut short by the period's end does not limit the next one
-        h = max(h_try * grow, h if h_try < h else 0.0)
-    return Period(x, v, iterations, accepted, rejected, min(h, dt), worst)
+        n = max(_on_grid(n_try * grow), n if n_try < n else 0)
+    return Period(x, v, iterations, accepted, rejected, dt * min(n, TICKS) / TICKS, worst)

@@ -67,23 +67,24 @@ def test_the_adjoint_is_the_transpose_of_the_forward(moving):
     gp, ax, av = sens.vjp(gx, gv)
     forward = np.sum(gx * jx) + np.sum(gv * jv)
     adjoint = 0.7 * gp + np.sum(ax * dx) + np.sum(av * dv)
-    assert adjoint == pytest.approx(forward, rel=1e-9)
+    assert adjoint == pytest.approx(forward, rel=1e-7)  # T, the damping's third derivative, is a difference quotient
 
 
-def test_the_tracking_gradient_matches_finite_differences_on_the_default_plant():
-    """With fixed substeps, to 1e-5. (Error control differentiates with its substep lengths held
-    fixed, while a finite difference also sees them move with the command: on these commands the
-    two differ by 10-13 % in the first steps from rest and 0.7 % in the last; docs/simulator.md.)"""
-    model = _plant().model
+@pytest.mark.parametrize("stepping", [{"solver.tolerance": 0.0}, {"solver.tolerance": 1e-3}],
+                         ids=["fixed substeps", "error-controlled"])
+def test_the_tracking_gradient_matches_finite_differences_on_the_default_plant(stepping):
+    """Error control proposes substep lengths on a grid, so a change of 0.05 Pa leaves them as
+    they were and the gradient (which holds them fixed) is the cost's derivative there too."""
+    model = _plant(**stepping).model
     commands = 5e3 + 3e3 * np.sin(np.arange(6) * 0.9)
     reference = np.radians(np.linspace(10.0, 40.0, 6))
     cost, grad = tracking_cost_and_gradient(model, model.initial_state(), commands, reference)
-    for k in (0, 3, 5):
+    for k in (0, 2, 5):
         e = np.zeros(6)
-        e[k] = 2.0
+        e[k] = 0.05
         cp = tracking_cost_and_gradient(model, model.initial_state(), commands + e, reference)[0]
         cm = tracking_cost_and_gradient(model, model.initial_state(), commands - e, reference)[0]
-        assert grad[k] == pytest.approx((cp - cm) / 4.0, rel=1e-5, abs=1e-5 * np.abs(grad).max())
+        assert grad[k] == pytest.approx((cp - cm) / 0.1, rel=1e-5, abs=1e-5 * np.abs(grad).max())
 
 
 def test_a_failed_step_has_no_sensitivity():
