@@ -238,10 +238,11 @@ def bag_info(path: Path) -> tuple[str, bool]:
             times.append(m.log_time_ns)
     except BagError as exc:
         damage = str(exc)
-    claimed, note = {}, ""
+    claimed, note, meta = {}, "", {}
     try:
         meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
         claimed = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+        note = metadata_disagrees(meta, times, cut=damage is not None)
     except FileNotFoundError:
         note = "no metadata.yaml (the recording did not close: `finger bag repair`)"
     except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
@@ -258,7 +259,29 @@ def bag_info(path: Path) -> tuple[str, bool]:
         lines.append(f"  damaged: {damage}; the counts above are what reads before it (`finger bag repair`)")
     if note:
         lines.append(f"  {note}")
+    kept = reader.kept()
+    if kept is not None:
+        ok = ok and not kept.partial
+        lines.append(f"  {'PARTIAL: ' if kept.partial else ''}{kept.describe()}"
+                     + ("; readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
     return "\n".join(lines), ok
+
+
+def metadata_disagrees(meta: dict, times: list[int], cut: bool = False) -> str:
+    """Why metadata.yaml cannot describe these MCAP files (another storage, a wrong span; the span
+    unless a file is ``cut``), or ""."""
+    from finger_common.bag import STORAGE_IDENTIFIER
+
+    storage = meta.get("storage_identifier")
+    if storage != STORAGE_IDENTIFIER:
+        return (f"metadata.yaml says storage_identifier {storage!r}, but the files are MCAP: it is not this bag's "
+                "metadata (`finger bag repair` rewrites it)")
+    duration = (meta.get("duration") or {}).get("nanoseconds") if isinstance(meta.get("duration"), dict) else None
+    span = max(times) - min(times) if times else 0
+    if not isinstance(duration, int) or (duration != span and not cut):
+        return (f"metadata.yaml says duration {duration!r} ns, but the files' messages span {span} ns: it is not "
+                "this bag's metadata (`finger bag repair` rewrites it)")
+    return ""
 
 
 def cmd_bag(args) -> int:
@@ -267,7 +290,11 @@ def cmd_bag(args) -> int:
     try:
         if args.action == "repair":
             summary = repair(args.path)
-            print(f"repaired {args.path}: {summary}")
+            files = ", ".join(f"{f['file']} ({'rewritten, the original kept as ' + f['damaged_copy'] if f['repaired'] else 'intact'})"
+                              for f in summary["files"])
+            kept = summary["kept"]
+            print(f"repaired {args.path}: {kept.describe()}; {files}"
+                  + ("; PARTIAL: readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
             return 0
         text, ok = bag_info(args.path)
         print(text)

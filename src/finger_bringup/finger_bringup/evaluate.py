@@ -10,7 +10,7 @@ plots show theta and theta_r, the error and the pressure, one bag alone or sever
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,15 +45,22 @@ class Coverage:
     """spans [s] of the expected stamps without a paired sample."""
     end_known: bool = False
     """whether the simulator's own step count bounds ``expected`` (else a bag cut at its end looks whole)."""
+    repaired: str = ""
+    """what ``finger bag repair`` lost of the bag (its record in the metadata), or "": a repaired
+    bag that lost messages is partial even where its own stamps look whole."""
 
     @property
     def complete(self) -> bool:
-        return self.paired == self.expected
+        return self.paired == self.expected and not self.repaired
 
     def describe(self) -> str:
         spans = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in self.missing[:4]) + (" ..." if len(self.missing) > 4 else "")
         return (f"{self.paired} of {self.expected} samples ({self.first_s:.2f}-{self.last_s:.2f} s"
-                + (f"; missing {spans}" if spans else "") + ")")
+                + (f"; missing {spans}" if spans else "") + ")" + (f"; {self.repaired}" if self.repaired else ""))
+
+    def mark(self) -> str:
+        """The PARTIAL mark of a row."""
+        return f"PARTIAL: {self.paired}/{self.expected} samples" + (", repaired bag" if self.repaired else "")
 
 
 @dataclass
@@ -117,8 +124,8 @@ def topics_by_type(reader: BagReader) -> dict[str, list[str]]:
 
 def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = False) -> RunData:
     """The tracking series of one bag; the state and reference topics are found by type. A bag that
-    misses samples of its run is refused (EvaluationError) unless ``allow_partial``; its
-    ``coverage`` says how much it holds."""
+    misses samples of its run, or that ``finger bag repair`` recorded as having lost messages, is
+    refused (EvaluationError) unless ``allow_partial``; its ``coverage`` says how much it holds."""
     bag = Path(bag)
     reader = open_bag(bag)
     if bag.is_dir() and not (bag / "metadata.yaml").is_file():
@@ -126,6 +133,8 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
                               f"repair it with `finger bag repair {bag}`")
     states, refs = {}, {}
     config, sim_steps = {}, None
+    kept = reader.kept()
+    lost = f"{bag}: a partial run: {kept.describe()}; " if kept is not None and kept.partial else ""
     try:
         by_type = topics_by_type(reader)
         state_topic = _pick(bag, by_type.get(STATE_TYPE, []), "state", namespace)
@@ -146,22 +155,27 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
                 states[stamp] = (float(msg.position[0]), float(msg.effort[0]) if len(msg.effort) else np.nan)
             else:
                 refs[stamp] = float(msg.points[0].positions[0])
-    except EvaluationError:
+    except EvaluationError as exc:
+        if lost:  # nothing of a topic survived the repair
+            raise EvaluationError(lost + str(exc).removeprefix(f"{bag}: ")) from None
         raise
     except (OSError, ValueError, KeyError, IndexError) as exc:  # a BagError is a ValueError
         raise EvaluationError(f"{bag}: cannot read the bag ({type(exc).__name__}: {exc}); if the recorder was "
                               f"killed, repair it with `finger bag repair {bag}`") from None
     stamps = sorted(s for s in states if s in refs)
     if not stamps:
-        raise EvaluationError(f"{bag}: {len(states)} states and {len(refs)} references, none with a common stamp")
+        raise EvaluationError(f"{lost or f'{bag}: '}{len(states)} states and {len(refs)} references, none with a common stamp")
     covered = coverage(stamps, states, sim_steps)
+    if lost:  # the states the bag held before it was cut bound the run
+        covered = replace(covered, expected=max(covered.expected, kept.of_topic(state_topic) or 0),
+                          repaired=kept.describe())
     if not covered.complete and not allow_partial:
         raise EvaluationError(f"{bag}: a partial run: {covered.describe()}; its Table 5.1 figure would not be the "
                               f"run's (--allow-partial evaluates it anyway, marked PARTIAL)")
     applied = np.array([states[s][1] for s in stamps])
     name = bag.name if bag.is_dir() else bag.stem
     if not covered.complete:
-        name += f" (PARTIAL: {covered.paired}/{covered.expected} samples)"
+        name += f" ({covered.mark()})"
     return RunData(name=name, t=np.array(stamps, float) * 1e-9,
                    theta=np.array([states[s][0] for s in stamps]), theta_ref=np.array([refs[s] for s in stamps]),
                    pressure=np.append(applied[1:], applied[-1]), config=config, coverage=covered)

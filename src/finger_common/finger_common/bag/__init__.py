@@ -11,13 +11,15 @@ Foxglove and the ``mcap`` tools read it. The modules:
   replace, here on the package);
 * :mod:`.writer`: :class:`BagWriter`;
 * :mod:`.reader`: :class:`BagReader`, the one reader of the stack's bags;
-* :mod:`.repair`: :func:`repair`, for the bag of a recorder that was killed.
+* :mod:`.repair`: :func:`repair`, for the bag of a recorder that was killed;
+* :mod:`.kept`: what a repair kept, recorded in the metadata so that readers treat it as partial.
 """
 from __future__ import annotations
 
 from .definitions import SEPARATOR, message_definition, normalize_type, type_hash
 from .errors import BagError
 from . import fileio
+from .kept import REPAIR_KEY, Kept
 from .metadata import METADATA_FILENAME, METADATA_VERSION, MESSAGE_ENCODING, STORAGE_IDENTIFIER
 from .qos import INFINITE_DURATION, qos_dict, qos_profiles_yaml
 from .reader import BagMessage, BagReader, mcap_files
@@ -30,6 +32,7 @@ __all__ = [
     'BagReader',
     'BagWriter',
     'INFINITE_DURATION',
+    'Kept',
     'mcap_files',
     'message_definition',
     'normalize_type',
@@ -39,7 +42,7 @@ __all__ = [
     'type_hash',
     # the format's constants
     'LIBRARY', 'MCAP_MAGIC', 'MCAP_PROFILE', 'MESSAGE_ENCODING', 'METADATA_FILENAME',
-    'METADATA_VERSION', 'SCHEMA_ENCODING', 'SEPARATOR', 'STORAGE_IDENTIFIER',
+    'METADATA_VERSION', 'REPAIR_KEY', 'SCHEMA_ENCODING', 'SEPARATOR', 'STORAGE_IDENTIFIER',
 ]
 
 #: every byte a bag writes goes through this (fileio looks it up here: tests replace it)

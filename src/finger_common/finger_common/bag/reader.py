@@ -18,6 +18,7 @@ from mcap.reader import McapReader, NonSeekingReader, make_reader
 from mcap.records import Channel, Schema
 
 from .errors import BagError
+from .kept import Kept, kept_of
 from .metadata import METADATA_FILENAME
 
 try:
@@ -125,6 +126,23 @@ class BagReader:
                     schema = summary.schemas.get(channel.schema_id)
                     out.setdefault(channel.topic, schema.name if schema else '')
         return out
+
+    def kept(self) -> Kept | None:
+        """What ``finger bag repair`` kept of this bag (None if it was never repaired): from
+        ``metadata.yaml``, or for one file from its ``rosbag2`` record."""
+        if self.path.is_dir():
+            try:
+                info = yaml.safe_load((self.path / METADATA_FILENAME).read_text(encoding='utf-8'))
+                return kept_of(info['rosbag2_bagfile_information'].get('custom_data'))
+            except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, AttributeError):
+                return None
+        for name, data in self.metadata():
+            if name == 'rosbag2':
+                try:
+                    return kept_of(yaml.safe_load(data.get('serialized_metadata', '')).get('custom_data'))
+                except (yaml.YAMLError, AttributeError):
+                    return None
+        return None
 
     def metadata(self) -> Iterator[tuple[str, dict[str, str]]]:
         """(name, data) of every MCAP metadata record, file after file."""

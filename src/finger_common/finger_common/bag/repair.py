@@ -17,6 +17,7 @@ from mcap.writer import CompressionType, Writer
 
 from .errors import BagError
 from .fileio import _Sink, _fsync_dir, _os_reason, _write_file_atomic
+from .kept import REPAIR_KEY, Kept, kept_of
 from .metadata import METADATA_FILENAME, _NO_MESSAGE_START, _bag_metadata, _default_distro, dump_yaml
 from .qos import _parse_qos_text
 from .reader import mcap_files
@@ -41,6 +42,8 @@ class _Scan:
         self.compression = ''
         self.chunk_size = 0
         self.skipped: list[tuple[int, int, str]] = []  # (offset, bytes, why) of damaged whole records
+        self.skipped_spans: list[tuple[int, int]] = []  # (first, last) log time [ns] of damaged chunks
+        self.chunk_times: tuple[int, int] | None = None  # of the chunk being parsed
 
     @property
     def whole(self) -> bool:
@@ -99,6 +102,8 @@ def _scan_mcap(path: Path, on_record: Any = None) -> _Scan:
                     break
                 why = f'record (opcode 0x{opcode:02x}) at byte {offset} is damaged: {type(exc).__name__}: {exc}'
                 scan.skipped.append((offset, 9 + length, why))
+                if opcode == _OP_CHUNK and scan.chunk_times is not None:
+                    scan.skipped_spans.append(scan.chunk_times)
                 scan.problem = scan.problem or why
                 offset = offset + 9 + length
                 continue
@@ -142,7 +147,9 @@ def _parse_record(opcode: int, body: bytes, scan: _Scan, in_summary: bool) -> li
     if opcode == _OP_MESSAGE:
         return [Message.read(stream, len(body))]
     if opcode == _OP_CHUNK:
+        scan.chunk_times = None
         chunk = Chunk.read(stream)
+        scan.chunk_times = (chunk.message_start_time, chunk.message_end_time)
         records = breakup_chunk(chunk, validate_crc=True)
         scan.compression = chunk.compression
         scan.chunk_size = max(scan.chunk_size, chunk.uncompressed_size)
@@ -263,7 +270,10 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
     it on a bag that is still being recorded.
 
     Returns ``{'path', 'files': [{'file', 'repaired', 'damaged_copy', 'bytes_discarded',
-    'problem', 'messages'}], 'messages': {topic: count}, 'message_count', 'bytes_discarded'}``.
+    'problem', 'messages'}], 'messages': {topic: count}, 'message_count', 'bytes_discarded', 'kept'}``;
+    ``kept`` (a :class:`Kept`, also written to the metadata's ``custom_data``) says how many messages
+    were kept of those the bag's old metadata counted, and the spans lost, so that every reader
+    treats a bag that lost messages as partial.
     """
     path = Path(path)
     if path.is_file():
@@ -279,16 +289,19 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
 
     for mcap_path in files:
         _refuse_if_recording(mcap_path)
+    before = _old_metadata(folder)
     topics: dict[str, dict[str, Any]] = {}
     old_meta: dict[str, Any] = {}
     file_infos: list[dict[str, Any]] = []
     reports: list[dict[str, Any]] = []
     scans: list[_Scan] = []
     starts, ends = [], []
+    tallies: list[_Tally] = []
     for mcap_path in files:
         tally = _Tally(topics)
         scan = _scan_mcap(mcap_path, tally)
         scans.append(scan)
+        tallies.append(tally)
         old_meta = tally.rosbag2 or old_meta
         count = sum(tally.counts.values())
         if tally.start is not None:
@@ -305,14 +318,19 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
                         'skipped_records': len(scan.skipped),
                         'problem': scan.problem, 'messages': tally.counts})
 
-    custom = old_meta.get('custom_data')
+    if not before and kept_of(old_meta.get('custom_data')) is not None:
+        before = old_meta  # metadata.yaml lost after a repair: the rewritten file's record holds it
+    custom = before.get('custom_data') if isinstance(before.get('custom_data'), dict) else old_meta.get('custom_data')
+    custom = dict(custom) if isinstance(custom, dict) else {}
+    record = _what_was_kept(before, kept_of(custom), files, scans, tallies, topics)
+    custom[REPAIR_KEY] = record.to_text()
     meta = _bag_metadata(
         file_name=files[0].name, topics=list(topics.values()),
         start=min(starts) if starts else None, end=max(ends) if ends else None,
-        custom_data=custom if isinstance(custom, dict) else None,
-        ros_distro=str(old_meta.get('ros_distro') or _default_distro()), files=file_infos,
-        compression_format=str(old_meta.get('compression_format') or ''),
-        compression_mode=str(old_meta.get('compression_mode') or ''))
+        custom_data=custom,
+        ros_distro=str(before.get('ros_distro') or _default_distro()), files=file_infos,
+        compression_format=str(before.get('compression_format') or ''),
+        compression_mode=str(before.get('compression_mode') or ''))
     serialized = dump_yaml(meta)
 
     for mcap_path, scan, report in zip(files, scans, reports):
@@ -347,7 +365,88 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
     messages = {t['name']: t['message_count'] for t in topics.values()}
     return {'path': str(folder), 'files': reports, 'messages': messages,
             'message_count': sum(messages.values()),
-            'bytes_discarded': sum(r['bytes_discarded'] for r in reports)}
+            'bytes_discarded': sum(r['bytes_discarded'] for r in reports),
+            'kept': record}
+
+
+def _old_metadata(folder: Path) -> dict[str, Any]:
+    """The bag information of the ``metadata.yaml`` the recorder wrote at close ({} if none is
+    readable): its counts are what the bag held before it was damaged."""
+    try:
+        loaded = yaml.safe_load((folder / METADATA_FILENAME).read_text(encoding='utf-8'))
+        info = loaded['rosbag2_bagfile_information']
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _int(value: Any) -> int | None:
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def _ns(node: Any, key: str) -> int | None:
+    return _int(node.get(key)) if isinstance(node, dict) else None
+
+
+def _what_was_kept(before: dict[str, Any], prior: Kept | None, files: list[Path], scans: list[_Scan],
+                   tallies: list[_Tally], topics: dict[str, dict[str, Any]]) -> Kept:
+    """Messages kept against those ``before`` (the old metadata) counted, and the spans lost: a
+    file's cut end, its damaged chunks, the files the old metadata lists that are gone."""
+    kept_by_topic = {name: t['message_count'] for name, t in topics.items()}
+    if prior is not None and not prior.unreadable:
+        of_by_topic = {name: prior.of_topic(name) for name in set(prior.topics) | set(kept_by_topic)}
+        of, origin = prior.of, None
+        missing, missing_files, closed = list(prior.missing), list(prior.missing_files), prior.closed
+    else:
+        claimed = before.get('topics_with_message_count')
+        of_by_topic = {}
+        for entry in claimed if isinstance(claimed, list) else []:
+            try:
+                of_by_topic[str(entry['topic_metadata']['name'])] = _int(entry['message_count'])
+            except (TypeError, KeyError):
+                continue
+        of = _int(before.get('message_count'))
+        missing, missing_files, closed = [], [], of is not None or all(scan.complete for scan in scans)
+        origin = _ns(before.get('starting_time'), 'nanoseconds_since_epoch')
+    known_files = {str(f.get('path')): f for f in before.get('files') or [] if isinstance(f, dict)}
+    starts = [t.start for t in tallies if t.start is not None]
+    if origin is None or origin == _NO_MESSAGE_START:
+        origin = min(starts) if starts else 0
+
+    def seconds(ns: int | None) -> float | None:
+        return None if ns is None else round((ns - origin) * 1e-9, 3)
+
+    def span_of(info: dict[str, Any]) -> tuple[int | None, int | None]:
+        start = _ns(info.get('starting_time'), 'nanoseconds_since_epoch')
+        duration = _ns(info.get('duration'), 'nanoseconds')
+        return start, None if start is None or duration is None else start + duration
+
+    folder = files[0].parent
+    for name in before.get('relative_file_paths') or []:
+        if isinstance(name, str) and not (folder / name).is_file() and name not in missing_files:
+            missing_files.append(name)
+            start, end = span_of(known_files.get(name, {}))
+            if start is not None:
+                missing.append([seconds(start), seconds(end)])
+    for path, scan, tally in zip(files, scans, tallies):
+        missing.extend([seconds(a), seconds(b)] for a, b in scan.skipped_spans)
+        if scan.complete:
+            continue
+        info = known_files.get(path.name, {})
+        file_of = _int(info.get('message_count'))
+        if file_of is not None and file_of == sum(tally.counts.values()):
+            continue  # only the summary was cut: every message is kept
+        _, end = span_of(info)
+        if end is None and len(files) == 1:
+            _, end = span_of(before)
+        if end is None or tally.end is None or end > tally.end:
+            missing.append([seconds(tally.end if tally.end is not None else origin), seconds(end)])
+    if of is None and all(scan.whole for scan in scans) and not missing and not missing_files:
+        of, of_by_topic = sum(kept_by_topic.values()), dict(kept_by_topic)  # closed files, nothing lost
+    return Kept(kept=sum(kept_by_topic.values()), of=of,
+                topics={name: [kept_by_topic.get(name, 0), of_by_topic.get(name)]
+                        for name in sorted(set(kept_by_topic) | set(of_by_topic))},
+                missing=missing, missing_files=missing_files, closed=closed)
 
 
 def _rewrite(target: Path, source: Path, scan: _Scan, serialized_metadata: str) -> None:
