@@ -7,6 +7,7 @@
     finger evaluate --live              # the same metrics, listening to a running graph
     finger play bags/pi_test --rate 2 --clock
     finger bag info bags/pi_test | finger bag repair bags/killed_run
+    finger sign src/fmc_controller/weights/my_edit.yaml   # accept a hand-edited controller file
     finger animate bags/pi_test --out results/pi_test/animation.gif
     finger reproduce [--quick]          # the paper's results: train, run every controller, report
 
@@ -304,6 +305,45 @@ def cmd_bag(args) -> int:
         return 2
 
 
+def cmd_sign(args) -> int:
+    """Accept a hand-edited controller file on purpose: its manifest written anew, then loaded as
+    its node would (so that a sign never hides a file the node refuses)."""
+    from finger_common.checksum import SignError, sign
+    from finger_common.files import InputFileError
+
+    try:
+        signed = sign(args.path)
+    except (SignError, InputFileError, OSError) as exc:
+        print(f"finger sign: {exc}", file=sys.stderr)
+        return 2
+    problem = load_problem(signed)
+    if problem:
+        print(f"finger sign: signed {signed}, but it does not load: {problem}", file=sys.stderr)
+        return 1
+    print(f"signed {signed}: its manifest now covers what it holds")
+    return 0
+
+
+def load_problem(meta: Path) -> str:
+    """Why the controller file ``meta`` (signed) does not load, or ""."""
+    try:
+        if meta.name == "model.json":
+            from lstm_controller.io import load_model
+
+            load_model(meta.parent)
+        elif meta.name == "policy.json":
+            from rl_controller.policy import load_policy
+
+            load_policy(meta.parent)
+        else:
+            from fmc_controller.weights import load_weights
+
+            load_weights(meta)
+    except ValueError as exc:
+        return str(exc)
+    return ""
+
+
 def positive_seconds(text: str) -> float:
     """An argparse type: a finite number of seconds > 0 (argparse turns the error into one line)."""
     try:
@@ -361,6 +401,8 @@ def main(argv=None) -> int:
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)
+    sg = sub.add_parser("sign", help="accept a hand-edited controller file on purpose: write its manifest anew")
+    sg.add_argument("path", type=Path, help="an FMC weights YAML, an LSTM model folder or an RL policy folder")
     sub.add_parser("reproduce", add_help=False, help="the paper's reproduction (see --help)")
     sub.add_parser("animate", add_help=False, help="a GIF of the deforming finger from a bag (see --help)")
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -373,7 +415,7 @@ def main(argv=None) -> int:
 
         return animate_main(argv[1:])
     args = ap.parse_args(argv)
-    return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag}[args.command](args)
+    return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag, "sign": cmd_sign}[args.command](args)
 
 
 if __name__ == "__main__":

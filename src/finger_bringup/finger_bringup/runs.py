@@ -10,6 +10,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from finger_common.files import BINARY_LIMIT, InputFileError, check_regular
 from finger_common.paths import config_dir
 from finger_common.run_spec import NodeSpec, RunSpec, RunSpecError, load_run_spec
 
@@ -31,6 +32,11 @@ def with_controller(spec: RunSpec, choice: str, controller_file: Path | None = N
     if controller_file is not None:
         if not Path(controller_file).exists():
             raise RunSpecError(f"--controller-file {controller_file}: no such file or folder")
+        if not Path(controller_file).is_dir():
+            try:
+                check_regular(controller_file, BINARY_LIMIT, "controller file")
+            except InputFileError as exc:
+                raise RunSpecError(f"--controller-file {exc}") from None
         if entry.file_parameter is None:
             files = files + (Path(controller_file).resolve(),)
         else:

@@ -101,15 +101,25 @@ def test_a_policy_zip_with_flipped_bytes_is_refused_by_its_checksum(tmp_path):
         load_policy(folder)
 
 
-def test_the_shipped_files_record_their_checksums():
+def test_the_shipped_files_carry_a_manifest_that_matches_them():
     import json
 
-    from finger_common.checksum import sha256_of
+    import yaml
 
-    lstm = Path(__file__).resolve().parents[2] / "lstm_controller" / "models" / "default"
-    assert json.loads((lstm / "model.json").read_text())["weights_sha256"] == sha256_of(lstm / "model.pt")
+    from finger_common.checksum import manifest_problem, sha256_of
+
+    src = Path(__file__).resolve().parents[2]
+    lstm = src / "lstm_controller" / "models" / "default"
+    meta = json.loads((lstm / "model.json").read_text())
+    assert meta["manifest"]["files"] == {"model.pt": sha256_of(lstm / "model.pt")}
+    assert manifest_problem(meta, lstm / "model.json", ["model.pt"]) is None
     for folder in POLICY.parent.iterdir():
-        assert json.loads((folder / "policy.json").read_text())["policy_sha256"] == sha256_of(folder / "policy.zip")
+        meta = json.loads((folder / "policy.json").read_text())
+        assert manifest_problem(meta, folder / "policy.json", ["policy.zip"]) is None, folder
+    weights = sorted((src / "fmc_controller" / "weights").glob("*.yaml"))
+    assert len(weights) == 4
+    for path in weights:
+        assert manifest_problem(yaml.safe_load(path.read_text()), path) is None, path
 
 
 def test_training_over_topics_without_a_simulator_is_one_line(tmp_path):

@@ -29,6 +29,12 @@ from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
 
 
+class NonFiniteAnswer(ValueError):
+    """The controller answered no pressure (NaN, inf): its file or core is broken for this input.
+    Raised out of the node's spin, so the node exits at once with one line (exit code 2) and the
+    launcher stops the run, instead of the simulator waiting out every step's timeout."""
+
+
 REANSWER_S = 0.05
 """[wall s] the shortest time between two publications of one answer: a quarter of the simulator's
 republish period (0.2 s), so each republication of a waiting state still gets its answer."""
@@ -100,8 +106,11 @@ class ControllerNode(Node):
 
     def _decide(self, theta: float, preview: list[float]) -> float:
         pressure, memory = self.controller.act(self.memory, theta, preview)
-        if math.isfinite(pressure):  # an answer that is no pressure leaves the memory as it was
-            self.memory = memory
+        if not (isinstance(pressure, (int, float)) and math.isfinite(pressure)):
+            raise NonFiniteAnswer(f"the controller answered {pressure!r} Pa for theta {theta:.6g} rad, reference "
+                                  f"{preview[0]:.6g} rad: not a pressure, the run is stopped (does its file give a "
+                                  f"finite output for every error?)")
+        self.memory = memory
         return pressure
 
     def _report_refusals(self):

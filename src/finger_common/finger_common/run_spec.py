@@ -36,6 +36,8 @@ from typing import Any, Iterable, Mapping, Union
 
 import yaml
 
+from .files import InputFileError, read_text
+
 __all__ = ["RunSpecError", "NodeSpec", "RunSpec", "ParamItem", "load_run_spec", "parse_run_spec",
            "node_fqn", "params_sections", "check_params_file"]
 
@@ -190,14 +192,14 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 def _read_yaml(path: Path, prefix: str) -> Any:
     """Parse a YAML file; errors become one-line `RunSpecError`s starting with `prefix`."""
+    if path.is_dir():
+        raise RunSpecError(f"{prefix}is a directory, not a file")
+    if not path.exists():
+        raise RunSpecError(f"{prefix}no such file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RunSpecError(f"{prefix}no such file") from None
-    except IsADirectoryError:
-        raise RunSpecError(f"{prefix}is a directory, not a file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise RunSpecError(f"{prefix}cannot read: {e}") from None
+        text = read_text(path, what="YAML file")  # a regular file under the limit: /dev/zero would hang
+    except InputFileError as e:
+        raise RunSpecError(f"{prefix}{str(e).removeprefix(f'{path}: ')}") from None
     try:
         return yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.MarkedYAMLError as e:

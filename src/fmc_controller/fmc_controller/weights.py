@@ -10,6 +10,7 @@
     dt: 0.05                   # [s] control period the weights were made for
     p_max: 10000.0             # [Pa]
     provenance: {algorithm: ..., seed: ..., training_samples: ..., episodes: ..., date: ..., config: ...}
+    manifest: {content: <sha256>, files: {}}   # written on save; `finger sign FILE` after a hand edit
 
 A DQN's FMC (``DiscreteFiniteMemoryController``) has ``activation: argmax``, ``weights`` as one
 row per increment, ``bias`` one number per increment, and ``increments: [f_0, ..., f_m]`` [Pa] (no
@@ -17,7 +18,9 @@ scale, no offset). With a sigmoid hidden layer, ``hidden_weights`` (one row of m
 numbers [1/rad] per unit) and ``hidden_bias`` (one per unit), and each ``weights`` row has one
 number per hidden unit; without one, each row has memory_units + 1 numbers.
 
-Every problem with a file is one line naming the file and the field: WeightsFileError.
+Every problem with a file is one line naming the file and the field: WeightsFileError. A file
+whose content differs from its manifest (edited by hand) is refused until it is signed again on
+purpose (``finger sign FILE``); so are weights whose output overflows for an admissible error.
 """
 from __future__ import annotations
 
@@ -27,11 +30,18 @@ from pathlib import Path
 
 import yaml
 
+from finger_common.checksum import MANIFEST, manifest_problem, signed
+from finger_common.files import InputFileError, read_text
+from finger_common.lockstep import ANGLE_LIMIT
+
 from .fmc import ACTIVATIONS, DiscreteFiniteMemoryController, FiniteMemoryController
 
 SCHEMA = "fmc_weights/1"
 REQUIRED = ("schema", "memory_units", "weights", "activation", "dt", "p_max", "provenance")
 OPTIONAL = {"bias": 0.0, "scale": 1.0, "offset": 0.0}
+#: [rad] the largest error a file must answer with a finite pressure: between two angles the
+#: controller node admits (lockstep.ANGLE_LIMIT each)
+ADMISSIBLE_ERROR = 2 * ANGLE_LIMIT
 DISCRETE_ONLY = ("increments", "hidden_weights", "hidden_bias")
 
 
@@ -40,15 +50,53 @@ class WeightsFileError(ValueError):
 
 
 def load_weights(path) -> tuple[FiniteMemoryController, dict]:
-    """(controller, the file's plain data)."""
+    """(controller, the file's plain data); WeightsFileError (one line) for any bad file."""
     path = Path(path)
+    controller, data = _parse(path)
+    problem = overflow(controller) or manifest_problem(data, path)
+    if problem:
+        raise WeightsFileError(problem if problem.startswith(str(path)) else f"{path}: {problem}")
+    return controller, data
+
+
+def overflow(controller) -> str | None:
+    """Why ``controller``'s pressure is not finite for some error of at most ADMISSIBLE_ERROR on every
+    tap, or None: bounds of every sum it forms, each term taken positive (no cancellation to hide an
+    overflow, as 1e308 - 1e308 does)."""
+    e = ADMISSIBLE_ERROR
+
+    def bound(rows, bias, x) -> float:
+        return max(math.fsum(abs(w) * x for w in row) + abs(b) for row, b in zip(rows, bias))
+
+    if controller.activation == "argmax":
+        sums = [("weights", controller.weights, controller.bias, e)]
+        if controller.hidden_weights:
+            sums = [("hidden_weights", controller.hidden_weights, controller.hidden_bias, e),
+                    ("weights", controller.weights, controller.bias, 1.0)]
+    else:
+        sums = [("weights", [controller.weights], [controller.bias], e)]
+    for name, rows, bias, x in sums:
+        try:
+            largest = bound(rows, bias, x)
+        except OverflowError:
+            largest = math.inf
+        if not math.isfinite(largest):
+            return (f"{name} overflow: for an error of {e:.2f} rad on every tap their sum is not a finite number "
+                    f"(the pressure would be NaN): refused")
+    if controller.activation != "argmax":
+        z = largest if controller.activation == "linear" else 1.0
+        if not math.isfinite(abs(controller.scale) * z + abs(controller.offset)):
+            return (f"scale overflow: for an error of {e:.2f} rad on every tap the increment scale * act(z) + "
+                    f"offset is not a finite number: refused")
+    return None
+
+
+def _parse(path: Path) -> tuple[FiniteMemoryController, dict]:
     where = str(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise WeightsFileError(f"{where}: no such weights file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WeightsFileError(f"{where}: cannot read it ({exc})") from None
+        text = read_text(path, what="weights file")
+    except InputFileError as exc:
+        raise WeightsFileError(str(exc)) from None
     try:
         data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
@@ -62,7 +110,7 @@ def load_weights(path) -> tuple[FiniteMemoryController, dict]:
     missing = [k for k in REQUIRED if k not in data]
     if missing:
         raise WeightsFileError(f"{where}: missing {', '.join(missing)}")
-    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL) - set(DISCRETE_ONLY))
+    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL) - set(DISCRETE_ONLY) - {MANIFEST})
     if unknown:
         raise WeightsFileError(f"{where}: unknown keys {', '.join(unknown)}")
     k = data["memory_units"]
@@ -203,10 +251,20 @@ def save_weights(path, controller, dt: float, provenance: dict) -> Path:
     return _write(path, data)
 
 
+def write_weights_data(path, data: dict) -> Path:
+    """Write a weights file's data with its manifest (signed over what a reader will parse)."""
+    return _write(Path(path), data)
+
+
 def _write(path: Path, data: dict) -> Path:
-    """Written to a temporary file first and renamed: a reader never sees half a file."""
+    """Signed, written to a temporary file first and renamed: a reader never sees half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(data, indent=2) + "\n" if path.suffix == ".json" else yaml.safe_dump(data, sort_keys=False)
+    if path.suffix == ".json":
+        data = signed(data, path.parent, roundtrip=lambda d: json.loads(json.dumps(d)))
+        text = json.dumps(data, indent=2) + "\n"
+    else:
+        data = signed(data, path.parent, roundtrip=lambda d: yaml.safe_load(yaml.safe_dump(d, sort_keys=False)))
+        text = yaml.safe_dump(data, sort_keys=False)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
     tmp.replace(path)

@@ -5,6 +5,7 @@ import pytest
 import yaml
 
 from fmc_controller import FiniteMemoryController, WeightsFileError, load_weights, pid_controller, save_weights
+from fmc_controller.weights import write_weights_data
 
 DEFAULT = Path(__file__).resolve().parents[1] / "weights" / "default.yaml"
 
@@ -17,9 +18,12 @@ def good(**changes):
 
 
 def write(tmp_path, data, name="w.yaml"):
+    """A weights file of ``data`` (signed, as the trainer writes it), or of the text ``data`` as it is."""
     p = tmp_path / name
-    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
-    return p
+    if isinstance(data, str):
+        p.write_text(data)
+        return p
+    return write_weights_data(p, data)
 
 
 def test_round_trip_and_arithmetic(tmp_path):
@@ -93,9 +97,7 @@ def _discrete(**over):
 def test_a_dqn_fmc_round_trips_and_picks_the_best_scored_increment(tmp_path):
     from fmc_controller import DiscreteFiniteMemoryController
 
-    path = tmp_path / "dqn.yaml"
-    path.write_text(yaml.safe_dump(_discrete()))
-    c, _ = load_weights(path)
+    c, _ = load_weights(write(tmp_path, _discrete(), "dqn.yaml"))
     assert isinstance(c, DiscreteFiniteMemoryController) and c.memory_units == 1
     state = c.initial_state(1000.0)
     u, state = c.step(state, 0.5, 0.0)  # e = +0.5: scores [0.5, -0.5, 0.1] -> +100 Pa
@@ -119,9 +121,7 @@ def _hidden(**over):
 def test_a_dqn_fmc_with_a_sigmoid_hidden_layer_round_trips_and_scores_through_it(tmp_path):
     import math
 
-    path = tmp_path / "dqn.yaml"
-    path.write_text(yaml.safe_dump(_hidden()))
-    c, _ = load_weights(path)
+    c, _ = load_weights(write(tmp_path, _hidden(), "dqn.yaml"))
     assert c.memory_units == 1 and len(c.hidden_weights) == 2
     h = [1 / (1 + math.exp(-50 * 0.5)), 1 / (1 + math.exp(50 * 0.5))]
     assert c.scores((0.5, 0.0)) == pytest.approx([h[0], h[1], 0.5 * (h[0] + h[1]) + 0.01])

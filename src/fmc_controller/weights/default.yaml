@@ -68,3 +68,6 @@ provenance:
           qf:
           - 64
           - 64
+manifest:
+  content: 3e0f237d59fc76c366e1564007de265cb72daf4941766d3b98bd0842208a9a2f
+  files: {}

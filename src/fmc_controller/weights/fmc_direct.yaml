@@ -29,3 +29,6 @@ provenance:
   seed: 0
   sigma0: 0.2
   date: '2026-12-18'
+manifest:
+  content: c23d55338c746c3134b15492e9f8f6711664b04022c9ad4969abead4ef287be0
+  files: {}

@@ -69,3 +69,6 @@ provenance:
           - 64
           - 64
         log_std_init: -3.0
+manifest:
+  content: 06b80ab5a522e95c12ea3d0be92e0ed83ec85401e3b3a7e366f2e98d2a51c2c2
+  files: {}

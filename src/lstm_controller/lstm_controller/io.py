@@ -31,7 +31,8 @@ from pathlib import Path
 
 import torch
 
-from finger_common.checksum import mismatch as checksum_mismatch, sha256_of
+from finger_common.checksum import manifest_problem, signed
+from finger_common.files import BINARY_LIMIT, InputFileError, check_regular, read_bytes
 
 from .model import InverseModel
 
@@ -48,7 +49,7 @@ class ModelFileError(ValueError):
 
 def _one_line(text) -> str:
     s = " ".join(str(text).split())
-    return s if len(s) <= 200 else s[:197] + "..."
+    return s if len(s) <= 400 else s[:397] + "..."
 
 
 def _fail(path: Path, problem: str) -> ModelFileError:
@@ -107,7 +108,7 @@ def save_model(model: InverseModel, folder, provenance: dict | None = None, dt: 
     json.dumps(meta, allow_nan=False)  # refuses NaN before anything is written
     state = {k: v.detach().clone().contiguous() for k, v in model.state_dict().items()}
     _atomic_write(folder / WEIGHTS, lambda f: torch.save(state, f))
-    meta["weights_sha256"] = sha256_of(folder / WEIGHTS)
+    meta = signed(meta, folder, [WEIGHTS], roundtrip=lambda d: json.loads(json.dumps(d)))
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     _atomic_write(folder / METADATA, lambda f: f.write(text.encode()))
     model.metadata = {k: meta[k] for k in ("dt", "p_max", "provenance")} | {"path": str(folder)}
@@ -127,14 +128,14 @@ def _resolve(path) -> tuple[Path, Path | None]:
 
 
 def _read_metadata(path: Path) -> dict:
+    if path.is_dir():
+        raise _fail(path, "is a directory, expected the model's JSON file")
+    if not path.exists():
+        raise _fail(path, "file not found")
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise _fail(path, "file not found") from None
-    except IsADirectoryError:
-        raise _fail(path, "is a directory, expected the model's JSON file") from None
-    except OSError as e:
-        raise _fail(path, f"cannot read it ({e.strerror or e})") from None
+        raw = read_bytes(path, what="model's JSON file")
+    except InputFileError as e:
+        raise _fail(path, str(e).removeprefix(f"{path}: ")) from None
     try:
         meta = json.loads(raw.decode("utf-8"), parse_constant=lambda c: float(c))
     except UnicodeDecodeError as e:
@@ -184,9 +185,18 @@ def _read_metadata(path: Path) -> dict:
     return meta
 
 
+def _check_weights_file(path: Path) -> None:
+    """A regular file under the size limit (checked before anything reads it: /dev/zero hangs a reader)."""
+    if not path.exists():
+        raise _fail(path, "file not found")
+    try:
+        check_regular(path, BINARY_LIMIT, "model weights file")
+    except InputFileError as e:
+        raise _fail(path, str(e).removeprefix(f"{path}: ")) from None
+
+
 def _read_weights(path: Path) -> dict:
-    if not path.is_file():
-        raise _fail(path, "file not found" if not path.exists() else "not a regular file")
+    _check_weights_file(path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # zip/pickle/EOF/Runtime errors of a truncated or foreign file
@@ -208,10 +218,11 @@ def load_model(path) -> InverseModel:
     meta = _read_metadata(json_path)
     if weights_path is None:
         weights_path = json_path.parent / meta.get("weights", WEIGHTS)
-    if weights_path.is_file():
-        problem = checksum_mismatch(weights_path, meta.get("weights_sha256"), json_path.name)
-        if problem:
-            raise _fail(weights_path, problem)
+    _check_weights_file(weights_path)
+    problem = manifest_problem(meta, json_path, [weights_path.name], target=json_path.parent)
+    if problem:
+        where, why = problem.split(": ", 1)
+        raise _fail(Path(where), why)
     state = _read_weights(weights_path)
     norm = meta["normalisation"]
     model = InverseModel(meta["hidden_size"], meta["num_layers"], meta["input_size"],

@@ -160,20 +160,22 @@ def _nan_tensor(folder):
     return _pt(folder, state)
 
 
-def _unchecked(make):
-    """The damage, to a model.json without the weights' checksum (a file written before checksums
-    were): the checks of the tensors themselves must still catch it."""
-    return lambda f: (_edit_json(f, lambda m: m.pop("weights_sha256", None)), make(f))[1]
+def _signed(make):
+    """The damage, then the folder signed anew (`finger sign`, a hand edit accepted on purpose): the
+    checks of the tensors themselves must still catch it."""
+    from finger_common.checksum import sign
+
+    return lambda f: (make(f), sign(f))[0]
 
 
 BAD_FILES = {
     "missing folder": (lambda f: f / "nowhere", "nowhere", "file not found"),
     "missing json": (lambda f: ((f / "model.json").unlink(), f)[1], "model.json", "file not found"),
     "missing pt": (lambda f: ((f / "model.pt").unlink(), f)[1], "model.pt", "file not found"),
-    "truncated pt": (_unchecked(_truncate_pt), "model.pt", "not a readable torch state dict"),
-    "garbage pt": (_unchecked(lambda f: ((f / "model.pt").write_bytes(b"\x00garbage" * 50), f)[1]), "model.pt",
+    "truncated pt": (_signed(_truncate_pt), "model.pt", "not a readable torch state dict"),
+    "garbage pt": (_signed(lambda f: ((f / "model.pt").write_bytes(b"\x00garbage" * 50), f)[1]), "model.pt",
                    "not a readable torch state dict"),
-    "pt of no tensors": (_unchecked(lambda f: _pt(f, {"lstm.weight_ih_l0": 3})), "model.pt", "state dict of named tensors"),
+    "pt of no tensors": (_signed(lambda f: _pt(f, {"lstm.weight_ih_l0": 3})), "model.pt", "state dict of named tensors"),
     "pt changed": (lambda f: ((f / "model.pt").write_bytes((f / "model.pt").read_bytes()[:-8] + bytes(8)), f)[1],
                    "model.pt", "that model.json records: the file was damaged or replaced"),
     "invalid json": (lambda f: ((f / "model.json").write_text('{"schema": "lstm_inverse_model/1",'), f)[1],
@@ -185,11 +187,13 @@ BAD_FILES = {
     "missing key": (lambda f: _edit_json(f, lambda m: m.pop("hidden_size")), "model.json", "missing key(s) hidden_size"),
     "missing normalisation key": (lambda f: _edit_json(f, lambda m: m["normalisation"].pop("output_std")),
                                   "model.json", "normalisation.output_std"),
-    "hidden size mismatch": (lambda f: _edit_json(f, lambda m: m.update(hidden_size=16)), "model.pt",
+    "hidden size mismatch": (_signed(lambda f: _edit_json(f, lambda m: m.update(hidden_size=16))), "model.pt",
                              "has shape"),
-    "layer count mismatch": (lambda f: _edit_json(f, lambda m: m.update(num_layers=3)), "model.pt",
+    "layer count mismatch": (_signed(lambda f: _edit_json(f, lambda m: m.update(num_layers=3))), "model.pt",
                              "tensors do not match the metadata"),
-    "NaN in a tensor": (_unchecked(_nan_tensor), "model.pt", "NaN or infinite"),
+    "model.json edited": (lambda f: _edit_json(f, lambda m: m["normalisation"].update(output_mean=4000.0)),
+                          "model.json", "its content differs from the sha256 its manifest records: edited by hand"),
+    "NaN in a tensor": (_signed(_nan_tensor), "model.pt", "NaN or infinite"),
     "NaN in normalisation": (lambda f: _edit_json(f, lambda m: m["normalisation"].update(output_mean=float("nan"))),
                              "model.json", "must be a finite number"),
     "inf in normalisation": (lambda f: _edit_json(f, lambda m: m["normalisation"]["input_std"].__setitem__(

@@ -8,8 +8,10 @@ replay buffer) and ``policy.json``:
     observation: [tip_angle, reference, pressure / p_max]   (the trainer's envs.py, observation "tip")
     action: {kind: continuous, bound: 5000.0} | {kind: discrete, increments: [...]}
     dt, p_max, provenance
+    manifest: {content: <sha256 of the above>, files: {policy.zip: <sha256>}}
 
-Every problem with a folder is one line naming it: PolicyFileError.
+Every problem with a folder is one line naming it: PolicyFileError. An edited policy.json or a
+replaced policy.zip is refused until signed again on purpose (``finger sign FOLDER``).
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from finger_common.checksum import mismatch as checksum_mismatch, sha256_of
+from finger_common.checksum import manifest_problem, signed
+from finger_common.files import BINARY_LIMIT, InputFileError, check_regular, read_text
 
 SCHEMA = "rl_policy/1"
 OBSERVATION = ["tip_angle", "reference", "pressure / p_max"]
@@ -76,10 +79,8 @@ def save_policy(folder: Path, model, env, provenance: dict) -> Path:
     model.save(tmp / "policy.zip", exclude=["replay_buffer"])
     algorithm = type(model).__name__.lower()
     controller = PolicyController.from_model(model, env)
-    (tmp / "policy.json").write_text(json.dumps(dict(
-        schema=SCHEMA, algorithm=algorithm, observation=OBSERVATION, action=controller.action,
-        dt=float(env.dt), p_max=float(env.p_max), provenance=provenance, policy_sha256=sha256_of(tmp / "policy.zip")),
-        indent=2, default=str) + "\n")
+    _write_metadata(tmp, dict(schema=SCHEMA, algorithm=algorithm, observation=OBSERVATION, action=controller.action,
+                              dt=float(env.dt), p_max=float(env.p_max), provenance=provenance))
     if folder.exists():
         old = folder.with_name(f".{folder.name}.old")
         shutil.rmtree(old, ignore_errors=True)
@@ -91,13 +92,19 @@ def save_policy(folder: Path, model, env, provenance: dict) -> Path:
     return folder
 
 
-def rewrite_provenance(folder: Path, provenance: dict) -> None:
-    meta_path = Path(folder) / "policy.json"
-    meta = json.loads(meta_path.read_text())
-    meta["provenance"] = provenance
-    tmp = meta_path.with_name(".policy.json.tmp")
+def _write_metadata(folder: Path, meta: dict) -> None:
+    """policy.json with its manifest over itself and policy.zip, renamed into place."""
+    meta = signed(meta, folder, ["policy.zip"], roundtrip=lambda d: json.loads(json.dumps(d, default=str)))
+    tmp = folder / ".policy.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2, default=str) + "\n")
-    tmp.replace(meta_path)
+    tmp.replace(folder / "policy.json")
+
+
+def rewrite_provenance(folder: Path, provenance: dict) -> None:
+    """The provenance replaced, the manifest signed anew."""
+    meta = json.loads((Path(folder) / "policy.json").read_text())
+    meta["provenance"] = provenance
+    _write_metadata(Path(folder), meta)
 
 
 def load_policy(folder) -> PolicyController:
@@ -107,10 +114,12 @@ def load_policy(folder) -> PolicyController:
     meta_path, zip_path = folder / "policy.json", folder / "policy.zip"
     if not folder.is_dir():
         raise PolicyFileError(f"{folder}: no such policy folder (expected policy.json and policy.zip)")
+    if not meta_path.exists():
+        raise PolicyFileError(f"{folder}: no policy.json")
     try:
-        meta = json.loads(meta_path.read_text())
-    except FileNotFoundError:
-        raise PolicyFileError(f"{folder}: no policy.json") from None
+        meta = json.loads(read_text(meta_path, what="policy.json"))
+    except InputFileError as exc:
+        raise PolicyFileError(str(exc)) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise PolicyFileError(f"{meta_path}: not valid JSON (truncated?): {str(exc).splitlines()[0]}") from None
     if not isinstance(meta, dict) or meta.get("schema") != SCHEMA:
@@ -130,11 +139,15 @@ def load_policy(folder) -> PolicyController:
         raise PolicyFileError(f"{meta_path}: p_max and dt must be > 0, got p_max {meta['p_max']!r}, dt {meta['dt']!r}")
     if meta.get("observation") != OBSERVATION:
         raise PolicyFileError(f"{meta_path}: observation must be {OBSERVATION}, got {meta.get('observation')!r}")
-    if not zip_path.is_file():
+    if not zip_path.exists():
         raise PolicyFileError(f"{folder}: no policy.zip")
-    problem = checksum_mismatch(zip_path, meta.get("policy_sha256"), "policy.json")
+    try:
+        check_regular(zip_path, BINARY_LIMIT, "policy.zip")
+    except InputFileError as exc:
+        raise PolicyFileError(str(exc)) from None
+    problem = manifest_problem(meta, meta_path, ["policy.zip"], target=folder)
     if problem:
-        raise PolicyFileError(f"{zip_path}: {problem}")
+        raise PolicyFileError(problem)
     from stable_baselines3 import DDPG, DQN, SAC
 
     try:

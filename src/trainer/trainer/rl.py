@@ -446,11 +446,11 @@ def export_best_provenance(artifact: Path, settings: Settings, provenance: dict)
     if settings.kind == "fmc":
         import yaml
 
+        from fmc_controller.weights import write_weights_data
+
         data = yaml.safe_load(artifact.read_text())
         data["provenance"] = json.loads(json.dumps(provenance, default=str))
-        tmp = artifact.with_name(f".{artifact.name}.tmp")
-        tmp.write_text(yaml.safe_dump(data, sort_keys=False))
-        tmp.replace(artifact)
+        write_weights_data(artifact, data)  # signed anew over the new provenance
     else:
         from rl_controller.policy import rewrite_provenance
 
