@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from finger_common.run_spec import absolute_namespace
+
 from .evaluate import EvaluationError, open_bag, read_run, topics_by_type
 
 MARKER_TYPE = "visualization_msgs/msg/Marker"
@@ -227,7 +229,7 @@ def main(argv=None) -> int:
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of animation (default 1)")
     p.add_argument("--start", type=float, default=None, help="first frame's simulated time [s] (default: the run's start)")
     p.add_argument("--end", type=float, default=None, help="last frame's simulated time [s] (default: the run's end)")
-    p.add_argument("--namespace", default=None, help="the finger's namespace when the bag holds several")
+    p.add_argument("--namespace", default=None, type=absolute_namespace, help="the finger's namespace when the bag holds several")
     p.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 768 x 320 pixels)")
     args = p.parse_args(argv)
     out = args.out or Path("results") / (args.bag.name if args.bag.is_dir() else args.bag.stem) / "animation.gif"

@@ -27,7 +27,7 @@ import numpy as np
 
 from finger_common.launcher import Launcher, LaunchError
 from finger_common.paths import child_env
-from finger_common.run_spec import RunSpecError
+from finger_common.run_spec import RunSpecError, absolute_namespace
 
 from .controllers import RegistryError, registry
 from .metrics import markdown_table, tracking_metrics
@@ -229,6 +229,8 @@ def bag_info(path: Path) -> tuple[str, bool]:
     import yaml
 
     from finger_common.bag import BagError, BagReader
+    from finger_common.bag.reader import read_metadata
+    from finger_common.files import InputFileError
 
     reader = BagReader(path)
     counts: dict[str, int] = {}
@@ -241,13 +243,14 @@ def bag_info(path: Path) -> tuple[str, bool]:
         damage = str(exc)
     claimed, note, meta = {}, "", {}
     try:
-        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        meta = read_metadata(Path(path))["rosbag2_bagfile_information"]
         claimed = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
         note = metadata_disagrees(meta, times, cut=damage is not None)
     except FileNotFoundError:
         note = "no metadata.yaml (the recording did not close: `finger bag repair`)"
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        note = f"metadata.yaml unreadable ({type(exc).__name__}): `finger bag repair` rewrites it"
+    except (OSError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
+        why = str(exc).split(": ", 1)[-1] if isinstance(exc, InputFileError) else type(exc).__name__
+        note = f"metadata.yaml unreadable ({why}): `finger bag repair` rewrites it"
     span = f"{(max(times) - min(times)) * 1e-9:.2f} s" if times else "empty"
     lines = [f"bag {path}: {len(reader.files)} file(s) ({', '.join(f.name for f in reader.files)}), {sum(counts.values())} "
              f"messages over {span}"]
@@ -375,7 +378,7 @@ def main(argv=None) -> int:
                           "(not the finger's physics: for quick experiments)")
     run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
-    run.add_argument("--namespace", help="the finger's namespace (default /finger); one run per namespace")
+    run.add_argument("--namespace", type=absolute_namespace, help="the finger's namespace (default /finger); one run per namespace")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")
     run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
@@ -384,7 +387,7 @@ def main(argv=None) -> int:
     ev = sub.add_parser("evaluate", help="tracking errors, tables and plots from bags (or --live)")
     ev.add_argument("bags", nargs="*", type=Path)
     ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")
-    ev.add_argument("--namespace", help="the finger's namespace when a bag holds several")
+    ev.add_argument("--namespace", type=absolute_namespace, help="the finger's namespace when a bag holds several")
     ev.add_argument("--allow-partial", action="store_true",
                     help="evaluate a bag that misses samples of its run (its row marked PARTIAL) instead of refusing it")
     ev.add_argument("--live", action="store_true", help="listen to a running graph instead of reading bags")

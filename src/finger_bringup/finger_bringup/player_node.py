@@ -52,8 +52,13 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
     node = node or rclpy.create_node("player")
     published = 0
     try:
-        pubs = {t: node.create_publisher(message_class(type_name), _remap(t, remaps), ri.CONTROL_WRITER_QOS)
-                for t, type_name in chosen.items()}
+        pubs = {}
+        for t, type_name in chosen.items():
+            try:
+                kind = message_class(type_name)
+            except ValueError as exc:
+                raise EvaluationError(f"{bag}: cannot replay {t}: {exc}; choose the others with --topics") from None
+            pubs[t] = node.create_publisher(kind, _remap(t, remaps), ri.CONTROL_WRITER_QOS)
         clock_pub = node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_WRITER_QOS) if clock and ri.CLOCK not in chosen else None
         owned = [_remap(t, remaps) for t in chosen if t.rsplit("/", 1)[-1] in ri.OWNED]
         # also lets subscribers match; 5 s, not 2: a fresh-clone CI run's loaded machine showed a live

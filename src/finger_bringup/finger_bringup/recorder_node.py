@@ -45,8 +45,30 @@ DESIGN_TOPICS = {
 
 
 def message_class(type_name: str):
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    """The Python class of ``pkg/msg/Name``; ValueError (one line) where this installation has none
+    (a custom message type: only common_interfaces come with the pip wheels)."""
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ValueError(f"message type {type_name!r} is not of the form package/msg/Name")
+    pkg, _, name = parts
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {type_name} is not installed here (no Python module {pkg}.msg with "
+                         f"{name}; custom message packages are not built in the pip installation)") from None
+
+
+def compile_patterns(patterns) -> list:
+    """The recorder's ``patterns`` as regular expressions; ValueError naming the one that is none."""
+    compiled = []
+    for x in patterns:
+        if not x:
+            continue
+        try:
+            compiled.append(re.compile(x))
+        except re.error as exc:
+            raise ValueError(f"parameter 'patterns': {x!r} is not a regular expression ({exc})") from None
+    return compiled
 
 
 def _qos_of(info) -> dict:
@@ -75,12 +97,12 @@ class Recorder(Node):
             run_config = json.loads(p("run_config"))
         except json.JSONDecodeError as exc:
             raise ValueError(f"parameter 'run_config' is not JSON: {exc}") from None
+        self.patterns = compile_patterns(p("patterns"))  # before the bag exists: a bad one leaves none
         self.bag_path = Path(p("bag"))
         self.writer = BagWriter(self.bag_path, compression=p("compression") or None, chunk_size=p("chunk_size"),
                                 custom_data={k: json.dumps(v) if not isinstance(v, str) else v
                                              for k, v in run_config.items()},
                                 metadata={"finger_run": {"config": json.dumps(run_config, sort_keys=True)}})
-        self.patterns = [re.compile(x) for x in p("patterns") if x]
         self.wanted = {self._resolve(t): DESIGN_TOPICS.get(t) for t in p("topics")}
         self.state_topic = self._resolve(ri.STATE)
         self.republished = {self._resolve(ri.REFERENCE), ri.CLOCK}

@@ -43,7 +43,7 @@ def test_bag_info_reads_the_files_and_says_when_the_metadata_is_junk_or_the_file
     shutil.copytree(REFERENCE_BAG, bag)
     (bag / "metadata.yaml").write_bytes(b"\x88\xff junk")
     junk = run("bag", "info", bag)
-    assert junk.returncode == 1 and "metadata.yaml unreadable (UnicodeDecodeError)" in junk.stdout
+    assert junk.returncode == 1 and "metadata.yaml unreadable (not UTF-8 text (byte 0)" in junk.stdout
     assert "/finger/state: 101" in junk.stdout and "Traceback" not in junk.stderr
     cut = tmp_path / "cut"
     shutil.copytree(REFERENCE_BAG, cut)

@@ -64,7 +64,9 @@ class Terminated(KeyboardInterrupt):
 
 def find_executable(package: str, executable: str, env: Mapping[str, str] | None = None) -> Path:
     """``<prefix>/lib/<package>/<executable>`` for each prefix of AMENT_PREFIX_PATH, then `sys.prefix`;
-    then `executable` on PATH (and in this interpreter's bin folder). `env` defaults to os.environ."""
+    then ``<prefix>/bin/<executable>`` there (a pip console script, this interpreter's bin folder).
+    Not the rest of PATH: a run description naming ``ls`` must not start /usr/bin/ls as a node.
+    `env` defaults to os.environ."""
     env = os.environ if env is None else env
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(sys.prefix)
@@ -75,13 +77,15 @@ def find_executable(package: str, executable: str, env: Mapping[str, str] | None
             if os.access(candidate, os.X_OK):
                 return candidate
             not_executable.append(str(candidate))
-    search = os.pathsep.join([env.get("PATH", os.defpath), str(Path(sys.executable).parent)])
-    found = shutil.which(executable, path=search)
+    bins = [str(Path(prefix) / "bin") for prefix in dict.fromkeys(prefixes)] + [str(Path(sys.executable).parent)]
+    found = shutil.which(executable, path=os.pathsep.join(dict.fromkeys(bins))) if "/" not in executable else None
     if found:
         return Path(found)
     msg = (f"executable {executable!r} of package {package!r} not found: no lib/{package}/{executable} "
-           f"under AMENT_PREFIX_PATH ({env.get('AMENT_PREFIX_PATH') or 'unset'}) or {sys.prefix}, "
-           f"and no {executable!r} on PATH")
+           f"or bin/{executable} under AMENT_PREFIX_PATH ({env.get('AMENT_PREFIX_PATH') or 'unset'}) or {sys.prefix}")
+    elsewhere = shutil.which(executable, path=env.get("PATH", os.defpath)) if "/" not in executable else None
+    if elsewhere:
+        msg += f" ({elsewhere} on PATH is not a node of {package})"
     if not_executable:
         msg += f"; {', '.join(not_executable)} exists but is not executable (chmod +x)"
     raise LaunchError(msg)

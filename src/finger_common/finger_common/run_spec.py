@@ -397,6 +397,13 @@ def _run_name(x: Any, where: str) -> str:
     return x
 
 
+def absolute_namespace(text: str) -> str:
+    """A namespace a user typed (``--namespace finger``) read as absolute (``/finger``): every
+    namespace of a run is; whether the name is valid is still checked where it is used."""
+    text = text.strip()
+    return text if text.startswith("/") else "/" + text
+
+
 def _namespace(x: Any, where: str) -> str:
     if not isinstance(x, str) or not NAMESPACE_RE.match(x):
         raise RunSpecError(f"{where}: {x!r} is not a valid namespace (absolute, e.g. /finger or /lab/finger1)")

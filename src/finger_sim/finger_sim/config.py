@@ -124,8 +124,12 @@ class FingerConfig:
         sections merged in order, the node-only settings (mode, max_steps, ...) left out."""
         import yaml
 
+        from finger_common.files import InputFileError, read_text
+
         try:
-            data = yaml.safe_load(Path(path).read_text())
+            data = yaml.safe_load(read_text(path, what="params file"))
+        except InputFileError as exc:
+            raise ConfigError(str(exc)) from None
         except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
             raise ConfigError(f"{path}: cannot read a params file: {' '.join(str(exc).split())}") from None
         fields = {f.name for f in dataclasses.fields(cls)}

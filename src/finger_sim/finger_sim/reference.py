@@ -606,12 +606,14 @@ class CsvTrajectory(Trajectory):
     def __init__(self, path: str | Path):
         self.path = Path(path)
         where = f"reference CSV {str(self.path)!r}"
+        from finger_common.files import InputFileError, read_bytes
+
+        if not self.path.exists():
+            raise ValueError(f"{where}: file not found")
         try:
-            raw = self.path.read_bytes()
-        except FileNotFoundError:
-            raise ValueError(f"{where}: file not found") from None
-        except OSError as e:
-            raise ValueError(f"{where}: cannot read it ({e.strerror or e})") from None
+            raw = read_bytes(self.path, what="reference CSV")
+        except InputFileError as e:
+            raise ValueError(f"{where}: {str(e).removeprefix(f'{self.path}: ')}") from None
         try:
             text = raw.decode("utf-8-sig")
         except UnicodeDecodeError as e:

@@ -17,6 +17,7 @@ from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
 from mcap.records import Channel, Schema
 
+from ..files import InputFileError, check_regular, read_text
 from .errors import BagError
 from .kept import Kept, kept_of
 from .metadata import METADATA_FILENAME
@@ -55,9 +56,8 @@ def mcap_files(folder: Path) -> list[Path]:
 def _listed_files(folder: Path) -> list[Path] | None:
     """The files ``metadata.yaml`` lists, in its order; None without a usable list."""
     try:
-        text = (folder / METADATA_FILENAME).read_text(encoding='utf-8')
-        names = yaml.safe_load(text)['rosbag2_bagfile_information']['relative_file_paths']
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError):
+        names = read_metadata(folder)['rosbag2_bagfile_information']['relative_file_paths']
+    except (OSError, ValueError, TypeError, KeyError):  # InputFileError and YAMLError among them
         return None
     if not isinstance(names, list) or not names:
         return None
@@ -67,6 +67,15 @@ def _listed_files(folder: Path) -> list[Path] | None:
         raise BagError(f'{folder}: {METADATA_FILENAME} lists {", ".join(missing)}, which the folder '
                        'does not hold')
     return files
+
+
+def read_metadata(folder: Path) -> Any:
+    """The parsed ``metadata.yaml`` of ``folder``; InputFileError if it is no regular file under the
+    size limit (a FIFO would hang the read), FileNotFoundError, or yaml.YAMLError."""
+    path = folder / METADATA_FILENAME
+    if not path.exists():
+        raise FileNotFoundError(path)
+    return yaml.safe_load(read_text(path, what=METADATA_FILENAME))
 
 
 def _one_line(text: str) -> str:
@@ -104,8 +113,11 @@ class BagReader:
 
     def __init__(self, path: os.PathLike | str) -> None:
         self.path = Path(path)
-        if self.path.is_file():
-            self.files = [self.path]
+        if self.path.exists() and not self.path.is_dir():
+            try:
+                self.files = [check_regular(self.path, 1 << 62, 'bag file')]
+            except InputFileError as exc:
+                raise BagError(str(exc)) from None
         elif self.path.is_dir():
             self.files = _listed_files(self.path) or mcap_files(self.path)
             if not self.files:
@@ -132,9 +144,9 @@ class BagReader:
         ``metadata.yaml``, or for one file from its ``rosbag2`` record."""
         if self.path.is_dir():
             try:
-                info = yaml.safe_load((self.path / METADATA_FILENAME).read_text(encoding='utf-8'))
+                info = read_metadata(self.path)
                 return kept_of(info['rosbag2_bagfile_information'].get('custom_data'))
-            except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, AttributeError):
+            except (OSError, ValueError, TypeError, KeyError, AttributeError):
                 return None
         for name, data in self.metadata():
             if name == 'rosbag2':

@@ -20,7 +20,7 @@ from .fileio import _Sink, _fsync_dir, _os_reason, _write_file_atomic
 from .kept import REPAIR_KEY, Kept, kept_of
 from .metadata import METADATA_FILENAME, _NO_MESSAGE_START, _bag_metadata, _default_distro, dump_yaml
 from .qos import _parse_qos_text
-from .reader import mcap_files
+from .reader import mcap_files, read_metadata
 from .writer import LIBRARY
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -373,9 +373,8 @@ def _old_metadata(folder: Path) -> dict[str, Any]:
     """The bag information of the ``metadata.yaml`` the recorder wrote at close ({} if none is
     readable): its counts are what the bag held before it was damaged."""
     try:
-        loaded = yaml.safe_load((folder / METADATA_FILENAME).read_text(encoding='utf-8'))
-        info = loaded['rosbag2_bagfile_information']
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError):
+        info = read_metadata(folder)['rosbag2_bagfile_information']
+    except (OSError, ValueError, TypeError, KeyError):  # InputFileError and YAMLError among them
         return {}
     return info if isinstance(info, dict) else {}
 

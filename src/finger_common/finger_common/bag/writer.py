@@ -144,7 +144,7 @@ class BagWriter:
         self._failed = (
             f'cannot write bag {self.path} ({doing}): {reason}; the bag is incomplete '
             f'({count} messages accepted, no metadata.yaml): free space or fix the folder, then '
-            f'run finger_common.bag.repair({str(self.path)!r})')
+            f'run `finger bag repair {self.path}`')
         if self._fd is not None:
             try:
                 os.close(self._fd)
@@ -335,7 +335,7 @@ class BagWriter:
         fd = getattr(self, '_fd', None)
         if fd is not None:
             warnings.warn(f'BagWriter({str(self.path)!r}) was never closed: the bag is '
-                          'unfinished (finger_common.bag.repair can recover it)',
+                          f'unfinished (`finger bag repair {self.path}` recovers it)',
                           ResourceWarning, stacklevel=1)
             try:
                 os.close(fd)
