@@ -54,7 +54,8 @@ def test_a_run_description_naming_ls_is_refused_before_anything_starts(tmp_path)
     with pytest.raises(LaunchError) as err:
         find_executable("fmc_controller", "ls")
     assert "\n" not in str(err.value) and str(err.value).endswith(
-        f"({shutil.which('ls')} on PATH is not a node of fmc_controller)")
+        f"and {shutil.which('ls')} on PATH is no node of fmc_controller (neither in a prefix's bin folder nor a "
+        "Python program)")
     spec = tmp_path / "run.yaml"
     spec.write_text(yaml.safe_dump({"run": {"name": "ls_run", "ends_with": "lister"},
                                     "nodes": [{"name": "lister", "package": "fmc_controller", "executable": "ls"}]}))

@@ -32,7 +32,7 @@ def check_regular(path: os.PathLike | str, limit: int = TEXT_LIMIT, what: str = 
     except OSError as exc:
         raise InputFileError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
     if stat.S_ISDIR(info.st_mode):
-        raise InputFileError(f"{path}: is a folder, expected a {what}")
+        raise InputFileError(f"{path}: cannot read it: is a folder, expected a {what}")
     if not stat.S_ISREG(info.st_mode):
         kind = ("a character device" if stat.S_ISCHR(info.st_mode) else "a block device" if stat.S_ISBLK(info.st_mode)
                 else "a FIFO" if stat.S_ISFIFO(info.st_mode) else "a socket" if stat.S_ISSOCK(info.st_mode)

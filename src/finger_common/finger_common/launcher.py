@@ -64,9 +64,9 @@ class Terminated(KeyboardInterrupt):
 
 def find_executable(package: str, executable: str, env: Mapping[str, str] | None = None) -> Path:
     """``<prefix>/lib/<package>/<executable>`` for each prefix of AMENT_PREFIX_PATH, then `sys.prefix`;
-    then ``<prefix>/bin/<executable>`` there (a pip console script, this interpreter's bin folder).
-    Not the rest of PATH: a run description naming ``ls`` must not start /usr/bin/ls as a node.
-    `env` defaults to os.environ."""
+    then `executable` on PATH (and in this interpreter's bin folder), if it can be a node: in a
+    prefix's bin folder, or a Python program (a script pip installed). Not any program: a run description naming ``ls`` must not start /usr/bin/ls as a
+    node. `env` defaults to os.environ."""
     env = os.environ if env is None else env
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(sys.prefix)
@@ -77,18 +77,31 @@ def find_executable(package: str, executable: str, env: Mapping[str, str] | None
             if os.access(candidate, os.X_OK):
                 return candidate
             not_executable.append(str(candidate))
-    bins = [str(Path(prefix) / "bin") for prefix in dict.fromkeys(prefixes)] + [str(Path(sys.executable).parent)]
-    found = shutil.which(executable, path=os.pathsep.join(dict.fromkeys(bins))) if "/" not in executable else None
-    if found:
+    search = os.pathsep.join([env.get("PATH", os.defpath), str(Path(sys.executable).parent)])
+    found = shutil.which(executable, path=search)
+    if found and _is_node_program(Path(found), prefixes):
         return Path(found)
     msg = (f"executable {executable!r} of package {package!r} not found: no lib/{package}/{executable} "
-           f"or bin/{executable} under AMENT_PREFIX_PATH ({env.get('AMENT_PREFIX_PATH') or 'unset'}) or {sys.prefix}")
-    elsewhere = shutil.which(executable, path=env.get("PATH", os.defpath)) if "/" not in executable else None
-    if elsewhere:
-        msg += f" ({elsewhere} on PATH is not a node of {package})"
+           f"under AMENT_PREFIX_PATH ({env.get('AMENT_PREFIX_PATH') or 'unset'}) or {sys.prefix}, "
+           + (f"and {found} on PATH is no node of {package} (neither in a prefix's bin folder nor a Python "
+              f"program)" if found else f"and no {executable!r} on PATH"))
     if not_executable:
         msg += f"; {', '.join(not_executable)} exists but is not executable (chmod +x)"
     raise LaunchError(msg)
+
+
+def _is_node_program(path: Path, prefixes: list[str]) -> bool:
+    """Whether ``path`` (found on PATH) can be a node: in a prefix's (or this interpreter's) bin
+    folder, or a Python program (its ``#!`` line names python: what pip installs as a script)."""
+    folders = {Path(p) / "bin" for p in prefixes} | {Path(sys.executable).parent}
+    if path.parent in folders:
+        return True
+    try:
+        with open(path, "rb") as f:
+            first = f.readline(256)
+    except OSError:
+        return False
+    return first.startswith(b"#!") and b"python" in first
 
 
 def write_params_file(fqn: str, parameters: Mapping, path: str | Path) -> Path:
