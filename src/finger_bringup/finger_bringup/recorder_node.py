@@ -109,6 +109,7 @@ class Recorder(Node):
         self.heard: set[str] = set()
         self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
+        self.unrecordable: set[str] = set()  # topics of a type this installation lacks, said once
         self.loop_group = ri.LoopGroup()  # one reused wait set (ri.loop_spin): a flood costs the recorder less
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
@@ -127,13 +128,14 @@ class Recorder(Node):
     def _discover(self):
         known = dict(self.get_topic_names_and_types())
         for name, types in known.items():
-            if name not in self.wanted and any(p.search(name) for p in self.patterns) and name not in self.subs:
+            if (name not in self.wanted and name not in self.unrecordable and name not in self.subs
+                    and any(p.search(name) for p in self.patterns)):
                 self.wanted[name] = types[0]
         # a reader that sees its publisher may not be seen by it yet (DDS matches both ends apart):
         # the topics a waiting simulator keeps republishing (reference, /clock) count once a message came
         others_ready = all(sub.get_publisher_count() > 0 and (name not in self.republished or name in self.heard)
                            for name, sub in self.subs.items() if name != self.state_topic) and self._tick_heard()
-        for name, type_name in self.wanted.items():
+        for name, type_name in list(self.wanted.items()):  # _subscribe may drop one
             if name in self.subs:
                 continue
             type_name = type_name or (known.get(name) or [None])[0]
@@ -161,6 +163,13 @@ class Recorder(Node):
         return time.monotonic() - self.created > self.get_parameter("match_timeout").value
 
     def _subscribe(self, name, type_name):
+        try:
+            kind = message_class(type_name)
+        except ValueError as exc:  # a custom type a pattern matched: the rest is still recorded
+            self.wanted.pop(name, None)
+            self.unrecordable.add(name)
+            self.get_logger().warning(f"not recording {name}: {exc}")
+            return
         stored = self.resolve_topic_name(name)  # the name after remapping: the topic the bag really holds
         infos = self.get_publishers_info_by_topic(stored)
         offered = [_qos_of(i) for i in infos] or [qos_dict(depth=ri.CONTROL_QOS.depth)]
@@ -169,7 +178,7 @@ class Recorder(Node):
         if infos and any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self.subs[name] = self.create_subscription(
-            message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
+            kind, name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
             qos, raw=True, callback_group=self.loop_group)
 
     def _check_idle(self):

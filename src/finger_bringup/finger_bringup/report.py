@@ -130,7 +130,7 @@ def _evaluate(controller: dict) -> Evaluated:
     try:
         run = read_run(bag)
         mcap = _mcap_file(bag)
-        sha256 = sha256_of(mcap)
+        sha256 = sha256_of(mcap, limit=1 << 62)  # a bag: any size
     except EvaluationError as exc:
         reason = str(exc).removeprefix(f"{bag}: ")
         raise ReportError(_one_line(f"controller {key} ({label}): bag {bag}: {reason}")) from None

@@ -18,9 +18,10 @@ MANIFEST = "manifest"
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
-def sha256_of(path: Path) -> str:
+def sha256_of(path: Path, limit: int = BINARY_LIMIT) -> str:
+    """The sha256 of a regular file of at most ``limit`` bytes (InputFileError otherwise)."""
     digest = hashlib.sha256()
-    with open(check_regular(path, BINARY_LIMIT), "rb") as f:
+    with open(check_regular(path, limit), "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()

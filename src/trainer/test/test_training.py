@@ -98,6 +98,10 @@ def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
     with pytest.raises(PolicyFileError, match="no policy.zip"):
         load_policy(tmp_path / "p")
     (tmp_path / "p" / "policy.zip").write_bytes(b"not a zip")
+    with pytest.raises(PolicyFileError, match=r"policy.json: no manifest .*`finger sign "):
+        load_policy(tmp_path / "p")  # written by hand: unsigned
+    from finger_common.checksum import sign
+    sign(tmp_path / "p")  # accepted on purpose: the zip itself is then checked
     with pytest.raises(PolicyFileError, match="cannot load it as an SB3 DDPG model"):
         load_policy(tmp_path / "p")
 
