@@ -229,3 +229,10 @@ def test_a_file_over_the_size_limit_is_refused_before_it_is_read(tmp_path):
     with pytest.raises(WeightsFileError) as err:
         load_weights(big)
     assert one_line(err.value) == f"{big}: {TEXT_LIMIT + 1} bytes, over the 16 MiB a weights file may have: refused"
+
+
+@pytest.mark.parametrize("command", [("evaluate",), ("bag", "info"), ("bag", "repair"), ("play",)])
+def test_dev_zero_named_as_a_bag_is_refused_at_once_in_one_line(command):
+    done = finger(*command, "/dev/zero", timeout=30)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "/dev/zero: is a character device, not a regular file" in done.stderr

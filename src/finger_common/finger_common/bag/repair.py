@@ -15,6 +15,7 @@ from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Me
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
+from ..files import InputFileError, check_regular
 from .errors import BagError
 from .fileio import _Sink, _fsync_dir, _os_reason, _write_file_atomic
 from .kept import REPAIR_KEY, Kept, kept_of
@@ -284,6 +285,11 @@ def repair(path: os.PathLike | str) -> dict[str, Any]:
             others = sorted(p.name for p in path.iterdir())
             raise BagError(f'{path}: no .mcap file in this folder (found: '
                            f'{", ".join(others) if others else "nothing"})')
+    elif path.exists():  # /dev/zero, a FIFO: named in one line, never read
+        try:
+            check_regular(path, 1 << 62, 'bag')
+        except InputFileError as exc:
+            raise BagError(str(exc)) from None
     else:
         raise BagError(f'{path}: no such bag folder')
 
