@@ -7,6 +7,7 @@
     finger evaluate --live              # the same metrics, listening to a running graph
     finger play bags/pi_test --rate 2 --clock
     finger bag info bags/pi_test | finger bag repair bags/killed_run
+    finger sign src/fmc_controller/weights/my_edit.yaml   # accept a hand-edited controller file
     finger animate bags/pi_test --out results/pi_test/animation.gif
     finger reproduce [--quick]          # the paper's results: train, run every controller, report
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from finger_common.launcher import Launcher, LaunchError
 from finger_common.paths import child_env
-from finger_common.run_spec import RunSpecError
+from finger_common.run_spec import RunSpecError, absolute_namespace
 
 from .controllers import RegistryError, registry
 from .metrics import markdown_table, tracking_metrics
@@ -228,6 +229,8 @@ def bag_info(path: Path) -> tuple[str, bool]:
     import yaml
 
     from finger_common.bag import BagError, BagReader
+    from finger_common.bag.reader import read_metadata
+    from finger_common.files import InputFileError
 
     reader = BagReader(path)
     counts: dict[str, int] = {}
@@ -238,14 +241,16 @@ def bag_info(path: Path) -> tuple[str, bool]:
             times.append(m.log_time_ns)
     except BagError as exc:
         damage = str(exc)
-    claimed, note = {}, ""
+    claimed, note, meta = {}, "", {}
     try:
-        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        meta = read_metadata(Path(path))["rosbag2_bagfile_information"]
         claimed = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+        note = metadata_disagrees(meta, times, cut=damage is not None)
     except FileNotFoundError:
         note = "no metadata.yaml (the recording did not close: `finger bag repair`)"
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        note = f"metadata.yaml unreadable ({type(exc).__name__}): `finger bag repair` rewrites it"
+    except (OSError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
+        why = str(exc).split(": ", 1)[-1] if isinstance(exc, InputFileError) else type(exc).__name__
+        note = f"metadata.yaml unreadable ({why}): `finger bag repair` rewrites it"
     span = f"{(max(times) - min(times)) * 1e-9:.2f} s" if times else "empty"
     lines = [f"bag {path}: {len(reader.files)} file(s) ({', '.join(f.name for f in reader.files)}), {sum(counts.values())} "
              f"messages over {span}"]
@@ -258,7 +263,29 @@ def bag_info(path: Path) -> tuple[str, bool]:
         lines.append(f"  damaged: {damage}; the counts above are what reads before it (`finger bag repair`)")
     if note:
         lines.append(f"  {note}")
+    kept = reader.kept()
+    if kept is not None:
+        ok = ok and not kept.partial
+        lines.append(f"  {'PARTIAL: ' if kept.partial else ''}{kept.describe()}"
+                     + ("; readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
     return "\n".join(lines), ok
+
+
+def metadata_disagrees(meta: dict, times: list[int], cut: bool = False) -> str:
+    """Why metadata.yaml cannot describe these MCAP files (another storage, a wrong span; the span
+    unless a file is ``cut``), or ""."""
+    from finger_common.bag import STORAGE_IDENTIFIER
+
+    storage = meta.get("storage_identifier")
+    if storage != STORAGE_IDENTIFIER:
+        return (f"metadata.yaml says storage_identifier {storage!r}, but the files are MCAP: it is not this bag's "
+                "metadata (`finger bag repair` rewrites it)")
+    duration = (meta.get("duration") or {}).get("nanoseconds") if isinstance(meta.get("duration"), dict) else None
+    span = max(times) - min(times) if times else 0
+    if not isinstance(duration, int) or (duration != span and not cut):
+        return (f"metadata.yaml says duration {duration!r} ns, but the files' messages span {span} ns: it is not "
+                "this bag's metadata (`finger bag repair` rewrites it)")
+    return ""
 
 
 def cmd_bag(args) -> int:
@@ -267,7 +294,11 @@ def cmd_bag(args) -> int:
     try:
         if args.action == "repair":
             summary = repair(args.path)
-            print(f"repaired {args.path}: {summary}")
+            files = ", ".join(f"{f['file']} ({'rewritten, the original kept as ' + f['damaged_copy'] if f['repaired'] else 'intact'})"
+                              for f in summary["files"])
+            kept = summary["kept"]
+            print(f"repaired {args.path}: {kept.describe()}; {files}"
+                  + ("; PARTIAL: readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
             return 0
         text, ok = bag_info(args.path)
         print(text)
@@ -275,6 +306,45 @@ def cmd_bag(args) -> int:
     except (BagError, OSError) as exc:
         print(f"finger bag {args.action}: {exc}", file=sys.stderr)
         return 2
+
+
+def cmd_sign(args) -> int:
+    """Accept a hand-edited controller file on purpose: its manifest written anew, then loaded as
+    its node would (so that a sign never hides a file the node refuses)."""
+    from finger_common.checksum import SignError, sign
+    from finger_common.files import InputFileError
+
+    try:
+        signed = sign(args.path)
+    except (SignError, InputFileError, OSError) as exc:
+        print(f"finger sign: {exc}", file=sys.stderr)
+        return 2
+    problem = load_problem(signed)
+    if problem:
+        print(f"finger sign: signed {signed}, but it does not load: {problem}", file=sys.stderr)
+        return 1
+    print(f"signed {signed}: its manifest now covers what it holds")
+    return 0
+
+
+def load_problem(meta: Path) -> str:
+    """Why the controller file ``meta`` (signed) does not load, or ""."""
+    try:
+        if meta.name == "model.json":
+            from lstm_controller.io import load_model
+
+            load_model(meta.parent)
+        elif meta.name == "policy.json":
+            from rl_controller.policy import load_policy
+
+            load_policy(meta.parent)
+        else:
+            from fmc_controller.weights import load_weights
+
+            load_weights(meta)
+    except ValueError as exc:
+        return str(exc)
+    return ""
 
 
 def positive_seconds(text: str) -> float:
@@ -308,7 +378,7 @@ def main(argv=None) -> int:
                           "(not the finger's physics: for quick experiments)")
     run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
-    run.add_argument("--namespace", help="the finger's namespace (default /finger); one run per namespace")
+    run.add_argument("--namespace", type=absolute_namespace, help="the finger's namespace (default /finger); one run per namespace")
     run.add_argument("--out", type=Path, help="folder for tracking.{md,csv,png} (default results/<name>)")
     run.add_argument("--bags", type=Path, default=Path("bags"), help="folder of the run's bag (default bags/)")
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
@@ -317,7 +387,7 @@ def main(argv=None) -> int:
     ev = sub.add_parser("evaluate", help="tracking errors, tables and plots from bags (or --live)")
     ev.add_argument("bags", nargs="*", type=Path)
     ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")
-    ev.add_argument("--namespace", help="the finger's namespace when a bag holds several")
+    ev.add_argument("--namespace", type=absolute_namespace, help="the finger's namespace when a bag holds several")
     ev.add_argument("--allow-partial", action="store_true",
                     help="evaluate a bag that misses samples of its run (its row marked PARTIAL) instead of refusing it")
     ev.add_argument("--live", action="store_true", help="listen to a running graph instead of reading bags")
@@ -334,6 +404,8 @@ def main(argv=None) -> int:
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)
+    sg = sub.add_parser("sign", help="accept a hand-edited controller file on purpose: write its manifest anew")
+    sg.add_argument("path", type=Path, help="an FMC weights YAML, an LSTM model folder or an RL policy folder")
     sub.add_parser("reproduce", add_help=False, help="the paper's reproduction (see --help)")
     sub.add_parser("animate", add_help=False, help="a GIF of the deforming finger from a bag (see --help)")
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -346,7 +418,7 @@ def main(argv=None) -> int:
 
         return animate_main(argv[1:])
     args = ap.parse_args(argv)
-    return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag}[args.command](args)
+    return {"run": cmd_run, "evaluate": cmd_evaluate, "play": cmd_play, "bag": cmd_bag, "sign": cmd_sign}[args.command](args)
 
 
 if __name__ == "__main__":

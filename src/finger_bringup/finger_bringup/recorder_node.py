@@ -45,8 +45,30 @@ DESIGN_TOPICS = {
 
 
 def message_class(type_name: str):
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    """The Python class of ``pkg/msg/Name``; ValueError (one line) where this installation has none
+    (a custom message type: only common_interfaces come with the pip wheels)."""
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ValueError(f"message type {type_name!r} is not of the form package/msg/Name")
+    pkg, _, name = parts
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {type_name} is not installed here (no Python module {pkg}.msg with "
+                         f"{name}; custom message packages are not built in the pip installation)") from None
+
+
+def compile_patterns(patterns) -> list:
+    """The recorder's ``patterns`` as regular expressions; ValueError naming the one that is none."""
+    compiled = []
+    for x in patterns:
+        if not x:
+            continue
+        try:
+            compiled.append(re.compile(x))
+        except re.error as exc:
+            raise ValueError(f"parameter 'patterns': {x!r} is not a regular expression ({exc})") from None
+    return compiled
 
 
 def _qos_of(info) -> dict:
@@ -75,18 +97,19 @@ class Recorder(Node):
             run_config = json.loads(p("run_config"))
         except json.JSONDecodeError as exc:
             raise ValueError(f"parameter 'run_config' is not JSON: {exc}") from None
+        self.patterns = compile_patterns(p("patterns"))  # before the bag exists: a bad one leaves none
         self.bag_path = Path(p("bag"))
         self.writer = BagWriter(self.bag_path, compression=p("compression") or None, chunk_size=p("chunk_size"),
                                 custom_data={k: json.dumps(v) if not isinstance(v, str) else v
                                              for k, v in run_config.items()},
                                 metadata={"finger_run": {"config": json.dumps(run_config, sort_keys=True)}})
-        self.patterns = [re.compile(x) for x in p("patterns") if x]
         self.wanted = {self._resolve(t): DESIGN_TOPICS.get(t) for t in p("topics")}
         self.state_topic = self._resolve(ri.STATE)
         self.republished = {self._resolve(ri.REFERENCE), ri.CLOCK}
         self.heard: set[str] = set()
         self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
+        self.unrecordable: set[str] = set()  # topics of a type this installation lacks, said once
         self.loop_group = ri.LoopGroup()  # one reused wait set (ri.loop_spin): a flood costs the recorder less
         self.created = time.monotonic()
         self.create_timer(0.05, self._discover)
@@ -105,13 +128,14 @@ class Recorder(Node):
     def _discover(self):
         known = dict(self.get_topic_names_and_types())
         for name, types in known.items():
-            if name not in self.wanted and any(p.search(name) for p in self.patterns) and name not in self.subs:
+            if (name not in self.wanted and name not in self.unrecordable and name not in self.subs
+                    and any(p.search(name) for p in self.patterns)):
                 self.wanted[name] = types[0]
         # a reader that sees its publisher may not be seen by it yet (DDS matches both ends apart):
         # the topics a waiting simulator keeps republishing (reference, /clock) count once a message came
         others_ready = all(sub.get_publisher_count() > 0 and (name not in self.republished or name in self.heard)
                            for name, sub in self.subs.items() if name != self.state_topic) and self._tick_heard()
-        for name, type_name in self.wanted.items():
+        for name, type_name in list(self.wanted.items()):  # _subscribe may drop one
             if name in self.subs:
                 continue
             type_name = type_name or (known.get(name) or [None])[0]
@@ -139,6 +163,13 @@ class Recorder(Node):
         return time.monotonic() - self.created > self.get_parameter("match_timeout").value
 
     def _subscribe(self, name, type_name):
+        try:
+            kind = message_class(type_name)
+        except ValueError as exc:  # a custom type a pattern matched: the rest is still recorded
+            self.wanted.pop(name, None)
+            self.unrecordable.add(name)
+            self.get_logger().warning(f"not recording {name}: {exc}")
+            return
         stored = self.resolve_topic_name(name)  # the name after remapping: the topic the bag really holds
         infos = self.get_publishers_info_by_topic(stored)
         offered = [_qos_of(i) for i in infos] or [qos_dict(depth=ri.CONTROL_QOS.depth)]
@@ -147,7 +178,7 @@ class Recorder(Node):
         if infos and any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self.subs[name] = self.create_subscription(
-            message_class(type_name), name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
+            kind, name, lambda data, info, n=name, s=stored: self._on_message(n, s, data, info),
             qos, raw=True, callback_group=self.loop_group)
 
     def _check_idle(self):
