@@ -31,7 +31,7 @@ import scipy  # noqa: E402
 import skfem  # noqa: E402
 
 from finger_sim.config import FingerConfig, linear_finger  # noqa: E402
-from finger_sim.model import FingerSim  # noqa: E402
+from finger_sim.sim import FingerSim  # noqa: E402
 from skfem_finger import SkfemFinger  # noqa: E402
 
 

@@ -10,12 +10,13 @@ from .config import FingerConfig, LimitsConfig, MaterialConfig, SolverConfig, li
 from .errors import (ConfigError, ElementInversionError, FingerSimError, InvalidCommandError,
                      NewtonDivergenceError, StepFailedError)
 from .geometry import FingerGeometry, Mesh, build_mesh
-from .model import FingerModel, FingerSim, FingerState, Observation, StepResult
+from .model import FingerModel, FingerState, Observation, StepResult
 from .sensitivity import SensitivityError, StepSensitivity, tracking_cost_and_gradient
+from .sim import FingerSim, make_model
 
 __all__ = [
     "ConfigError", "ElementInversionError", "FingerConfig", "FingerGeometry", "FingerModel", "FingerSim",
     "FingerSimError", "FingerState", "InvalidCommandError", "LimitsConfig", "MaterialConfig", "Mesh",
     "NewtonDivergenceError", "Observation", "SensitivityError", "SolverConfig", "StepFailedError", "StepResult",
-    "StepSensitivity", "build_mesh", "linear_finger", "tracking_cost_and_gradient",
+    "StepSensitivity", "build_mesh", "make_model", "linear_finger", "tracking_cost_and_gradient",
 ]

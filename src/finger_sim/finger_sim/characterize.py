@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from .config import FingerConfig, linear_finger
-from .model import FingerModel, FingerSim
+from .model import FingerModel
+from .sim import FingerSim
 
 
 def static_curve(model: FingerModel, pressures) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

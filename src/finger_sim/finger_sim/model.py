@@ -14,7 +14,6 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import qdldl
@@ -26,7 +25,7 @@ from .errors import ConfigError, ElementInversionError, FingerSimError, InvalidC
 from .geometry import LIMITING, Mesh, build_mesh
 from .materials import COROTATIONAL as COROTATIONAL_LAW
 from .materials import LAWS, lame
-from .stepping import MAX_REFINEMENT, SDIRK_GAMMA, advance, sdirk2_second_stage, substep  # noqa: F401 (re-exported)
+from .stepping import MAX_REFINEMENT, SDIRK_GAMMA, advance  # noqa: F401 (re-exported)
 
 
 @dataclass
@@ -568,49 +567,3 @@ class FingerModel:
                 return trial
             t *= 0.5
         return None
-
-
-def reduced_or_full(full: "FingerModel"):
-    """The model ``full.config.rom_file`` asks for: the reduced model in that file, the shipped
-    reduced model of this full model for 'auto' (the full model itself when none fits), or the
-    full model for ''."""
-    rom_file = full.config.rom_file
-    if not rom_file:
-        return full
-    from .rom import load_rom, shipped_rom
-
-    path = shipped_rom(full) if rom_file == "auto" else rom_file
-    return load_rom(path, full) if path else full
-
-
-class FingerSim:
-    """A model and its current state: the object a node or an environment holds."""
-
-    def __init__(self, config: FingerConfig | None = None, model: FingerModel | None = None):
-        if model is None:
-            model = reduced_or_full(FingerModel(config))
-        self.model = model
-        self.state = self.model.initial_state()
-        self.last: StepResult | None = None
-
-    def reset(self) -> Observation:
-        self.state = self.model.initial_state()
-        self.last = None
-        return self.observe()
-
-    def observe(self) -> Observation:
-        return self.model.observe(self.state)
-
-    def step(self, command: float) -> StepResult:
-        result = self.model.step(self.state, command)
-        self.state = result.state
-        self.last = result
-        return result
-
-    def save(self, path) -> None:
-        self.state.save(path)
-
-    def restore(self, path_or_state) -> None:
-        state = path_or_state if isinstance(path_or_state, FingerState) else FingerState.load(Path(path_or_state))
-        self.model.check_state(state)
-        self.state = state.copy()

@@ -16,7 +16,7 @@ from finger_common.controller_node import run
 
 from .config import PLANTS, FingerConfig, plant_config
 from .errors import FingerSimError
-from .model import FingerSim
+from .sim import FingerSim
 from .oracle import Oracle
 
 MISMATCH_WARNING = 1e-6

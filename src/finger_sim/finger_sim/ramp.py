@@ -17,7 +17,7 @@ import numpy as np
 
 from .config import FingerConfig
 from .errors import FingerSimError, StepFailedError
-from .model import FingerSim
+from .sim import FingerSim
 
 
 def ramp_pressure(t: np.ndarray, p_max: float, rise: float, hold: float) -> np.ndarray:

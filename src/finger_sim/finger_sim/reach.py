@@ -53,7 +53,7 @@ def static_reach(config: FingerConfig, cache_dir: Path | None = None) -> Reach:
             return Reach(**cached)
     except (OSError, ValueError, TypeError):  # no cache yet, or a damaged one: compute again
         pass
-    from .model import FingerSim
+    from .sim import FingerSim
 
     sim = FingerSim(config)  # built once (about 0.4 s on the physical finger), reset for each pressure
     reach = Reach(low=settle(sim, 0.0), high=settle(sim, config.limits.p_max), p_max=config.limits.p_max)

@@ -30,7 +30,7 @@ from . import contact
 from .errors import ElementInversionError, FingerSimError, NewtonDivergenceError
 from .model import FingerModel, FingerState, Observation, StepResult
 from .stepping import advance
-from .rom_build import (RomError, RomReport, build_rom, collect_snapshots, greedy_cubature, pod_basis,
+from .rom_build import (RomError, RomReport, collect_snapshots, fit_reduced_model, greedy_cubature, pod_basis,
                         point_gradients, training_pressures)
 from .rom_kernels import (NEAR_MARGIN, NEWTON_MAX_ITERATIONS, NEWTON_NO_DESCENT, NEWTON_NONFINITE, NEWTON_OK,
                           NEWTON_TOUCH, contact_positions, near_step, newton_stage, point_force_columns, reduced_contact,
@@ -367,6 +367,11 @@ class ReducedFinger:
                NEWTON_TOUCH: "a wall node touched its segment",
                NEWTON_MAX_ITERATIONS: f"Newton did not converge in {s.max_iterations} iterations"}[status]
         raise NewtonDivergenceError(f"{why} at p = {p:.6g} Pa (reduced model, residual {rnorm:.3g})", state0.copy(), p)
+
+
+def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, **settings) -> ReducedFinger:
+    """The reduced model of ``full``, built offline (the settings of rom_build.fit_reduced_model)."""
+    return ReducedFinger(full, *fit_reduced_model(full, modes, tolerance, **settings))
 
 
 def _digest(arrays: dict) -> str:

@@ -3,17 +3,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
-
 import numpy as np
 from scipy.optimize import nnls
 
 from .errors import FingerSimError
 from .model import FingerModel
 from .rom_kernels import point_force_columns
-
-if TYPE_CHECKING:
-    from .rom import ReducedFinger
 
 
 class RomError(FingerSimError, ValueError):
@@ -107,15 +102,14 @@ class RomReport:
     seconds: dict = field(default_factory=dict)
 
 
-def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histories=None,
-              max_snapshots: int = 200, max_points: int = 2000, progress: bool = False) -> ReducedFinger:
-    """Run the full model on ``histories`` (default ``training_pressures``), fit the basis and the cubature."""
+def fit_reduced_model(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histories=None,
+                      max_snapshots: int = 200, max_points: int = 2000, progress: bool = False):
+    """Run the full model on ``histories`` (default ``training_pressures``), fit the basis and the
+    cubature: (Phi, G, w, mu, lam, report), what ReducedFinger is made of (rom.build_rom)."""
     if not 1 <= modes <= 200:
         raise RomError(f"rom modes = {modes} is out of range: in [1, 200]")
     if not 0 < tolerance < 1:
         raise RomError(f"rom tolerance = {tolerance!r} is out of range: in (0, 1)")
-    from .rom import ReducedFinger  # it imports this module
-
     t0 = time.perf_counter()
     c = full.config
     histories = histories if histories is not None else training_pressures(c.limits.p_max, c.solver.dt)
@@ -133,5 +127,5 @@ def build_rom(full: FingerModel, modes: int = 30, tolerance: float = 1e-3, histo
     t2 = time.perf_counter()
     report = RomReport(modes, len(U), left, len(chosen), len(w),
                        dict(snapshots=t1 - t0, basis_and_cubature=t2 - t1))
-    return ReducedFinger(full, phi, G[chosen], w[chosen] * xi, mu[chosen], lam[chosen], report)
+    return phi, G[chosen], w[chosen] * xi, mu[chosen], lam[chosen], report
 

@@ -32,6 +32,7 @@ import qdldl
 from . import assembly
 from .errors import FingerSimError
 from .model import SDIRK_GAMMA, FingerModel, FingerState, StepResult
+from .rom import ReducedFinger, one_blas_thread
 from .stepping import advance
 
 
@@ -212,7 +213,6 @@ class StepSensitivity:
 
 def linearisation(model):
     """The pieces of a stage's linear algebra for this model (full or reduced)."""
-    from .rom import ReducedFinger  # rom imports this package's model; only the reduced model needs it
     return _ReducedLinearisation(model) if isinstance(model, ReducedFinger) else _FullLinearisation(model)
 
 
@@ -303,7 +303,6 @@ class _ReducedLinearisation:
         return self.model._coordinates(state)
 
     def arithmetic(self):
-        from .rom import one_blas_thread
         return one_blas_thread()
 
     def same(self, q, state) -> bool:

@@ -35,7 +35,7 @@ from visualization_msgs.msg import Marker
 
 from .config import CHOICES, RANGES, FingerConfig, setting_table
 from .errors import FingerSimError, StepFailedError
-from .model import FingerSim
+from .sim import FingerSim
 
 NODE_SETTINGS = {
     # name: (default, description, range or choices)

@@ -100,7 +100,7 @@ def test_the_oracle_reads_its_plant_from_the_simulators_params_file(tmp_path):
     bad.write_text("a: 1\n")
     with pytest.raises(ConfigError, match="bad.yaml: not a ROS params file"):
         FingerConfig.from_params_file(bad)
-    with pytest.raises(ConfigError, match="missing.yaml: cannot read"):
+    with pytest.raises(ConfigError, match="missing.yaml: no such params file"):
         FingerConfig.from_params_file(tmp_path / "missing.yaml")
 
 

@@ -15,7 +15,7 @@ if str(BENCH) not in sys.path:
 
 import skfem_finger  # noqa: E402
 
-from finger_sim.model import FingerSim  # noqa: E402
+from finger_sim.sim import FingerSim  # noqa: E402
 from finger_sim.config import linear_finger  # noqa: E402
 
 
