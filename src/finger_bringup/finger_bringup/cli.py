@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -63,11 +64,13 @@ def cmd_run(args) -> int:
         print(f"finger run: {exc}", file=sys.stderr)
         return 2
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from .monitor_node import Monitor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
+    # no rclpy signal handlers: Ctrl-C is the launcher's (a KeyboardInterrupt, then its stop)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     taken = namespace_in_use(spec.namespace)
     if taken:
         rclpy.try_shutdown()
@@ -76,6 +79,7 @@ def cmd_run(args) -> int:
         return 2
     monitor = Monitor(spec.namespace).start() if bag is None else None
     t0 = time.monotonic()
+    launcher = None
     try:
         with Launcher(spec, env=child_env()) as launcher:
             launcher.run(timeout=args.timeout)
@@ -99,14 +103,38 @@ def cmd_run(args) -> int:
         print(f"finger run: {exc}", file=sys.stderr)
         if bag is not None and remove_if_empty(bag):
             print(f"finger run: removed the empty bag {bag} (the run never started)", file=sys.stderr)
+        elif bag is not None:
+            print(f"finger run: {bag_outcome(launcher, bag)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("finger run: interrupted; all nodes stopped" + (f", bag closed: {bag}" if bag else ""), file=sys.stderr)
+        print("finger run: interrupted; all nodes stopped" + (f"; {bag_outcome(launcher, bag)}" if bag else ""),
+              file=sys.stderr)
         return 130
     finally:
         if monitor is not None:
             monitor.stop()
         rclpy.try_shutdown()
+
+
+def bag_outcome(launcher: Launcher | None, bag: Path) -> str:
+    """What became of the run's bag, verified: "bag closed" only when the recorder said it closed
+    the bag, ended with code 0 and ``metadata.yaml`` is there (after two quick Ctrl-Cs the launcher
+    used to print it over a recorder killed before its close, issue 28); else what is left of it."""
+    code = None if launcher is None else launcher.returncodes.get("recorder")
+    said = launcher is not None and "recorder" in launcher.processes and any(
+        line.startswith("bag closed:") for line in launcher.tail("recorder"))
+    if code == 0 and said and (bag / "metadata.yaml").is_file():
+        return f"bag closed: {bag}"
+    if not bag.exists() or not any(bag.iterdir()):
+        return "no bag was recorded (the recorder had not started)"
+    if code is None:
+        how = "did not start" if launcher is None or "recorder" not in launcher.processes else "did not stop"
+    elif code < 0:
+        how = f"was killed by {signal.Signals(-code).name}" if -code in signal.valid_signals() else f"exited with {code}"
+    else:
+        how = f"exited with code {code}" + ("" if said else " before it closed the bag")
+    return (f"the bag {bag} was NOT closed (the recorder {how}): the run is partial; "
+            f"`finger bag repair {bag}` keeps every complete message")
 
 
 def remove_if_empty(bag: Path) -> bool:

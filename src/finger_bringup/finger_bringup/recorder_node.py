@@ -214,6 +214,7 @@ def main(args=None) -> int:
                 code = 1
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.finished()
     return code
 
 

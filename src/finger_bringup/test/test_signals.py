@@ -5,6 +5,8 @@ import io
 import os
 import random
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -61,3 +63,155 @@ def test_a_signal_at_a_random_moment_ends_the_node_cleanly(tmp_path, target, how
     if target == "recorder" and bag.exists():  # (a signal before it opened the bag leaves none)
         assert (bag / "metadata.yaml").is_file(), f"the bag was not closed: {sorted(p.name for p in bag.iterdir())}"
         assert sum(1 for _ in BagReader(bag).messages()) >= 0  # every file reads to its end
+
+
+# ---- `finger run` itself: signal sequences to the launcher, SIGKILL of the launcher or the recorder
+
+LAUNCHER_SIGNALS = {"SIGINT": ((signal.SIGINT, 0.0),), "SIGTERM": ((signal.SIGTERM, 0.0),),
+                    **{f"two SIGINTs {ms} ms apart": ((signal.SIGINT, 0.0), (signal.SIGINT, ms / 1000))
+                       for ms in (1, 10, 100)}}
+
+
+def start_finger_run(tmp_path, namespace, steps=2000):
+    """`finger run` on the linear plant as a user starts it from a terminal: SIGINT at its default
+    (a child of a non-interactive shell would inherit it ignored), its output in run.log."""
+    log = open(tmp_path / "run.log", "wb")
+    cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--plant", "linear", "--steps", str(steps),
+           "--namespace", namespace, "--bags", str(tmp_path / "bags"), "--name", "sig",
+           "--out", str(tmp_path / "results"), "--timeout", "300"]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path,
+                            env={**os.environ, **child_env()},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    log.close()
+    return proc, tmp_path / "bags" / "sig"
+
+
+def run_log(tmp_path) -> str:
+    return (tmp_path / "run.log").read_text(errors="replace")
+
+
+def wait_until_recording(tmp_path, proc, bag, timeout=120.0):
+    """Until the simulator runs and the recorder has its MCAP file open (or `finger run` ended)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and proc.poll() is None:
+        if "finger ready" in run_log(tmp_path) and bag.is_dir() and any(bag.glob("*.mcap")):
+            return
+        time.sleep(0.05)
+    pytest.fail(f"the run did not start recording within {timeout:g} s:\n{run_log(tmp_path)[-3000:]}")
+
+
+def nodes_of(namespace) -> list[int]:
+    """The live (not zombie) processes of a graph in `namespace`: each node's command line holds
+    ``__ns:=NAMESPACE``."""
+    pids = []
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/cmdline", "rb") as f:
+                argv = f.read().split(b"\0")
+            with open(f"/proc/{entry.name}/stat", "rb") as f:
+                state = f.read().rsplit(b")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if f"__ns:={namespace}".encode() in argv and state not in (b"Z", b"X"):
+            pids.append(int(entry.name))
+    return pids
+
+
+def assert_bag_closed(tmp_path, bag):
+    """The bag, if the recorder had begun one, is closed, and `finger run` said so only then."""
+    out = run_log(tmp_path)
+    if bag.exists() and any(bag.iterdir()):
+        assert (bag / "metadata.yaml").is_file(), f"the bag was not closed: {sorted(p.name for p in bag.iterdir())}\n{out[-3000:]}"
+        assert "[recorder] bag closed:" in out, out[-3000:]
+        assert f"bag closed: {bag}" in out and "NOT closed" not in out, out[-3000:]
+        assert sum(1 for _ in BagReader(bag).messages()) >= 0  # every file reads to its end
+    else:
+        assert "bag closed" not in out, out[-3000:]
+
+
+@pytest.mark.parametrize("moment", ["start-up", "running"])
+@pytest.mark.parametrize("how", LAUNCHER_SIGNALS)
+def test_finger_run_closes_its_bag_after_any_signal_sequence(tmp_path, how, moment):
+    """Two Ctrl-Cs 10 ms apart left the bag without metadata.yaml in 4 of 4 runs while `finger run`
+    printed "bag closed" (issue 28): the second one SIGKILLed the recorder."""
+    rng = random.Random(os.environ.get("SIGNAL_TEST_SEED", "") + f"launcher {how} {moment}")
+    namespace = f"/sigrun_{list(LAUNCHER_SIGNALS).index(how)}_{moment[0]}"
+    proc, bag = start_finger_run(tmp_path, namespace)
+    try:
+        if moment == "start-up":
+            time.sleep(rng.uniform(0.0, 4.0))  # imports, the namespace check, the nodes' start
+        else:
+            wait_until_recording(tmp_path, proc, bag)
+            time.sleep(rng.uniform(0.0, 1.0))
+        for signum, gap in LAUNCHER_SIGNALS[how]:
+            time.sleep(gap)
+            if proc.poll() is None:
+                proc.send_signal(signum)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out = run_log(tmp_path)
+    first = LAUNCHER_SIGNALS[how][0][0]
+    # 130: interrupted and stopped; -signum: the signal came before Python's handlers, nothing had started
+    assert code == 130 or (code == -first and not bag.exists()), f"exit code {code}:\n{out[-3000:]}"
+    assert "Traceback" not in out, out[-3000:]
+    assert_bag_closed(tmp_path, bag)
+    assert nodes_of(namespace) == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux only")
+def test_no_node_outlives_a_sigkilled_launcher_and_the_bag_is_closed(tmp_path):
+    """With SIGTERM as every node's parent-death signal, the simulator was still alive 1.5 s after
+    its launcher's SIGKILL (issue 28): a node now gets SIGKILL, the recorder SIGTERM (its bag)."""
+    namespace = "/sigrun_kill_launcher"
+    proc, bag = start_finger_run(tmp_path, namespace)
+    try:
+        wait_until_recording(tmp_path, proc, bag)
+        time.sleep(1.5)  # the loop runs: the bag has messages to keep
+        assert len(nodes_of(namespace)) == 4
+        proc.kill()
+        killed = time.monotonic()
+        proc.wait()
+        while nodes_of(namespace) and time.monotonic() - killed < 30:
+            time.sleep(0.01)
+        lived = time.monotonic() - killed
+    finally:
+        for pid in nodes_of(namespace):
+            os.kill(pid, signal.SIGKILL)
+    assert lived <= 1.0, f"a node outlived its launcher by {lived:.2f} s"
+    assert (bag / "metadata.yaml").is_file(), sorted(p.name for p in bag.iterdir())
+    assert sum(1 for _ in BagReader(bag).messages()) > 0
+
+
+def test_a_sigkilled_recorder_is_reported_and_its_bag_repairs(tmp_path):
+    """SIGKILL is the one signal a recorder cannot answer: `finger run` says the bag was not
+    closed and the run is partial, and `finger bag repair` makes it readable."""
+    namespace = "/sigrun_kill_recorder"
+    proc, bag = start_finger_run(tmp_path, namespace)
+    try:
+        wait_until_recording(tmp_path, proc, bag)
+        time.sleep(1.5)  # past the recorder's first flush (1 s)
+        recorder = [pid for pid in nodes_of(namespace)
+                    if b"__node:=recorder" in open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")]
+        assert len(recorder) == 1
+        os.kill(recorder[0], signal.SIGKILL)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out = run_log(tmp_path)
+    assert code == 1, out[-3000:]
+    assert "node 'recorder' (finger_bringup/recorder) was killed by signal SIGKILL" in out, out[-3000:]
+    assert f"the bag {bag} was NOT closed (the recorder was killed by SIGKILL): the run is partial" in out
+    assert "bag closed:" not in out and not (bag / "metadata.yaml").exists()
+    assert nodes_of(namespace) == []
+    repaired = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "bag", "repair", str(bag)],
+                              capture_output=True, text=True, timeout=120, env={**os.environ, **child_env()})
+    assert repaired.returncode == 0, repaired.stderr
+    assert (bag / "metadata.yaml").is_file()
+    assert sum(1 for _ in BagReader(bag).messages()) > 0

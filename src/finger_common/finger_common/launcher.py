@@ -8,8 +8,11 @@ are printed line by line, prefixed ``[name] ``, and the last lines are kept for 
 The run ends when the ``ends_with`` node exits with code 0; any other exit (a non-zero code, or any
 other node exiting at all) stops the graph and raises `LaunchError` naming the node, its code and its
 last output. Stopping sends SIGINT to every process group, then SIGTERM, then SIGKILL, and waits
-until no live process is left in any group (grandchildren included). On Linux each child also gets
-``PR_SET_PDEATHSIG = SIGTERM``, so it dies if the launcher is killed with SIGKILL. No rclpy here.
+until no live process is left in any group (grandchildren included). A second Ctrl-C (or SIGTERM)
+during the stop kills the nodes at once, except the recorders: they still get their SIGINT and
+their time, so a bag is closed after any signal sequence. On Linux each child also gets a parent-death
+signal (``PR_SET_PDEATHSIG``): SIGKILL for a node, SIGTERM for a recorder (which closes its bag on
+it), so nothing outlives a launcher killed with SIGKILL. No rclpy here.
 
     with Launcher(load_run_spec("config/runs/pi_default.yaml")) as launcher:
         launcher.run(timeout=120)          # 0, or raises LaunchError
@@ -133,24 +136,59 @@ except (OSError, AttributeError):
     _prctl = None
 
 
-def _child_preexec(parent_pid: int):
+def _child_preexec(parent_pid: int, death_signal: int = signal.SIGKILL):
     """In the child, before exec: SIGINT back to its default (a launcher started from a background
-    shell inherits it ignored, and the nodes' clean stop is on SIGINT), and die with SIGTERM when
-    the launcher dies (Linux).
+    shell inherits it ignored, and the nodes' clean stop is on SIGINT), and `death_signal` when the
+    launcher dies (Linux). SIGKILL for a node: with SIGTERM a simulator still ran 1.5 s after its
+    launcher's SIGKILL (its clean stop and Fast DDS's teardown), and a node has nothing to save
+    that the recorder does not hold. A recorder gets SIGTERM: it closes its bag on it.
 
     The death signal follows the *thread* that forked: start a graph from a thread that outlives it.
     """
-    sigterm = int(signal.SIGTERM)
+    death_signal = int(death_signal)
 
     def setup() -> None:
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         if _prctl is None:
             return
-        _prctl(_PR_SET_PDEATHSIG, sigterm, 0, 0, 0)
+        _prctl(_PR_SET_PDEATHSIG, death_signal, 0, 0, 0)
         if os.getppid() != parent_pid:          # the launcher died before prctl took effect
-            os.kill(os.getpid(), sigterm)
+            os.kill(os.getpid(), death_signal)
 
     return setup
+
+
+def is_recorder(node: NodeSpec) -> bool:
+    """A recorder writes the run's bag: it is stopped last, and it is never killed while it may
+    still close the bag."""
+    return node.executable == "recorder"
+
+
+class _SignalsDuringStop:
+    """While a stop runs in the main thread, SIGINT and SIGTERM are only counted (`received`):
+    raised as KeyboardInterrupt in the middle of the stop, a second Ctrl-C used to SIGKILL the
+    recorder before it had closed its bag (issue 28). The handlers in force before come back after."""
+
+    def __init__(self):
+        self.received: list[int] = []
+        self._old: dict[int, object] = {}
+
+    def __enter__(self) -> _SignalsDuringStop:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._old[signum] = signal.signal(signum, self._count)
+        return self
+
+    def _count(self, signum, _frame) -> None:
+        self.received.append(signum)
+
+    def __exit__(self, *exc) -> bool:
+        for signum, handler in self._old.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+        return False
+
+    def __bool__(self) -> bool:
+        return bool(self.received)
 
 
 def _live_groups(pgids: Sequence[int]) -> set[int]:
@@ -287,18 +325,20 @@ class Launcher:
     def stop(self) -> None:
         """Stop every node and everything it started: SIGINT to each process group, after `stop_timeout`
         SIGTERM, after `term_timeout` SIGKILL; return when no live process is left. Idempotent, safe from
-        any thread. A second Ctrl-C during the wait skips to SIGKILL."""
-        self._stop_requested.set()
-        with self._lock:
-            try:
-                self._stop_groups()
-            except KeyboardInterrupt:
-                self._signal_groups(self._pgids(), signal.SIGKILL)
-                self._wait_groups(self._pgids(), 5.0)
-                raise
-            finally:
-                self._reap()
-                self._clean_shared_memory()
+        any thread. A Ctrl-C or SIGTERM during the stop (in the main thread) kills the nodes other than
+        the recorders at once; the recorders still close their bags. It is raised after the stop
+        (KeyboardInterrupt, or `Terminated`) unless the stop already answers a KeyboardInterrupt."""
+        with _SignalsDuringStop() as signals:
+            self._stop_requested.set()
+            with self._lock:
+                try:
+                    self._stop_groups(signals)
+                finally:
+                    self._reap()
+                    self._clean_shared_memory()
+        if signals and not isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            first = signals.received[0]
+            raise KeyboardInterrupt() if first == signal.SIGINT else Terminated(first)
 
     def tail(self, name: str) -> list[str]:
         """The last lines (stdout and stderr together) that node `name` printed."""
@@ -329,10 +369,11 @@ class Launcher:
         return node_command(node, self.spec.namespace, files, env=env)
 
     def _spawn(self, node: NodeSpec, cmd: list[str], env: Mapping[str, str]) -> None:
+        death = signal.SIGTERM if is_recorder(node) else signal.SIGKILL
         try:
             proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
-                                    preexec_fn=_child_preexec(os.getpid()))
+                                    preexec_fn=_child_preexec(os.getpid(), death))
         except OSError as e:
             raise LaunchError(f"node {node.name!r}: cannot start {cmd[0]}: {e}", node=node.name) from None
         self.processes[node.name] = proc
@@ -394,35 +435,47 @@ class Launcher:
             except (ProcessLookupError, PermissionError):
                 pass
 
-    def _wait_groups(self, pgids, timeout: float) -> set[int]:
-        """Wait until none of `pgids` holds a live process, at most `timeout` s; return those still alive."""
+    def _wait_groups(self, pgids, timeout: float, hurry=lambda: False) -> set[int]:
+        """Wait until none of `pgids` holds a live process, at most `timeout` s or until `hurry()`;
+        return those still alive."""
         deadline = time.monotonic() + timeout
         while True:
             for p in self.processes.values():
                 p.poll()                # reap our own children as they exit
             alive = _live_groups(pgids)
-            if not alive or time.monotonic() >= deadline:
+            if not alive or time.monotonic() >= deadline or hurry():
                 return alive
             time.sleep(0.02)
 
-    def _stop_groups(self) -> None:
+    def _stop_groups(self, signals: _SignalsDuringStop) -> None:
         """In stages: the node the run ends with (its last state goes out as it stops), then the
-        others, then the recorders, so that a bag closes holding everything the graph published."""
+        others, then the recorders, so that a bag closes holding everything the graph published.
+        A signal during the stop (`signals`) hurries the first two stages to SIGKILL, never the last."""
         pgids = {name: p.pid for name, p in self.processes.items()}
-        recorders = {n.name for n in self.spec.nodes if n.executable == "recorder"}
+        recorders = {n.name for n in self.spec.nodes if is_recorder(n)}
         first = [self.spec.ends_with] if self.spec.ends_with in pgids else []
         rest = [n for n in pgids if n not in first and n not in recorders]
-        for stage in (first, rest, [n for n in pgids if n in recorders]):
-            self._stop_stage([pgids[n] for n in stage])
+        told = False
+        for stage, patient in ((first, False), (rest, False), ([n for n in pgids if n in recorders], True)):
+            if signals and not told and recorders and _live_groups([pgids[n] for n in recorders]):
+                told = True
+                self._emit(f"[launcher] {signal.Signals(signals.received[0]).name} during the stop: the "
+                           f"nodes are killed now; the recorder still closes its bag (at most "
+                           f"{self.stop_timeout + self.term_timeout:g} s)\n")
+            self._stop_stage([pgids[n] for n in stage], hurry=(lambda: False) if patient else signals.__bool__)
 
-    def _stop_stage(self, pgids: list[int]) -> None:
+    def _stop_stage(self, pgids: list[int], hurry=lambda: False) -> None:
         alive = _live_groups(pgids)
         for sig, timeout in ((signal.SIGINT, self.stop_timeout), (signal.SIGTERM, self.term_timeout),
                              (signal.SIGKILL, 5.0)):
             if not alive:
                 break
+            if hurry():
+                sig, timeout = signal.SIGKILL, 5.0
             self._signal_groups(alive, sig)
-            alive = self._wait_groups(alive, timeout)
+            alive = self._wait_groups(alive, timeout, hurry if sig != signal.SIGKILL else (lambda: False))
+            if sig == signal.SIGKILL:
+                break
         if alive:
             raise LaunchError(f"run {self.spec.name!r}: process groups {sorted(alive)} survived SIGKILL")
 

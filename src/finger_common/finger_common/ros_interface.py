@@ -131,6 +131,18 @@ class StopSignal:
     def __bool__(self) -> bool:
         return self.received is not None
 
+    @staticmethod
+    def finished() -> None:
+        """The node has cleaned up (bag closed, node destroyed, rclpy shut down): from now on
+        SIGINT and SIGTERM are ignored. Python's finalization gives every signal it handles its
+        default disposition back, and Fast DDS then still takes tens of ms to tear down: a
+        second Ctrl-C landing there killed a finished node by SIGINT (exit -2, issue 28).
+        An ignored disposition is the one Python leaves alone. SIGKILL still ends it."""
+        import signal
+
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
+
 
 def init_ros(args=None) -> StopSignal:
     """rclpy.init without its signal handlers (they interrupt C calls), and ours instead."""
@@ -376,6 +388,7 @@ def run_node(name: str, make_node, args=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.finished()
     return 0
 
 

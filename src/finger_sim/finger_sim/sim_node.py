@@ -424,6 +424,7 @@ def main(args=None) -> int:
             if node.claim is not None:
                 node.claim.release()
         rclpy.try_shutdown()
+        stop.finished()
     return code
 
 
