@@ -1,10 +1,5 @@
-"""DDS isolation for tests that start real nodes: one domain per test session, loopback only."""
-import os
-
+"""Fixtures of the tests that start real nodes (their DDS domain is the session's: ../../../conftest.py)."""
 import pytest
-
-os.environ["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 200)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ must be watched write their pid (and their children's) to the file named by thei
 """
 import io
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -398,7 +397,6 @@ def test_a_real_rclpy_node_gets_its_name_namespace_and_parameters(tmp_path, pref
     spec = parse_run_spec({"run": {"name": "r", "namespace": "/lab/finger1"}, "nodes": [
         {"name": "sim", "package": "demo", "executable": "rosnode",
          "parameters": ["sim.yaml", {"mode": "lockstep", "gain": 2}]}]}, tmp_path)
-    env = {"ROS_DOMAIN_ID": str(random.randint(1, 101)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    launcher = Launcher(spec, env=env, output=io.StringIO())
+    launcher = Launcher(spec, output=io.StringIO())  # in the session's own domain (conftest.py)
     assert launcher.run(timeout=20) == 0
     assert launcher.tail("sim")[-1] == "/lab/finger1/sim [('dt', 0.05), ('gain', 2), ('mode', 'lockstep')]"
