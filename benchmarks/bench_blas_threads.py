@@ -3,6 +3,7 @@ threads against one, on this 2-core machine (a step from rest to 10 kPa, and a s
 
     .venv/bin/python benchmarks/bench_blas_threads.py
 """
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,7 @@ def measure(model):
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # --help, not the 100 s benchmark
     model = FingerSim(FingerConfig()).model
     measure(model)  # compile
     for threads in (2, 1):
