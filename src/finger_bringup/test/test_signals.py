@@ -35,7 +35,15 @@ def spec(namespace, bag):
                           config_dir())
 
 
-@pytest.mark.parametrize("how", SIGNALS)
+def quick_only(cases, quick):
+    """`cases` as parameters, those not in `quick` marked slow: the quick tier keeps the cases
+    that once failed (a second signal), the whole suite has them all."""
+    return [pytest.param(*c) if isinstance(c, tuple) else pytest.param(c) for c in cases if c in quick] + [
+        pytest.param(*c, marks=pytest.mark.slow) if isinstance(c, tuple) else pytest.param(c, marks=pytest.mark.slow)
+        for c in cases if c not in quick]
+
+
+@pytest.mark.parametrize("how", quick_only(list(SIGNALS), {"two SIGINTs 10 ms apart"}))
 @pytest.mark.parametrize("target", NODES)
 def test_a_signal_at_a_random_moment_ends_the_node_cleanly(tmp_path, target, how):
     rng = random.Random(os.environ.get("SIGNAL_TEST_SEED", "") + f"{target} {how}")  # a new seed tries other moments
@@ -131,8 +139,9 @@ def assert_bag_closed(tmp_path, bag):
         assert "bag closed" not in out, out[-3000:]
 
 
-@pytest.mark.parametrize("moment", ["start-up", "running"])
-@pytest.mark.parametrize("how", LAUNCHER_SIGNALS)
+@pytest.mark.parametrize("how, moment", quick_only(
+    [(how, moment) for how in LAUNCHER_SIGNALS for moment in ("start-up", "running")],
+    {("SIGINT", "start-up"), ("two SIGINTs 10 ms apart", "running")}))
 def test_finger_run_closes_its_bag_after_any_signal_sequence(tmp_path, how, moment):
     """Two Ctrl-Cs 10 ms apart left the bag without metadata.yaml in 4 of 4 runs while `finger run`
     printed "bag closed" (issue 28): the second one SIGKILLed the recorder."""
@@ -215,3 +224,34 @@ def test_a_sigkilled_recorder_is_reported_and_its_bag_repairs(tmp_path):
     assert repaired.returncode == 0, repaired.stderr
     assert (bag / "metadata.yaml").is_file()
     assert sum(1 for _ in BagReader(bag).messages()) > 0
+
+
+TEARDOWN = """\
+import os, sys, time
+from finger_common.ros_interface import StopSignal
+stop = StopSignal()
+
+class SlowTeardown:  # as Fast DDS's participant, destroyed after Python has given signals back
+    def __del__(self):
+        print("tearing down", flush=True)
+        time.sleep(2.0)
+
+keep = SlowTeardown()
+if sys.argv[1] == "finished":
+    stop.finished()
+"""
+
+
+@pytest.mark.parametrize("finished, code", [(True, 0), (False, -signal.SIGINT)])
+def test_a_signal_during_python_s_teardown_ends_a_finished_node_with_0(tmp_path, finished, code):
+    """The cause of the double-SIGINT failures: Python's finalization gives SIGINT its default
+    disposition back before it destroys the objects (rclpy's, Fast DDS's), so a Ctrl-C during that
+    teardown killed a node that had already finished (exit -2). `StopSignal.finished` ignores it
+    (the second case shows what happens without)."""
+    script = tmp_path / "teardown.py"
+    script.write_text(TEARDOWN)
+    proc = subprocess.Popen([sys.executable, str(script), "finished" if finished else "not"], stdout=subprocess.PIPE,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert proc.stdout.readline() == "tearing down\n"
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == code
