@@ -25,6 +25,6 @@ setup(
     description="Topics, QoS, launcher, evaluation, launch files and configs of the soft-finger graph.",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["finger = finger_bringup.cli:main",
+    entry_points={"console_scripts": ["finger = finger_bringup.finger_main:main",
                                       "recorder = finger_bringup.recorder_node:main"]},
 )

@@ -317,6 +317,22 @@ def positive_seconds(text: str) -> float:
 
 
 def main(argv=None) -> int:
+    """The command line; a Ctrl-C that comes before a command's own handling (while it imports or
+    reads its inputs) is one line and code 130, never a traceback."""
+    # the lib/ shim's start-up handlers end the process at once: from here on Ctrl-C is Python's own
+    # (a KeyboardInterrupt, which stops a run's nodes); one ignored by a background shell stays ignored
+    if signal.getsignal(signal.SIGINT) not in (signal.SIG_IGN, signal.default_int_handler):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGTERM) not in (signal.SIG_IGN, signal.SIG_DFL):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("finger: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv=None) -> int:
     try:
         controllers = registry()
     except RegistryError as exc:

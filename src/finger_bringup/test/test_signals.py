@@ -1,6 +1,7 @@
 """Shutdown is never a traceback: SIGINT or SIGTERM, once or twice, at any moment, to any node."""
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import random
@@ -8,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -80,18 +82,25 @@ LAUNCHER_SIGNALS = {"SIGINT": ((signal.SIGINT, 0.0),), "SIGTERM": ((signal.SIGTE
                        for ms in (1, 10, 100)}}
 
 
-def start_finger_run(tmp_path, namespace, steps=2000):
+@contextlib.contextmanager
+def finger_run(tmp_path, namespace, steps=2000):
     """`finger run` on the linear plant as a user starts it from a terminal: SIGINT at its default
-    (a child of a non-interactive shell would inherit it ignored), its output in run.log."""
+    (a child of a non-interactive shell would inherit it ignored), its output in run.log; killed
+    after the block if it is still running."""
     log = open(tmp_path / "run.log", "wb")
-    cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--plant", "linear", "--steps", str(steps),
+    cmd = [str(Path(sys.executable).parent / "finger"), "run", "--plant", "linear", "--steps", str(steps),
            "--namespace", namespace, "--bags", str(tmp_path / "bags"), "--name", "sig",
            "--out", str(tmp_path / "results"), "--timeout", "300"]
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path,
                             env={**os.environ, **child_env()},
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     log.close()
-    return proc, tmp_path / "bags" / "sig"
+    try:
+        yield proc, tmp_path / "bags" / "sig"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def run_log(tmp_path) -> str:
@@ -127,6 +136,13 @@ def nodes_of(namespace) -> list[int]:
     return pids
 
 
+def node_name(pid) -> str:
+    """The ``__node:=NAME`` of a node's command line."""
+    with open(f"/proc/{pid}/cmdline", "rb") as f:
+        argv = f.read().decode(errors="replace").split("\0")
+    return next(a.split(":=", 1)[1] for a in argv if a.startswith("__node:="))
+
+
 def assert_bag_closed(tmp_path, bag):
     """The bag, if the recorder had begun one, is closed, and `finger run` said so only then."""
     out = run_log(tmp_path)
@@ -147,10 +163,9 @@ def test_finger_run_closes_its_bag_after_any_signal_sequence(tmp_path, how, mome
     printed "bag closed" (issue 28): the second one SIGKILLed the recorder."""
     rng = random.Random(os.environ.get("SIGNAL_TEST_SEED", "") + f"launcher {how} {moment}")
     namespace = f"/sigrun_{list(LAUNCHER_SIGNALS).index(how)}_{moment[0]}"
-    proc, bag = start_finger_run(tmp_path, namespace)
-    try:
-        if moment == "start-up":
-            time.sleep(rng.uniform(0.0, 4.0))  # imports, the namespace check, the nodes' start
+    with finger_run(tmp_path, namespace) as (proc, bag):
+        if moment == "start-up":  # imports, the namespace check, the nodes' start; not Python's own
+            time.sleep(rng.uniform(0.2, 4.0))  # first 0.1 s, where any Python program answers with a traceback
         else:
             wait_until_recording(tmp_path, proc, bag)
             time.sleep(rng.uniform(0.0, 1.0))
@@ -159,10 +174,6 @@ def test_finger_run_closes_its_bag_after_any_signal_sequence(tmp_path, how, mome
             if proc.poll() is None:
                 proc.send_signal(signum)
         code = proc.wait(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     out = run_log(tmp_path)
     first = LAUNCHER_SIGNALS[how][0][0]
     # 130: interrupted and stopped; -signum: the signal came before Python's handlers, nothing had started
@@ -177,21 +188,23 @@ def test_no_node_outlives_a_sigkilled_launcher_and_the_bag_is_closed(tmp_path):
     """With SIGTERM as every node's parent-death signal, the simulator was still alive 1.5 s after
     its launcher's SIGKILL (issue 28): a node now gets SIGKILL, the recorder SIGTERM (its bag)."""
     namespace = "/sigrun_kill_launcher"
-    proc, bag = start_finger_run(tmp_path, namespace)
-    try:
+    with finger_run(tmp_path, namespace) as (proc, bag):
         wait_until_recording(tmp_path, proc, bag)
         time.sleep(1.5)  # the loop runs: the bag has messages to keep
-        assert len(nodes_of(namespace)) == 4
+        names = {pid: node_name(pid) for pid in nodes_of(namespace)}
+        assert sorted(names.values()) == ["finger_sim", "pi_controller", "recorder", "reference_publisher"]
         proc.kill()
         killed = time.monotonic()
         proc.wait()
-        while nodes_of(namespace) and time.monotonic() - killed < 30:
+        lived = {}
+        while len(lived) < len(names) and time.monotonic() - killed < 30:
+            alive = nodes_of(namespace)
+            lived.update({names[pid]: round(time.monotonic() - killed, 3) for pid in names
+                          if pid not in alive and names[pid] not in lived})
             time.sleep(0.01)
-        lived = time.monotonic() - killed
-    finally:
-        for pid in nodes_of(namespace):
-            os.kill(pid, signal.SIGKILL)
-    assert lived <= 1.0, f"a node outlived its launcher by {lived:.2f} s"
+    for pid in nodes_of(namespace):  # a test that fails leaves nothing behind
+        os.kill(pid, signal.SIGKILL)
+    assert max(lived.values()) <= 1.0, f"seconds each node outlived its launcher: {lived}"
     assert (bag / "metadata.yaml").is_file(), sorted(p.name for p in bag.iterdir())
     assert sum(1 for _ in BagReader(bag).messages()) > 0
 
@@ -200,19 +213,13 @@ def test_a_sigkilled_recorder_is_reported_and_its_bag_repairs(tmp_path):
     """SIGKILL is the one signal a recorder cannot answer: `finger run` says the bag was not
     closed and the run is partial, and `finger bag repair` makes it readable."""
     namespace = "/sigrun_kill_recorder"
-    proc, bag = start_finger_run(tmp_path, namespace)
-    try:
+    with finger_run(tmp_path, namespace) as (proc, bag):
         wait_until_recording(tmp_path, proc, bag)
         time.sleep(1.5)  # past the recorder's first flush (1 s)
-        recorder = [pid for pid in nodes_of(namespace)
-                    if b"__node:=recorder" in open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")]
+        recorder = [pid for pid in nodes_of(namespace) if node_name(pid) == "recorder"]
         assert len(recorder) == 1
         os.kill(recorder[0], signal.SIGKILL)
         code = proc.wait(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     out = run_log(tmp_path)
     assert code == 1, out[-3000:]
     assert "node 'recorder' (finger_bringup/recorder) was killed by signal SIGKILL" in out, out[-3000:]
