@@ -49,8 +49,20 @@ BUDGETS = {
 """validation_seeds None: trainer.objective.VALIDATION_SEEDS."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
-EVALUATION_DOMAINS = (71, 72)
-"""ROS domain ids of the evaluation runs that go side by side (each `finger run` in its own)."""
+EVALUATION_DOMAINS_VARIABLE = "FINGER_EVALUATION_DOMAINS"
+"""Two comma-separated ROS domain ids in place of 71 and 72 (the tests give each session its own)."""
+
+
+def evaluation_domains() -> tuple[int, ...]:
+    """The ROS domain ids of the evaluation runs that go side by side (each `finger run` in its
+    own): 71 and 72, or FINGER_EVALUATION_DOMAINS."""
+    text = os.environ.get(EVALUATION_DOMAINS_VARIABLE, "71,72")
+    try:
+        domains = tuple(int(d) for d in text.split(","))
+    except ValueError:
+        raise SystemExit(f"finger reproduce: {EVALUATION_DOMAINS_VARIABLE}={text!r}: "
+                         f"expected domain ids like 71,72") from None
+    return domains
 
 
 def _say(message: str) -> None:
@@ -193,7 +205,8 @@ def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results:
     from queue import Queue
 
     domains: Queue = Queue()
-    for d in EVALUATION_DOMAINS:
+    side_by_side = evaluation_domains()
+    for d in side_by_side:
         domains.put(d)
 
     def one(item):
@@ -205,7 +218,7 @@ def _evaluate_all(runs: list[tuple[str, int, Path | None]], bags: Path, results:
             domains.put(domain)
 
     items = [(k, s, f, t) for k, s, f in runs for t in ("test", "stress")]
-    with ThreadPoolExecutor(max_workers=len(EVALUATION_DOMAINS)) as pool:
+    with ThreadPoolExecutor(max_workers=len(side_by_side)) as pool:
         bags_of = list(pool.map(one, items))
     return {(k, s, t): b for (k, s, _, t), b in zip(items, bags_of)}
 
