@@ -112,6 +112,7 @@ def test_the_shipped_files_record_their_checksums():
         assert json.loads((folder / "policy.json").read_text())["policy_sha256"] == sha256_of(folder / "policy.zip")
 
 
+@pytest.mark.slow
 def test_training_over_topics_without_a_simulator_is_one_line(tmp_path):
     done = run("fmc", "--backend", "topics", "--namespaces", "/nobody_here", "--plant", "linear", "--out", tmp_path,
                module="trainer.cli")

@@ -72,6 +72,7 @@ def test_finger_evaluate_refuses_a_partial_bag_in_one_line_unless_allowed(tmp_pa
     assert "PARTIAL" in (tmp_path / "out" / "evaluation.csv").read_text()
 
 
+@pytest.mark.slow
 def test_a_run_stopped_by_sigterm_keeps_its_last_state_in_the_bag(tmp_path):
     """The launcher stops the simulator first and the recorder last; the simulator says where it
     stopped, so the bag's coverage is checked against that, not only against itself."""

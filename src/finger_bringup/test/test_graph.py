@@ -97,6 +97,7 @@ def run_and_monitor(run_spec, timeout=60.0):
         monitor.stop()
 
 
+@pytest.mark.slow
 def test_lockstep_is_repeatable_to_the_bit_and_the_pi_tracks_a_slow_reference():
     s = spec("/repeat", sim={"max_steps": 120})
     first, second = run_and_monitor(s), run_and_monitor(s)
@@ -109,6 +110,7 @@ def test_lockstep_is_repeatable_to_the_bit_and_the_pi_tracks_a_slow_reference():
     assert m["mean_abs_deg"] < 1.0 and m["max_abs_deg"] < 2.5, m
 
 
+@pytest.mark.slow
 def test_the_physical_model_runs_as_a_node_and_reports_contact_on_diagnostics():
     """Quadratic triangles, wall contact and SDIRK2 set as ROS parameters; the walls touch at
     10 kPa and the simulator reports its contact force, pressure and gap on /diagnostics."""
@@ -155,6 +157,7 @@ def test_bad_commands_from_a_stranger_are_refused_and_the_node_keeps_serving():
         probe.close()
 
 
+@pytest.mark.slow
 def test_killing_the_controller_triggers_the_timeout_policy():
     s = spec("/timeout", sim={"lockstep_timeout": 1.0, "timeout_policy": "hold"})
     probe = Probe("/timeout")
@@ -195,6 +198,7 @@ def test_a_bad_parameter_stops_the_launcher_naming_it(tmp_path, bad, name):
     assert name in str(info.value)
 
 
+@pytest.mark.slow
 def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to():
     s = spec("/swap", sim={"max_steps": 80}, controllers=("pi_a", "pi_b"))
     s = s.with_parameters("pi_a", {"kp": 2000.0, "ki": 5e5})
@@ -268,6 +272,7 @@ def test_reset_service_puts_the_finger_at_rest_without_turning_time_back():
         probe.close()
 
 
+@pytest.mark.slow
 def test_live_evaluation_listens_to_a_running_graph():
     import os
     import subprocess
@@ -285,6 +290,7 @@ def test_live_evaluation_listens_to_a_running_graph():
     assert float(rows[-1].split("|")[2]) >= 0.0  # the average error column
 
 
+@pytest.mark.slow
 def test_an_fmc_file_encoding_the_pi_runs_the_pi_s_loop_to_the_bit(tmp_path):
     """The tuned PI written as a linear FMC with four memory units: same loop, same bits."""
     import yaml
@@ -317,6 +323,7 @@ def test_a_bad_weights_file_stops_the_controller_with_one_line(tmp_path):
     assert str(bad) in str(info.value) and info.value.returncode == 2
 
 
+@pytest.mark.slow
 def test_restarting_the_controller_mid_run_recovers_the_loop():
     """Progress is read from the simulator's diagnostics (every 20 steps), not from every state."""
     import os
@@ -360,6 +367,7 @@ def test_restarting_the_controller_mid_run_recovers_the_loop():
         node.destroy_node()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
 def test_the_lstm_controller_closes_the_loop(mode):
     pytest.importorskip("torch")

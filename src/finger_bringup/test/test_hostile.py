@@ -159,6 +159,7 @@ def run(namespace, hostile):
     return attacker, wall
 
 
+@pytest.mark.slow
 def test_nan_absurd_future_and_oversized_messages_change_nothing():
     """The commands are the whole of what the controller does: equal at every stamp, the run is
     the same run (the simulator is deterministic in lockstep)."""

@@ -31,6 +31,7 @@ def wait_for_publisher(topic, timeout=60.0) -> bool:
         rclpy.try_shutdown()
 
 
+@pytest.mark.slow
 def test_a_second_run_and_a_replay_into_a_live_namespace_are_refused(tmp_path):
     live = finger("run", "--plant", "linear", "--steps", "100000", "--no-record", "--name", "live",
                   "--out", tmp_path / "out", "--timeout", "120", "--trajectory", "{kind: sine, duration: 6000}")
@@ -92,6 +93,7 @@ def test_the_simulator_reports_a_second_writer_of_its_commands():
         rclpy.try_shutdown()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["this machine", "another host"])
 def test_a_second_simulator_in_a_namespace_refuses_to_start(tmp_path, where):
     """The simulator's own checks, for what the command line's look can miss: on this machine the

@@ -2,6 +2,7 @@
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 from finger_bringup.evaluate import read_run
@@ -14,6 +15,7 @@ def finger_run(tmp_path, *args, timeout=180):
                            *args], capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_the_oracle_node_follows_the_test_trajectory_exactly_over_dds(tmp_path):
     done = finger_run(tmp_path, "--steps", "60", "--name", "oracle")
     assert done.returncode == 0, done.stderr[-3000:]

@@ -260,6 +260,7 @@ def test_player_republishes_with_timing_and_a_remap():
     assert math.isfinite(span) and elapsed >= 0.9 * span / 4.0  # paced by the recorded times
 
 
+@pytest.mark.slow
 def test_sigterm_closes_the_bag_properly(tmp_path):
     bag = tmp_path / "term"
     rec = start_recorder("/term", bag)
@@ -274,6 +275,7 @@ def test_sigterm_closes_the_bag_properly(tmp_path):
         assert reader.message_count == 70
 
 
+@pytest.mark.slow
 def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
     """`-r pressure_cmd:=lstm/pressure_cmd` records /swap/lstm/pressure_cmd, not /swap/pressure_cmd."""
     bag = tmp_path / "swap"
@@ -289,6 +291,7 @@ def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
     assert "/swap/lstm/pressure_cmd" in topics and "/swap/pressure_cmd" not in topics
 
 
+@pytest.mark.slow
 def test_a_sigkilled_recorder_loses_at_most_its_flush_period(tmp_path):
     """Large chunks (1 MiB) would hold the whole run in memory; the 0.2 s flush bounds the loss."""
     bag = tmp_path / "flushed"

@@ -19,6 +19,8 @@ def _reproduce(tmp_path, *args, timeout=900):
                            "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow  # about 200-530 s: trains five rows for two seeds and runs each in the graph on two references; the whole of `finger reproduce --quick` is what is under test
+@pytest.mark.timeout(1800)  # its own run is allowed 900 s; the suite's 600 s guard is less
 def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(tmp_path):
     done = _reproduce(tmp_path, "--quick", "--seeds", "2", "--plant", "linear", "--only", *ROWS)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

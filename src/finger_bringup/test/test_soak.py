@@ -89,6 +89,7 @@ def test_has_recorded_sees_only_messages_in_complete_records(tmp_path):
     assert not has_recorded(tmp_path / "nothing_0.mcap", "/f/state")
 
 
+@pytest.mark.slow  # 67 s: a soak is long by nature; this is its shortest campaign with every kind of fault
 @pytest.mark.skipif(not SOAK.is_file(), reason="scripts/soak.py is not in this checkout")
 def test_a_short_soak_with_faults_passes_every_check(tmp_path):
     pytest.importorskip("rclpy")

@@ -182,6 +182,7 @@ def test_inversion_raises_with_the_state_before():
     assert np.array_equal(info.value.state.x, s.x)
 
 
+@pytest.mark.slow
 def test_chamber_volume_grows_with_pressure(any_order_model):
     m = any_order_model
     s = m.equilibrium(m.initial_state(), 1e4)

@@ -61,6 +61,7 @@ def test_act_reports_how_far_the_measured_angle_is_from_its_prediction(model):
     assert after_nan.state.time == later.state.time + model.config.solver.dt
 
 
+@pytest.mark.slow
 def test_the_stress_trajectory_has_17_samples_no_pressure_can_follow(model):
     run = follow(model, stress_trajectory(), 401)
     f = followability(run)

@@ -74,6 +74,7 @@ def _closed_slits(model, p=8e3):
     return model.equilibrium(model.initial_state(), p)
 
 
+@pytest.mark.slow
 def test_contact_force_and_hessian_in_the_model_are_exact(p2_model):
     """The assembled barrier gradient and Hessian (in the system's pattern) against finite differences."""
     model = p2_model
@@ -121,6 +122,7 @@ def test_walls_do_not_interpenetrate_up_to_p_max_and_contact_is_reported(p2_mode
     assert r.observation.contact_pressure > 0
 
 
+@pytest.mark.slow
 def test_contact_bends_the_finger_more_than_overlapping_walls():
     """The walls pushing on each other add to the bending moment (how a PneuNet bends)."""
     base = linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 1100})

@@ -58,6 +58,7 @@ def test_test_trajectory_describe_names_its_parts(test_traj):
     assert d["initial"] == 0.0 and d["range"][1] == pytest.approx(1.066, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_the_oracle_follows_the_test_trajectory_to_a_hundredth_of_a_degree(test_traj):
     from finger_sim import FingerModel
     from finger_sim.oracle import follow, followability

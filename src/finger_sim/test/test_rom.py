@@ -23,6 +23,7 @@ def rom(full):
     return build_rom(full, modes=30, tolerance=1e-3, histories=[h[::2] for h in histories], max_snapshots=80)
 
 
+@pytest.mark.slow  # 65 s, and 85 s for its module's fixtures: a quadratic finger with contact and a reduced model built from it, the physics under test
 def test_reduced_forces_equal_the_projected_full_ones(full, rom):
     """With every quadrature point (weight 1) the reduced internal force is Phi^T g(X + Phi q) exactly;
     the contact gradient and the chamber area are exact on the reconstructed positions."""

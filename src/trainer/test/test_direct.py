@@ -16,6 +16,7 @@ def test_the_pi_is_the_start_point_of_the_search():
     assert x0[0] * scale == pytest.approx(-(1e4 + 3.2e6 * 0.05)) and x0[1] * scale == pytest.approx(1e4)
 
 
+@pytest.mark.slow
 def test_cma_es_keeps_the_best_candidate_and_writes_an_fmc_of_the_ddpg_class(tmp_path):
     result = optimise(1e4, 3.2e6, evaluations=9, workers=1, seed=3, settings=SMALL)
     assert result["validation_excess_deg"] <= result["start_validation_excess_deg"]

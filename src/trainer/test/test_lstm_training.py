@@ -25,6 +25,7 @@ def test_collect_is_seeded_and_in_range():
     assert all(np.all((u >= 0) & (u <= 25e3)) for u in a.u) and all(t[0] == 0.0 for t in a.theta)
 
 
+@pytest.mark.slow
 def test_a_tiny_training_run_gives_a_model_that_loads(tmp_path):
     data = collect(600, seed=1)
     model, hist = fit(data, LstmSettings(hidden=8, layers=1, epochs=2, seed=0), log=None)
@@ -43,6 +44,7 @@ def sim():
     return FingerSim(FingerConfig())  # the plant the shipped model was trained on
 
 
+@pytest.mark.slow
 def test_shipped_model_tracks_a_slow_sine_closed_loop_better_than_open_loop(sim):
     """Measured with the shipped model (200 steps from rest, sine 0.6 ± 0.2 rad at 0.1 Hz): closed
     loop 0.86 deg mean |e| over all steps (the start from rest at 0.6 rad dominates), 0.009 deg

@@ -13,6 +13,7 @@ from trainer.objective import EXCESS_FLOOR_DEG, ValidationObjective, geometric_m
 CONFIG = linear_finger().replace(mesh_nodes=150)
 
 
+@pytest.mark.slow
 def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path):
     obj = ValidationObjective(CONFIG, (1000, 1003), cache=tmp_path)
     pi = pi_controller(1e4, 3.2e6, CONFIG.solver.dt)
@@ -23,6 +24,7 @@ def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path)
     assert obj.describe()["oracle_floors_deg"] == obj.floors
 
 
+@pytest.mark.slow
 def test_the_floors_are_computed_once_per_plant_and_a_damaged_cache_is_recomputed(tmp_path, monkeypatch):
     first = oracle_floors(CONFIG, (1003,), cache=tmp_path)
     cached = json.loads((tmp_path / "oracle_floors.json").read_text())

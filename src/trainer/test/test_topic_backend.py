@@ -174,6 +174,7 @@ def test_a_simulator_stepping_on_its_own_is_detected(sims):
         backend.close()
 
 
+@pytest.mark.slow
 def test_an_fmc_trains_over_topics_on_two_simulators_at_once(sims, tmp_path):
     from fmc_controller import load_weights
     from trainer.rl import Settings, train

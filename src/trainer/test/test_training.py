@@ -28,6 +28,7 @@ def sim():
     return FingerSim(linear_finger().replace(mesh_nodes=COARSE))
 
 
+@pytest.mark.slow  # fmc-sac 67 s: a few real SB3 episodes of each algorithm, the export and its reload under test
 @pytest.mark.parametrize("kind, algorithm", CASES)
 def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind, algorithm):
     settings = Settings(kind=kind, algorithm=algorithm, episodes=2, mesh_nodes=COARSE, plant="linear",
@@ -102,6 +103,7 @@ def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
         load_policy(tmp_path / "p")
 
 
+@pytest.mark.slow  # 64-99 s: a real DDPG training interrupted by a signal once it has a best candidate to keep
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     """The signal may land anywhere, also inside a numba kernel of the simulator: the stop is cooperative."""
@@ -129,6 +131,7 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     assert controller.memory_units == 4
 
 
+@pytest.mark.slow
 def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
     from trainer.pi_tuning import tune_pi, write_pi
 
@@ -143,6 +146,7 @@ def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
     assert "ros__parameters" in files["params"].read_text()
 
 
+@pytest.mark.slow
 def test_trainer_lstm_records_its_samples_as_a_bag(tmp_path):
     from rosbags.rosbag2 import Reader
 
@@ -162,6 +166,7 @@ def test_trainer_lstm_with_too_few_samples_says_so(capsys):
     assert "trainer lstm: samples must be in [800, 1e+08], got 400" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind, algorithm", [("fmc", "dqn"), ("rl", "sac")])
 def test_the_controller_nodes_load_the_exported_files_and_close_the_loop(tmp_path, sim, kind, algorithm):
     from trainer.rl import export
