@@ -109,3 +109,13 @@ def test_every_benchmark_and_script_still_imports_what_it_uses(script):
 
     done = subprocess.run([sys.executable, str(ROOT / script), "--help"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_ci_runs_the_test_command_of_the_readme():
+    """CI runs what the README's "Tests" section tells a developer to run: the two cannot drift."""
+    import re
+
+    section = (ROOT / "README.md").read_text().split("\n## Tests\n", 1)[1].split("\n## ", 1)[0]
+    commands = re.findall(r"^\./scripts/bootstrap\.sh && .+$", section, flags=re.M)
+    assert len(commands) == 1, commands
+    assert commands[0] in (ROOT / ".ci" / "run").read_text().splitlines()
