@@ -53,6 +53,7 @@ def test_bag_info_reads_the_files_and_says_when_the_metadata_is_junk_or_the_file
     assert half.returncode == 1 and "damaged:" in half.stdout and "(metadata.yaml says 101)" in half.stdout
 
 
+@pytest.mark.slow
 def test_trainer_refuses_an_unknown_sb3_argument_and_a_name_outside_runs(tmp_path):
     assert one_line(run("fmc", "--set", "frobnicate=1", "--plant", "linear", "--out", tmp_path, module="trainer.cli")
                     ).startswith("trainer: --set frobnicate: not an argument of SB3's DDPG")

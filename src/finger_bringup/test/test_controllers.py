@@ -91,6 +91,7 @@ def plugin_env(tmp_path, entry_points_txt):
                 PATH=os.pathsep.join([str(bin_dir), os.environ["PATH"]]))
 
 
+@pytest.mark.slow
 def test_a_controller_added_in_one_file_and_one_entry_point_runs_in_the_loop(tmp_path):
     env = plugin_env(tmp_path, """
         [finger.controllers]

@@ -25,6 +25,7 @@ def test_the_oracle_node_follows_the_test_trajectory_exactly_over_dds(tmp_path):
     assert "differs from the oracle's model" not in done.stderr
 
 
+@pytest.mark.slow
 def test_an_oracle_on_another_plant_says_so_and_a_bad_plant_file_is_one_line(tmp_path):
     from finger_sim.config import LINEAR
 

@@ -132,6 +132,7 @@ def first_difference(a, b, path=""):
     return "" if a == b else f"{path}: {a!r} != {b!r}"
 
 
+@pytest.mark.slow
 def test_recorded_bag_reads_back_field_by_field_with_two_independent_readers(tmp_path):
     bag = tmp_path / "bag"
     rec = start_recorder("/rec", bag, compression="zstd", chunk_size=4096)
@@ -169,6 +170,7 @@ def test_recorded_bag_reads_back_field_by_field_with_two_independent_readers(tmp
         assert got2[topic] == expected[topic], (topic, first_difference(got2[topic], expected[topic]))
 
 
+@pytest.mark.slow
 def test_sigkilled_recorder_leaves_a_bag_that_repair_recovers(tmp_path):
     bag = tmp_path / "killed"
     rec = start_recorder("/kill", bag, chunk_size=2048)

@@ -25,6 +25,21 @@ def test_a_segment_whose_lock_nobody_holds_is_a_zombie(tmp_path):
     assert shm.zombie_segments(tmp_path / "absent") == [] and shm.usage(tmp_path / "absent") == (0, 0)
 
 
+def segments_of(pid) -> list[str]:
+    """The Fast DDS segments that process `pid` holds: those whose ``_el`` lock file it has open. (A
+    segment new since the test began may be another test's, run beside this one by pytest-xdist.)"""
+    names = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        name = os.path.basename(target)
+        if os.path.dirname(target) == str(shm.SHM_DIR) and name.endswith("_el") and "port" not in name:
+            names.append(name[:-3])
+    return sorted(set(names))
+
+
 @pytest.mark.skipif(not shm.SHM_DIR.is_dir() or shm.fastdds_tool() is None, reason="no /dev/shm or fastdds tool")
 def test_the_segment_of_a_sigkilled_node_is_gone_when_its_run_stops():
     pytest.importorskip("rclpy")
@@ -35,13 +50,12 @@ def test_the_segment_of_a_sigkilled_node_is_gone_when_its_run_stops():
     spec = parse_run_spec(dict(run=dict(name="shm", namespace="/shm"), nodes=[dict(
         name="reference_publisher", package="finger_sim", executable="reference_publisher",
         parameters=["reference_publisher.yaml"])]), config_dir())
-    before = set(os.listdir(shm.SHM_DIR))
     with Launcher(spec, env=child_env()).start() as launcher:
+        pid = launcher.processes["reference_publisher"].pid
         end = time.monotonic() + 60
-        while time.monotonic() < end and not [n for n in set(os.listdir(shm.SHM_DIR)) - before
-                                               if n.endswith("_el") and "port" not in n]:
+        while time.monotonic() < end and not segments_of(pid):
             time.sleep(0.1)
-        mine = [n[:-3] for n in set(os.listdir(shm.SHM_DIR)) - before if n.endswith("_el") and "port" not in n]
+        mine = segments_of(pid)
         assert mine, "the node mapped no segment"
         os.killpg(launcher.processes["reference_publisher"].pid, 9)
         launcher.processes["reference_publisher"].wait(timeout=10)

@@ -99,6 +99,7 @@ def test_contact_force_and_hessian_in_the_model_are_exact(p2_model):
         np.testing.assert_allclose(K @ d, fd, rtol=0, atol=1e-5 * np.abs(fd).max())
 
 
+@pytest.mark.slow
 def test_walls_do_not_interpenetrate_up_to_p_max_and_contact_is_reported(p2_model):
     """Statically and dynamically to p_max (25 kPa, where the finger curls past 180 deg) the facing
     walls never cross and never come closer than the barrier lets them: the smallest gap is positive;
@@ -180,6 +181,7 @@ def test_a_mesh_the_mesher_cannot_build_is_refused_in_one_line():
         FingerModel(linear_finger().replace(**{"mesh_order": 2, "mesh_nodes": 50}))
 
 
+@pytest.mark.slow
 def test_physical_model_reaches_60_degree_chord_without_inversion(p2_model):
     """Quadratic triangles with contact, statically and through SDIRK2 steps, to a 60 deg chord."""
     m = p2_model

@@ -127,6 +127,7 @@ def test_a_vectorised_env_steps_every_simulator_and_matches_in_process(sims):
         venv.close()
 
 
+@pytest.mark.slow
 def test_a_missing_simulator_is_one_clear_error_within_the_timeout(sims):
     start = time.monotonic()
     with pytest.raises(TimeoutError, match=r"no finger_sim answering in /tb_nobody within 2 s .*: is it running\?$"):
