@@ -42,6 +42,7 @@ def test_reduced_forces_equal_the_projected_full_ones(full, rom):
     np.testing.assert_allclose(rom.phi.T @ (full.mass_free[:, None] * rom.phi), np.eye(rom.modes), atol=1e-12)
 
 
+@pytest.mark.slow  # with the module's reduced model to build: 21-85 s
 def test_the_cubature_is_sparse_and_the_reduced_model_follows_the_full_one(full, rom):
     assert rom.report.cubature_points < 0.2 * rom.report.quadrature_points
     check = compare(full, rom, validation_history(P_MAX, 0.05, 120))
@@ -49,6 +50,7 @@ def test_the_cubature_is_sparse_and_the_reduced_model_follows_the_full_one(full,
     assert check["mean_deg"] < 0.02 * check["range_deg"] and check["max_deg"] < 0.08 * check["range_deg"], check
 
 
+@pytest.mark.slow  # with the module's reduced model to build: 21-85 s
 def test_walls_never_cross_in_the_reduced_model(rom):
     sim = FingerSim(model=rom)
     for _ in range(30):
@@ -57,6 +59,7 @@ def test_walls_never_cross_in_the_reduced_model(rom):
     assert r.observation.contact_force > 0
 
 
+@pytest.mark.slow  # with the module's reduced model to build: 21-85 s
 def test_a_saved_rom_runs_bit_for_bit_and_through_the_settings(full, rom, tmp_path):
     path = tmp_path / "rom.npz"
     rom.save(path)
@@ -69,6 +72,7 @@ def test_a_saved_rom_runs_bit_for_bit_and_through_the_settings(full, rom, tmp_pa
     assert isinstance(sim.model, ReducedFinger) and sim.model.modes == rom.modes
 
 
+@pytest.mark.slow  # with the module's reduced model to build: 21-85 s
 def test_a_rom_of_another_model_or_a_damaged_file_is_refused(full, rom, tmp_path):
     path = tmp_path / "rom.npz"
     rom.save(path)
