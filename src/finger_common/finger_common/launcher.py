@@ -425,9 +425,6 @@ class Launcher:
         msg += (":\n" + "\n".join(f"  [{name}] {line}" for line in last)) if last else " (it printed nothing)"
         raise LaunchError(msg, node=name, returncode=code, output=tail)
 
-    def _pgids(self) -> list[int]:
-        return [p.pid for p in self.processes.values()]
-
     def _signal_groups(self, pgids, sig) -> None:
         for g in pgids:
             try:
