@@ -37,3 +37,12 @@ _first = own_domains()
 os.environ["ROS_DOMAIN_ID"] = str(_first)
 os.environ["FINGER_EVALUATION_DOMAINS"] = f"{_first + 1},{_first + 2}"  # finger_bringup.reproduce
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+LONGEST_FIRST = ("src/finger_bringup/test/test_reproduce.py",)
+"""Files whose tests take minutes (finger reproduce's: 530 s of an 1131 s whole suite): collected
+first, so that one worker runs them while the other runs the rest; last, they were the suite's tail."""
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: not item.nodeid.startswith(LONGEST_FIRST))  # stable: the rest keep their order

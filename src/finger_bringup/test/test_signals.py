@@ -117,6 +117,16 @@ def wait_until_recording(tmp_path, proc, bag, timeout=120.0):
     pytest.fail(f"the run did not start recording within {timeout:g} s:\n{run_log(tmp_path)[-3000:]}")
 
 
+def wait_until_flushed(bag, timeout=120.0):
+    """Until the recorder has flushed a chunk of messages to disk: the MCAP file grows past what it
+    held when it appeared (the recorder flushes every second, and only when messages came)."""
+    mcap = next(bag.glob("*.mcap"))
+    first, end = mcap.stat().st_size, time.monotonic() + timeout
+    while mcap.stat().st_size == first:
+        assert time.monotonic() < end, f"no message reached the bag within {timeout:g} s"
+        time.sleep(0.05)
+
+
 def nodes_of(namespace) -> list[int]:
     """The live (not zombie) processes of a graph in `namespace`: each node's command line holds
     ``__ns:=NAMESPACE``."""
@@ -190,7 +200,7 @@ def test_no_node_outlives_a_sigkilled_launcher_and_the_bag_is_closed(tmp_path):
     namespace = "/sigrun_kill_launcher"
     with finger_run(tmp_path, namespace) as (proc, bag):
         wait_until_recording(tmp_path, proc, bag)
-        time.sleep(1.5)  # the loop runs: the bag has messages to keep
+        wait_until_flushed(bag)  # the loop runs: the bag has messages to keep (a fixed 1.5 s was too short once)
         names = {pid: node_name(pid) for pid in nodes_of(namespace)}
         assert sorted(names.values()) == ["finger_sim", "pi_controller", "recorder", "reference_publisher"]
         proc.kill()
@@ -215,7 +225,7 @@ def test_a_sigkilled_recorder_is_reported_and_its_bag_repairs(tmp_path):
     namespace = "/sigrun_kill_recorder"
     with finger_run(tmp_path, namespace) as (proc, bag):
         wait_until_recording(tmp_path, proc, bag)
-        time.sleep(1.5)  # past the recorder's first flush (1 s)
+        wait_until_flushed(bag)
         recorder = [pid for pid in nodes_of(namespace) if node_name(pid) == "recorder"]
         assert len(recorder) == 1
         os.kill(recorder[0], signal.SIGKILL)
