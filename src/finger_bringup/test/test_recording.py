@@ -132,6 +132,7 @@ def first_difference(a, b, path=""):
     return "" if a == b else f"{path}: {a!r} != {b!r}"
 
 
+@pytest.mark.slow
 def test_recorded_bag_reads_back_field_by_field_with_two_independent_readers(tmp_path):
     bag = tmp_path / "bag"
     rec = start_recorder("/rec", bag, compression="zstd", chunk_size=4096)
@@ -169,6 +170,7 @@ def test_recorded_bag_reads_back_field_by_field_with_two_independent_readers(tmp
         assert got2[topic] == expected[topic], (topic, first_difference(got2[topic], expected[topic]))
 
 
+@pytest.mark.slow
 def test_sigkilled_recorder_leaves_a_bag_that_repair_recovers(tmp_path):
     bag = tmp_path / "killed"
     rec = start_recorder("/kill", bag, chunk_size=2048)
@@ -260,6 +262,7 @@ def test_player_republishes_with_timing_and_a_remap():
     assert math.isfinite(span) and elapsed >= 0.9 * span / 4.0  # paced by the recorded times
 
 
+@pytest.mark.slow
 def test_sigterm_closes_the_bag_properly(tmp_path):
     bag = tmp_path / "term"
     rec = start_recorder("/term", bag)
@@ -274,6 +277,7 @@ def test_sigterm_closes_the_bag_properly(tmp_path):
         assert reader.message_count == 70
 
 
+@pytest.mark.slow
 def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
     """`-r pressure_cmd:=lstm/pressure_cmd` records /swap/lstm/pressure_cmd, not /swap/pressure_cmd."""
     bag = tmp_path / "swap"
@@ -289,6 +293,7 @@ def test_a_remapped_topic_is_stored_under_the_name_it_really_has(tmp_path):
     assert "/swap/lstm/pressure_cmd" in topics and "/swap/pressure_cmd" not in topics
 
 
+@pytest.mark.slow
 def test_a_sigkilled_recorder_loses_at_most_its_flush_period(tmp_path):
     """Large chunks (1 MiB) would hold the whole run in memory; the 0.2 s flush bounds the loss."""
     bag = tmp_path / "flushed"

@@ -127,6 +127,7 @@ def test_a_vectorised_env_steps_every_simulator_and_matches_in_process(sims):
         venv.close()
 
 
+@pytest.mark.slow
 def test_a_missing_simulator_is_one_clear_error_within_the_timeout(sims):
     start = time.monotonic()
     with pytest.raises(TimeoutError, match=r"no finger_sim answering in /tb_nobody within 2 s .*: is it running\?$"):
@@ -174,6 +175,7 @@ def test_a_simulator_stepping_on_its_own_is_detected(sims):
         backend.close()
 
 
+@pytest.mark.slow
 def test_an_fmc_trains_over_topics_on_two_simulators_at_once(sims, tmp_path):
     from fmc_controller import load_weights
     from trainer.rl import Settings, train
