@@ -9,7 +9,7 @@
     max_steps: 0              # 0: run until stopped
     mesh_every: 10            # publish the mesh Marker every N steps
     # the physical finger (docs/simulator.md): quadratic triangles on about 8 000 nodes, wall
-    # contact, SDIRK2 with two substeps, p_max 10 kPa, run by its shipped reduced model
+    # contact, SDIRK2 with error-controlled substeps, p_max 10 kPa, run by its shipped reduced model
     mesh_order: 2
     mesh_nodes: 8000
     rom_file: auto            # auto: the shipped reduced model when one fits these settings; "": the full model
@@ -22,7 +22,7 @@
     solver:
       dt: 0.05
       scheme: sdirk2
-      substeps: 2
+      substeps: 2             # the first period's substeps with error control; every period's with tolerance 0
       tolerance: 0.001        # [rad] > 0: error-controlled substeps (docs/simulator.md, "Time stepping"); 0: fixed
       mode: newton
     limits:
