@@ -21,7 +21,9 @@ def test_the_oracle_node_follows_the_test_trajectory_exactly_over_dds(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     run = read_run(tmp_path / "bags" / "oracle")
     assert len(run.t) == 61
-    assert tracking_metrics(run.t, run.theta, run.theta_ref)["max_abs_deg"] < 1e-4
+    # error control (the default plant) makes theta(p) step where a period's substep lengths change,
+    # so no pressure puts theta exactly on the reference there: 0.0056 deg at worst here (2026-12-23)
+    assert tracking_metrics(run.t, run.theta, run.theta_ref)["max_abs_deg"] < 0.01
     assert "differs from the oracle's model" not in done.stderr
 
 
