@@ -11,6 +11,7 @@ import os
 for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
+import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -30,6 +31,7 @@ REFERENCE = np.radians(np.linspace(10.0, 40.0, 6))
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     for label, tolerance in (("fixed, SDIRK2 × 2", 0.0), ("error control, 1e-3 rad", 1e-3)):
         model = FingerSim(FingerConfig().replace(**TIGHT, **{"solver.tolerance": tolerance})).model
         t0 = time.perf_counter()

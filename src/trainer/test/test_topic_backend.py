@@ -22,6 +22,12 @@ CONFIG = linear_finger().replace(mesh_nodes=150)
 STEPS = 20
 
 
+STARTUP = 60.0
+"""[s] how long a test waits for a simulator's first answer: the four of the fixture start at once
+beside another test worker, and on 2 cores the last may take over 10 s (it did, once, in the
+quick tier); this bounds a hang, it does not judge speed."""
+
+
 @pytest.fixture(scope="module")
 def sims():
     """Four simulators started at once: two plain, one whose every step fails, one that holds."""
@@ -83,7 +89,7 @@ def run(env, acts, seed):
 
 
 def test_same_trajectory_as_in_process_including_a_reset(sims):
-    topic = Recording(TopicBackend("/tb_a"))
+    topic = Recording(TopicBackend("/tb_a", timeout=STARTUP))
     local = Recording(InProcessBackend(config=CONFIG))
     acts = actions(STEPS + 12)
     try:
@@ -137,11 +143,11 @@ def test_a_missing_simulator_is_one_clear_error_within_the_timeout(sims):
     with pytest.raises(TimeoutError, match="/tb_nobody"):
         make_topic_vec_env(["/tb_a", "/tb_nobody"], timeout=6.0)
     assert time.monotonic() - start < 20.0  # no hang (a generous bound: this machine is shared)
-    TopicBackend("/tb_a").close()  # the backend of the good one was closed: it can be driven again
+    TopicBackend("/tb_a", timeout=STARTUP).close()  # the backend of the good one was closed: it can be driven again
 
 
 def test_a_refused_step_raises_step_failed_and_a_simulator_that_left_is_named(sims):
-    backend = TopicBackend("/tb_fail")
+    backend = TopicBackend("/tb_fail", timeout=STARTUP)
     try:
         rest = backend.reset()
         backend.send(20e3)
@@ -162,7 +168,7 @@ def test_a_refused_step_raises_step_failed_and_a_simulator_that_left_is_named(si
 
 
 def test_a_simulator_stepping_on_its_own_is_detected(sims):
-    backend = TopicBackend("/tb_hold")
+    backend = TopicBackend("/tb_hold", timeout=STARTUP)
     try:
         backend.reset()
         backend.send(5000.0)
