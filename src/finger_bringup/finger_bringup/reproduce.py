@@ -247,7 +247,7 @@ def _test_error(item) -> float:
     key, file, plant = item
     config = plant_config(plant)
     steps = int(round(test_trajectory().duration / config.solver.dt)) + 1
-    return errors_deg(_load_core(key, Path(file)), [test_trajectory()], config, steps=steps)[0]
+    return errors_deg(_load_core(key, Path(file)), [test_trajectory()], config, steps=steps, ramp_in=0.0)[0]
 
 
 def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict, plant: str = "physical") -> dict:

@@ -43,6 +43,9 @@ OPTIONAL = {"bias": 0.0, "scale": 1.0, "offset": 0.0}
 #: controller node admits (lockstep.ANGLE_LIMIT each)
 ADMISSIBLE_ERROR = 2 * ANGLE_LIMIT
 DISCRETE_ONLY = ("increments", "hidden_weights", "hidden_bias")
+DRIFT_LIMIT = 1e-9
+"""A continuous FMC's increment at zero error, relative to its scale, above which it is refused: an
+increment law with a constant term ramps the pressure (rounding of a sigmoid's offset stays below)."""
 
 
 class WeightsFileError(ValueError):
@@ -143,7 +146,22 @@ def _parse(path: Path) -> tuple[FiniteMemoryController, dict]:
     c = FiniteMemoryController(tuple(float(x) for x in w), float(data.get("bias", 0.0)), data["activation"],
                                float(data.get("scale", 1.0)), float(data["p_max"]),
                                provenance=data["provenance"], offset=float(data.get("offset", 0.0)))
+    drift = c.scale * ACTIVATIONS[c.activation](c.bias) + c.offset
+    if abs(drift) > DRIFT_LIMIT * max(abs(c.scale), 1.0):
+        raise WeightsFileError(
+            f"{where}: bias {c.bias:g} (with offset {c.offset:g}) makes the increment at zero error {drift:.3g} Pa "
+            f"per step, a constant ramp of the pressure (a steady error of {_steady_error_deg(c, drift):.3g} deg); "
+            f"the paper's FMC is a weighted sum of errors: set bias to 0 (or offset to -scale * act(bias)) and "
+            f"accept the edit with `finger sign {where}`, or retrain")
     return c, data
+
+
+def _steady_error_deg(c, drift: float) -> float:
+    """|e| at which the taps cancel the drift (linearised activation): -drift / (scale act'(b) sum w)."""
+    h = 1e-6
+    slope = c.scale * (ACTIVATIONS[c.activation](c.bias + h) - ACTIVATIONS[c.activation](c.bias - h)) / (2 * h)
+    total = math.fsum(c.weights) * slope
+    return math.degrees(abs(drift / total)) if total else math.inf
 
 
 def _finite(where: str, name: str, v) -> float:

@@ -11,7 +11,7 @@ DEFAULT = Path(__file__).resolve().parents[1] / "weights" / "default.yaml"
 
 
 def good(**changes):
-    data = dict(schema="fmc_weights/1", memory_units=2, weights=[1.0, -2.0, 0.5], bias=0.1, activation="sigmoid",
+    data = dict(schema="fmc_weights/1", memory_units=2, weights=[1.0, -2.0, 0.5], bias=0.0, activation="sigmoid",
                 scale=400.0, offset=-200.0, dt=0.05, p_max=25e3, provenance={"algorithm": "test"})
     data.update(changes)
     return data
@@ -30,7 +30,7 @@ def test_round_trip_and_arithmetic(tmp_path):
     c, data = load_weights(write(tmp_path, good()))
     assert c.memory_units == 2 and c.offset == -200.0
     u, s = c.step(c.initial_state(1000.0), 0.3, 0.2)  # e = 0.1
-    z = 1.0 * 0.1 + 0.1
+    z = 1.0 * 0.1
     assert u == pytest.approx(1000.0 + 400.0 / (1 + math.exp(-z)) - 200.0)
     saved = save_weights(tmp_path / "again.json", c, 0.05, data["provenance"])
     c2, _ = load_weights(saved)
@@ -179,7 +179,7 @@ def test_increments_only_with_argmax(tmp_path):
 @pytest.mark.parametrize("changes, needle", [
     (dict(activation="tanh", scale=2e5, offset=0.0), "increments up to 200000 Pa a step (scale 200000, offset 0) "
                                                        "exceed p_max 25000 Pa"),
-    (dict(activation="linear", scale=1.0, weights=[-2e6, 0.0, 0.0]), "a steady 1 deg error moves the pressure by "
+    (dict(activation="linear", scale=1.0, offset=0.0, weights=[-2e6, 0.0, 0.0]), "a steady 1 deg error moves the pressure by "
                                                                      "34906.6 Pa a step, more than p_max 25000 Pa"),
     (dict(weights=[0.0, 0.0, 0.0]), "every weight (or the scale) is 0"),
     (dict(increments=[0.0, 100.0, 300.0]), "every increment is >= 0: the pressure can only go up"),

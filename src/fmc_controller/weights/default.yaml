@@ -6,7 +6,7 @@ weights:
 - 0.4728391766548157
 - -0.2981431782245636
 - -0.038045547902584076
-bias: 0.0008861655951477587
+bias: 0.0
 activation: tanh
 scale: 8000.0
 offset: 0.0
@@ -68,6 +68,9 @@ provenance:
           qf:
           - 64
           - 64
+  converted: '2026-12-23: bias 0.0008861655951477587 set to 0 (the paper''s FMC has
+    none; a bias in an increment law is a constant ramp of the pressure); weights
+    as trained'
 manifest:
-  content: 3e0f237d59fc76c366e1564007de265cb72daf4941766d3b98bd0842208a9a2f
+  content: 0806fa07a4d4e71aa6185bb52c10d4f3c7ecedf3be07a1f5384e1809ce8cd5fa
   files: {}

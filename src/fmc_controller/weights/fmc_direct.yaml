@@ -6,7 +6,7 @@ weights:
 - 0.5074797345205823
 - -0.6642385954304224
 - -0.1890202702984116
-bias: -0.0015223595296707491
+bias: 0.0
 activation: tanh
 scale: 8000.0
 offset: 0.0
@@ -29,6 +29,9 @@ provenance:
   seed: 0
   sigma0: 0.2
   date: '2026-12-18'
+  converted: '2026-12-23: bias -0.0015223595296707491 set to 0 (the paper''s FMC has
+    none; a bias in an increment law is a constant ramp of the pressure); weights
+    as trained'
 manifest:
-  content: c23d55338c746c3134b15492e9f8f6711664b04022c9ad4969abead4ef287be0
+  content: 2fc47dbbedc7c0bfccd51a7334b1a91f47ea7992f363b4b5002cd448c3019db2
   files: {}

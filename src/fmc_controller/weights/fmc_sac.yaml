@@ -6,7 +6,7 @@ weights:
 - 0.6388603448867798
 - -0.062140267342329025
 - 0.02008315548300743
-bias: 0.0020333381835371256
+bias: 0.0
 activation: tanh
 scale: 8000.0
 offset: 0.0
@@ -69,6 +69,9 @@ provenance:
           - 64
           - 64
         log_std_init: -3.0
+  converted: '2026-12-23: bias 0.0020333381835371256 set to 0 (the paper''s FMC has
+    none; a bias in an increment law is a constant ramp of the pressure); weights
+    as trained'
 manifest:
-  content: 06b80ab5a522e95c12ea3d0be92e0ed83ec85401e3b3a7e366f2e98d2a51c2c2
+  content: 7c4ac2bcdf6873e4f4a8139c50dfefa268855e2496deab03601e1225adb62eee
   files: {}

@@ -12,7 +12,7 @@ SMALL = Settings(kind="fmc", algorithm="ddpg", mesh_nodes=150, plant="linear", v
 
 def test_the_pi_is_the_start_point_of_the_search():
     x0, scale = start_point(1e4, 3.2e6, SMALL, 0.05)
-    assert len(x0) == SMALL.memory_units + 2 and x0[-1] == 0.0
+    assert len(x0) == SMALL.memory_units + 1  # the taps only: the class has no bias
     assert x0[0] * scale == pytest.approx(-(1e4 + 3.2e6 * 0.05)) and x0[1] * scale == pytest.approx(1e4)
 
 

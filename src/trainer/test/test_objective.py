@@ -8,7 +8,8 @@ import pytest
 from finger_sim.config import linear_finger
 from fmc_controller import pi_controller
 from trainer import objective
-from trainer.objective import EXCESS_FLOOR_DEG, ValidationObjective, geometric_mean, oracle_floors
+from trainer.objective import (CHATTER_DEG_PER_KPA, EXCESS_FLOOR_DEG, ValidationObjective, geometric_mean,
+                               oracle_floors)
 
 CONFIG = linear_finger().replace(mesh_nodes=150)
 
@@ -19,9 +20,19 @@ def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path)
     pi = pi_controller(1e4, 3.2e6, CONFIG.solver.dt)
     errors = obj.errors(pi)
     assert all(e > f > 0 for e, f in zip(errors, obj.floors))  # a PI is never better than the floor here
-    assert obj.score(pi) == pytest.approx(geometric_mean([e - f for e, f in zip(errors, obj.floors)]))
+    chatter = obj.last_chatter
+    assert len(chatter) == 2 and all(c > 0 for c in chatter)  # [kPa] the RMS pressure step after the first second
+    assert obj.score(pi) == pytest.approx(geometric_mean([e - f + CHATTER_DEG_PER_KPA * c
+                                                          for e, f, c in zip(errors, obj.floors, chatter)]))
     assert obj.excess([0.0, 1.0]) == [EXCESS_FLOOR_DEG, pytest.approx(max(1.0 - obj.floors[1], EXCESS_FLOOR_DEG))]
     assert obj.describe()["oracle_floors_deg"] == obj.floors
+    assert obj.samples == 2 * 2 * 400  # two evaluations of two references: every sample counted
+
+
+def test_the_rms_pressure_step_skips_the_start_and_is_in_kpa():
+    assert objective.rms_step_kpa([0.0, 5000.0, 5000.0, 5100.0, 5000.0], skip=1) == pytest.approx(
+        (2 * 100.0 ** 2 / 3) ** 0.5 / 1e3)
+    assert objective.rms_step_kpa([0.0], skip=0) == 0.0
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ from finger_sim import FingerSim
 from finger_sim.config import linear_finger
 from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController, FmcState, load_weights
 from rl_controller.policy import PolicyFileError, load_policy, save_policy
+from trainer.objective import CHATTER_DEG_PER_KPA, EXCESS_FLOOR_DEG
 from trainer.rl import Settings, fmc_of, make_env, make_model, train
 
 COARSE = 150
@@ -41,7 +42,10 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
     rows = list(csv.DictReader(curve))
     history = [float(r["validation_excess_deg"]) for r in rows]  # validated after the first and the last
     assert summary["best"]["validation_excess_deg"] == pytest.approx(min(history))
-    assert float(rows[0]["validation_error_deg"]) >= float(rows[0]["validation_excess_deg"])
+    assert float(rows[0]["rms_step_kpa"]) >= 0.0  # the chatter the score charges for, beside the error
+    # every validation sample is counted: 1 reference x 400 steps after episodes 1 and 2
+    assert [int(r["validation_samples"]) for r in rows] == [400, 800]
+    assert summary["samples"] == summary["env_steps"] + 800 == summary["best"]["samples"] + 800 * (summary["best"]["episode"] == 1)
     for n in (400, 800):  # the sample-efficiency checkpoints: the best so far, in the deployable format
         assert (folder / "checkpoints" / f"{n}{'.yaml' if kind == 'fmc' else ''}").exists()
         assert summary["checkpoints"][n]["best"]["env_steps"] <= n
@@ -65,11 +69,11 @@ def test_the_exported_fmc_acts_as_the_sb3_policy(sim, algorithm):
     fmc = dataclasses.replace(fmc_of(model, env), p_max=1e9)  # no clipping: compare the increments
     rng = np.random.default_rng(0)
     for _ in range(20):
-        obs = rng.normal(0.0, 3.0, 5).astype(np.float32)  # errors in units of error_unit (deg)
+        obs = rng.normal(0.0, 3.0, env.observation_space.shape).astype(np.float32)  # errors [deg] (then the critic's context)
         action, _ = model.predict(obs, deterministic=True)
         expected = env._increment(action)
         # one FMC step from a memory holding obs[1:], with measurement - reference = obs[0]
-        state = FmcState(tuple(float(x) * env.error_unit for x in obs[1:]) + (0.0,), 5e8)
+        state = FmcState(tuple(float(x) * env.error_unit for x in obs[1:env.k + 1]) + (0.0,), 5e8)
         u, _ = fmc.step(state, float(obs[0]) * env.error_unit, 0.0)
         assert u - 5e8 == pytest.approx(expected, rel=1e-5, abs=1e-3)
 
@@ -143,7 +147,10 @@ def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
                      cache=tmp_path)
     assert len(result["table"]) == 4
     assert result["best"]["validation_excess_deg"] == min(r["validation_excess_deg"] for r in result["table"])
-    assert all(r["validation_error_deg"] > r["validation_excess_deg"] for r in result["table"])
+    floor = result["objective"]["oracle_floors_deg"][0]
+    for r in result["table"]:  # one reference: its excess over the oracle plus the chatter charge
+        assert r["validation_excess_deg"] == pytest.approx(max(r["validation_error_deg"] - floor, EXCESS_FLOOR_DEG)
+                                                           + CHATTER_DEG_PER_KPA * r["rms_step_kpa"])
     files = write_pi(result, tmp_path)
     controller, data = load_weights(files["weights"])
     assert data["provenance"]["kp"] == result["best"]["kp"]

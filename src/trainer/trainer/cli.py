@@ -47,7 +47,7 @@ def _hyperparameters(pairs) -> dict:
 
 
 def cmd_rl(args, kind: str) -> int:
-    from .rl import Settings, train
+    from .rl import Settings, env_arguments, train
 
     try:
         settings = from_arguments(Settings, args, kind=kind, hyperparameters=_hyperparameters(args.set))
@@ -62,7 +62,7 @@ def cmd_rl(args, kind: str) -> int:
             print("trainer: --backend topics needs --namespaces of running finger_sim nodes", file=sys.stderr)
             return 2
         try:
-            env = make_topic_vec_env(args.namespaces, **_env_kwargs(settings))
+            env = make_topic_vec_env(args.namespaces, **env_arguments(settings))
         except TimeoutError as exc:  # no simulator there: the user's setup, not a crash
             print(f"trainer: {exc}", file=sys.stderr)
             return 2
@@ -74,13 +74,6 @@ def cmd_rl(args, kind: str) -> int:
           f"{best.get('validation_excess_deg', float('nan')):.3f} deg -> {summary['artifact']}"
           + (" (interrupted: the best so far is kept)" if summary["interrupted"] else ""))
     return 130 if summary["interrupted"] else 0
-
-
-def _env_kwargs(settings) -> dict:
-    return dict(observation="errors" if settings.kind == "fmc" else "tip", memory_units=settings.memory_units,
-                action="discrete" if settings.algorithm == "dqn" else "continuous",
-                action_bound=settings.action_bound, increments=settings.increments,
-                reward_floor=settings.reward_floor, reward=settings.reward)
 
 
 def cmd_pi(args) -> int:

@@ -1,7 +1,7 @@
 """The FMC found without RL: CMA-ES on the same objective and data that select the RL rows.
 
-The class is FMC-DDPG's: k = 4 memory units, u_t = clip(u_{t-1} + b tanh(w . [e_t .. e_{t-k}] + c),
-0, p_max) with the DDPG's increment bound b. The objective is the one the RL trainings are kept by
+The class is FMC-DDPG's: k = 4 memory units, u_t = clip(u_{t-1} + b tanh(w . [e_t .. e_{t-k}]),
+0, p_max) with the DDPG's increment bound b (no bias: the paper's FMC is a weighted sum of errors). The objective is the one the RL trainings are kept by
 (``objective.py``): the geometric mean of the average tracking error in excess of the feasibility
 oracle's on the validation references (training family, seeds 1000-1005, 400 steps from rest, in
 process). CMA-ES (``cma``) starts from the tuned PI
@@ -32,9 +32,6 @@ from .rl import Settings
 
 SIGMA0 = 0.2
 """CMA-ES's initial step for the weights, in units of the PI's largest weight (each weight is scaled by it)."""
-BIAS_STEP = 0.02
-"""... and for the bias, in units of the tanh's input: 0.02 is a steady drift of 0.4 kPa per step at the
-DDPG's bound, already a large error; the weights' step would be 30 times that."""
 STEPS = 400
 
 _worker: dict = {}
@@ -60,10 +57,10 @@ class DirectSettings:
 
 
 def fmc_of(x: np.ndarray, scale: float, settings: Settings, p_max: float) -> FiniteMemoryController:
-    """The candidate: x[:-1] the weights times ``scale`` [Pa/rad of error per unit bound], x[-1] the bias."""
+    """The candidate: x the weights times ``scale`` [Pa/rad of error per unit bound]."""
     bound = settings.action_bound
-    weights = tuple(float(v) * scale / bound for v in x[:-1])
-    return FiniteMemoryController(weights, float(x[-1]), "tanh", bound, p_max)
+    weights = tuple(float(v) * scale / bound for v in x)
+    return FiniteMemoryController(weights, 0.0, "tanh", bound, p_max)
 
 
 def _init(settings: Settings, floors: list[float]) -> None:
@@ -88,11 +85,11 @@ def shipped_pi_gains() -> tuple[float, float]:
 
 
 def start_point(kp: float, ki: float, settings: Settings, dt: float) -> tuple[np.ndarray, float]:
-    """The tuned PI as a point of the search (tanh FMC, k memory units, zero bias) and the weight scale."""
+    """The tuned PI as a point of the search (tanh FMC, k memory units) and the weight scale."""
     pi = pi_controller(kp, ki, dt)
     taps = list(pi.weights) + [0.0] * (settings.memory_units + 1 - len(pi.weights))
     scale = max(abs(v) for v in taps)
-    return np.array([v / scale for v in taps] + [0.0]), scale
+    return np.array([v / scale for v in taps]), scale
 
 
 def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, seed: int = 0,
@@ -109,9 +106,7 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
     x0, scale = start_point(kp, ki, settings, config.solver.dt)
     if floors is None:
         floors = oracle_floors(config, settings.validation_seeds, STEPS, cache)
-    stds = [1.0] * (len(x0) - 1) + [BIAS_STEP / SIGMA0]
-    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations,
-                                               "CMA_stds": stds})
+    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations})
     t0 = time.perf_counter()
     history = []
     with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(settings, list(floors))) as pool:

@@ -19,6 +19,11 @@ fill the replay buffer with saturated transients that say nothing about tracking
 - Observation ``errors`` (for the FMC): [e_t, e_{t-1}, ..., e_{t-k}] / error_unit (default 1 deg,
   so that the values are O(1) for the networks), e = theta - theta^r, the current error first:
   exactly the FMC's memory; the exported weights are divided by error_unit back to Pa/rad.
+- Observation ``context`` (an FMC whose critic sees more, trainer.fmc_policies): the errors as
+  above, then theta_t, theta^r_t, theta^r_{t+1} [rad] and u_{t-1} / p_max (CONTEXT entries); the
+  actor still reads only the errors.
+- ``reward_scale``, ``reward_shift``: what the agent learns from is scale * r + shift, after the
+  floor (a normalisation into [0, 1 - gamma] for FMC-DQN's sigmoid scores; rl.Settings).
 - Observation ``tip`` (the paper's plain RL controllers, which observe "the position of the tip"; Sec. 5 of the paper specifies that position by the
   tip angle): [theta_t, theta^r_t, u_{t-1} / p_max] (rad, rad, 1): a policy cannot track a
   reference it is not shown, nor act incrementally without knowing its pressure. A controller
@@ -39,9 +44,32 @@ from finger_sim import FingerConfig, FingerSim, StepFailedError
 from finger_sim.reference import random_training
 
 REWARDS = ("squared", "absolute")
+OBSERVATIONS = ("errors", "context", "tip")
+CONTEXT = 4
+"""Entries a ``context`` observation adds to the errors: theta_t, theta^r_t, theta^r_{t+1} [rad], u_{t-1} / p_max."""
 ONE_DEGREE = math.radians(1.0)
 FAILURE_REWARD = -1000.0 * math.pi ** 2
 """Reward of a step the simulator refused (the episode ends): the worst possible tracking."""
+
+
+RAMP_IN = 1.0
+"""[s] how long a reference is blended in from the resting finger's angle, in training and in
+validation alike (every run starts from rest, and the test trajectory starts there)."""
+
+
+def blend_in(reference, start: float, ramp_in: float = RAMP_IN):
+    """theta^r(t), blended in from ``start`` (the rest angle) over the first ``ramp_in`` seconds by a
+    smoothstep: a reference that starts 80 deg away from the resting finger would otherwise fill
+    the replay buffer (and a validation score) with saturated transients that say nothing about tracking."""
+    def target(t: float) -> float:
+        r = float(reference(t))
+        if t >= ramp_in:
+            return r
+        s = t / ramp_in
+        s = s * s * (3.0 - 2.0 * s)
+        return start + s * (r - start)
+
+    return target
 
 
 @dataclass(frozen=True)
@@ -97,11 +125,15 @@ class FingerTrackingEnv(gym.Env):
 
     def __init__(self, observation: str = "errors", memory_units: int = 4, action: str = "continuous",
                  action_bound: float = 2000.0, increments=(-2000.0, -500.0, -100.0, 0.0, 100.0, 500.0, 2000.0),
-                 episode_steps: int = 400, error_unit: float = math.radians(1.0), ramp_in: float = 1.0,
+                 episode_steps: int = 400, error_unit: float = math.radians(1.0), ramp_in: float = RAMP_IN,
                  reward_floor: float | None = None, reward: str = "squared",
+                 reward_scale: float = 1.0, reward_shift: float = 0.0,
                  config: FingerConfig | None = None, sim: FingerSim | None = None, backend=None):
-        if observation not in ("errors", "tip"):
-            raise ValueError(f"observation must be 'errors' or 'tip', got {observation!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
+        if not (math.isfinite(reward_scale) and reward_scale > 0 and math.isfinite(reward_shift)):
+            raise ValueError(f"reward_scale must be > 0 and reward_shift finite, got {reward_scale!r}, {reward_shift!r}")
+        self.reward_scale, self.reward_shift = float(reward_scale), float(reward_shift)
         if action not in ("continuous", "discrete"):
             raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
         if memory_units < 0 or episode_steps < 1 or not action_bound > 0 or not error_unit > 0:
@@ -129,6 +161,11 @@ class FingerTrackingEnv(gym.Env):
         if observation == "errors":  # in units of error_unit; an angle error never exceeds half a turn
             bound = math.pi / self.error_unit
             self.observation_space = gym.spaces.Box(-bound, bound, shape=(memory_units + 1,), dtype=np.float32)
+        elif observation == "context":
+            bound = math.pi / self.error_unit
+            low = np.array([-bound] * (memory_units + 1) + [-math.pi] * 3 + [0.0], np.float32)
+            high = np.array([bound] * (memory_units + 1) + [math.pi] * 3 + [1.0], np.float32)
+            self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         else:  # tip angle [rad], reference [rad], pressure / p_max
             self.observation_space = gym.spaces.Box(np.array([-math.pi, -math.pi, 0], np.float32),
                                                     np.array([math.pi, math.pi, 1], np.float32), dtype=np.float32)
@@ -146,6 +183,7 @@ class FingerTrackingEnv(gym.Env):
                                              duration=self.episode_steps * self.dt)
         self.t, self.u = 0, 0.0
         self._rest_angle = self._last.tip_angle
+        self._target = blend_in(self.reference, self._rest_angle, self.ramp_in) if self.ramp_in > 0 else self.reference
         self.errors = np.zeros(self.k + 1)
         self.errors[0] = self._rest_angle - self.target(0)
         return self._observation(), {"reference": self.reference.describe()["spec"]}
@@ -181,6 +219,7 @@ class FingerTrackingEnv(gym.Env):
             reward = -1000.0 * ONE_DEGREE * abs(e)
         if self.reward_floor is not None:
             reward = max(reward, self.reward_floor)
+        reward = self.reward_scale * reward + self.reward_shift
         truncated = self.t >= self.episode_steps
         return self._observation(), float(reward), False, truncated, info
 
@@ -191,13 +230,7 @@ class FingerTrackingEnv(gym.Env):
     def target(self, k: int) -> float:
         """theta^r at step k: the drawn reference, blended in from the rest angle over ``ramp_in``
         seconds (smoothstep), as every run starts from rest and the test trajectory starts there."""
-        t = k * self.dt
-        r = float(self.reference(t))
-        if t >= self.ramp_in:
-            return r
-        s = t / self.ramp_in
-        s = s * s * (3.0 - 2.0 * s)
-        return self._rest_angle + s * (r - self._rest_angle)
+        return self._target(k * self.dt)
 
     def _increment(self, action) -> float:
         if self.act_kind == "discrete":
@@ -206,6 +239,10 @@ class FingerTrackingEnv(gym.Env):
         return a * self.action_bound
 
     def _observation(self) -> np.ndarray:
-        if self.obs_kind == "errors":
-            return (np.clip(self.errors, -math.pi, math.pi) / self.error_unit).astype(np.float32)
+        if self.obs_kind in ("errors", "context"):
+            errors = np.clip(self.errors, -math.pi, math.pi) / self.error_unit
+            if self.obs_kind == "errors":
+                return errors.astype(np.float32)
+            context = [self._last.tip_angle, self.target(self.t), self.target(self.t + 1), self.u / self.p_max]
+            return np.concatenate([errors, np.clip(context, [-math.pi] * 3 + [0.0], [math.pi] * 3 + [1.0])]).astype(np.float32)
         return np.array([self._last.tip_angle, self.target(self.t), self.u / self.p_max], dtype=np.float32)

@@ -10,6 +10,12 @@ ranking (the oracle itself scores 0.11-6.2 deg there). So each reference is scor
 error the controller, not the finger, is responsible for), and the references are combined by the
 geometric mean so that no single one decides alone.
 
+Selection runs under the set-up of training and of `test`: each reference is blended in from the
+resting finger's angle over the first second (``envs.blend_in``), as in every training episode.
+It charges for chatter: each reference's score adds ``CHATTER_DEG_PER_KPA`` times the RMS pressure
+step after the first second (``rms_step_kpa``), so a loop at the edge of stability, whose pressure
+rings from step to step, does not win on a hair of tracking error.
+
 The oracle's floors depend only on the plant and the references; they cost about 6 s per
 reference, so they are computed once and kept in ``<cache>/oracle_floors.json`` keyed by the
 plant's fingerprint.
@@ -29,11 +35,20 @@ import numpy as np
 from finger_sim import FingerConfig, FingerSim, StepFailedError
 from finger_sim.reference import random_training
 
+from .envs import RAMP_IN, blend_in
+
 VALIDATION_SEEDS = (1000, 1001, 1002, 1003, 1004, 1005)
 STEPS = 400
 EXCESS_FLOOR_DEG = 1e-3
 """[deg] an excess is counted as at least this (the oracle is greedy, so a controller can land a
 hair under it in a saturated span; a zero would break the geometric mean)."""
+CHATTER_DEG_PER_KPA = 0.1
+"""[deg per kPa] what one kPa of RMS pressure step costs in a reference's score, against its excess error.
+On the physical finger (validation reference 1000, ramped in), the PI at kp = 4 000 Pa/rad rings at
+0.34 kPa RMS (0.37 deg) against 0.06 kPa at 2 000 (0.12 deg): the ringing costs 0.03 deg, a
+non-ringing loop 0.006-0.012 (benchmarks/ablate_fmc.py --chatter)."""
+SETTLE_S = 1.0
+"""[s] the RMS pressure step is taken after this (the start's transient is the steps a loop must take)."""
 
 
 def geometric_mean(values) -> float:
@@ -41,26 +56,44 @@ def geometric_mean(values) -> float:
     return float(math.exp(np.mean(np.log(np.maximum(values, 1e-9)))))
 
 
-def errors_deg(controller, references, config: FingerConfig, sim=None, steps: int = STEPS) -> list[float]:
-    """The paper's average tracking error [deg] of a controller core on each reference, in process,
-    from rest; a step the simulator refuses counts as half a turn for every remaining sample."""
+def closed_loop(controller, references, config: FingerConfig, sim=None, steps: int = STEPS,
+                ramp_in: float = RAMP_IN) -> tuple[list[float], list[float]]:
+    """(the paper's average tracking error [deg], the RMS pressure step after SETTLE_S [kPa]) of a
+    controller core on each reference, in process, from rest, the reference blended in over
+    ``ramp_in`` s; a step the simulator refuses counts as half a turn for every remaining sample."""
     sim = sim or FingerSim(config)
     dt = sim.model.config.solver.dt
-    scores = []
+    settle = int(round(SETTLE_S / dt))
+    scores, chatter = [], []
     for reference in references:
         sim.reset()
-        memory, theta, errors = controller.initial_state(), sim.observe().tip_angle, []
+        memory, theta, errors, pressures = controller.initial_state(), sim.observe().tip_angle, [], [0.0]
+        target = blend_in(reference, theta, ramp_in) if ramp_in > 0 else reference
         for k in range(steps):
-            r = float(reference(k * dt))
+            r = float(target(k * dt))
             errors.append(abs(theta - r))
-            u, memory = controller.act(memory, theta, [r, float(reference((k + 1) * dt))])
+            u, memory = controller.act(memory, theta, [r, float(target((k + 1) * dt))])
+            pressures.append(u)
             try:
                 theta = sim.step(u).observation.tip_angle
             except StepFailedError:
                 errors.extend([math.pi] * (steps - k - 1))
                 break
         scores.append(math.degrees(float(np.mean(errors))))
-    return scores
+        chatter.append(rms_step_kpa(pressures, settle))
+    return scores, chatter
+
+
+def rms_step_kpa(pressures, skip: int = 0) -> float:
+    """[kPa] the RMS of the pressure's steps u_t - u_{t-1} after the first ``skip`` of them."""
+    steps = np.diff(np.asarray(pressures, float))[skip:]
+    return float(np.sqrt(np.mean(steps ** 2))) / 1e3 if len(steps) else 0.0
+
+
+def errors_deg(controller, references, config: FingerConfig, sim=None, steps: int = STEPS,
+               ramp_in: float = RAMP_IN) -> list[float]:
+    """The paper's average tracking error [deg] on each reference (closed_loop)."""
+    return closed_loop(controller, references, config, sim, steps, ramp_in)[0]
 
 
 def fingerprint(config: FingerConfig) -> str:
@@ -74,7 +107,7 @@ def oracle_floors(config: FingerConfig, seeds: Sequence[int], steps: int = STEPS
     """The oracle's average error [deg] on each validation reference (from ``cache`` if it has them)."""
     from finger_sim.oracle import follow
 
-    key = f"{fingerprint(config)}/{steps}"
+    key = f"{fingerprint(config)}/{steps}/ramp{RAMP_IN:g}"
     path = Path(cache) / "oracle_floors.json" if cache else None
     stored: dict = {}
     if path and path.is_file():
@@ -85,9 +118,11 @@ def oracle_floors(config: FingerConfig, seeds: Sequence[int], steps: int = STEPS
     entry = stored.get(key, {}) if isinstance(stored.get(key), dict) else {}
     missing = [s for s in seeds if str(s) not in entry]
     if missing:
-        model = FingerSim(config).model
+        sim = FingerSim(config)
+        rest = sim.observe().tip_angle
         for s in missing:
-            run = follow(model, random_training(s, duration=steps * config.solver.dt), steps)
+            reference = blend_in(random_training(s, duration=steps * config.solver.dt), rest)
+            run = follow(sim.model, reference, steps)
             entry[str(s)] = float(run.error_deg.mean())
         if path:
             stored[key] = entry
@@ -99,7 +134,8 @@ def oracle_floors(config: FingerConfig, seeds: Sequence[int], steps: int = STEPS
 
 
 class ValidationObjective:
-    """``score(controller)``: the geometric mean over the references of (its error - the oracle's)."""
+    """``score(controller)``: the geometric mean over the references of (its error - the oracle's +
+    the chatter charge). ``samples`` counts the plant steps it has run (every sample counts)."""
 
     def __init__(self, config: FingerConfig | None = None, seeds: Sequence[int] = VALIDATION_SEEDS,
                  steps: int = STEPS, cache: Path | None = None, floors: Sequence[float] | None = None):
@@ -112,17 +148,28 @@ class ValidationObjective:
         if len(self.floors) != len(self.seeds):
             raise ValueError(f"{len(self.floors)} oracle floors for {len(self.seeds)} references")
         self.sim = FingerSim(self.config)
+        self.samples = 0
+        self.last_chatter: list[float] = []
+        """[kPa] the RMS pressure steps of the last controller evaluated, per reference."""
 
     def errors(self, controller) -> list[float]:
-        """The paper's average error [deg] on each reference."""
-        return errors_deg(controller, self.references, self.config, self.sim, self.steps)
+        """The paper's average error [deg] on each reference (and ``last_chatter``)."""
+        errors, self.last_chatter = closed_loop(controller, self.references, self.config, self.sim, self.steps)
+        self.samples += len(self.references) * self.steps
+        return errors
 
-    def excess(self, errors: Sequence[float]) -> list[float]:
-        return [max(e - f, EXCESS_FLOOR_DEG) for e, f in zip(errors, self.floors)]
+    def excess(self, errors: Sequence[float], chatter: Sequence[float] | None = None) -> list[float]:
+        """Per reference: the error in excess of the oracle's, plus the chatter charge where given."""
+        chatter = [0.0] * len(errors) if chatter is None else chatter
+        return [max(e - f, EXCESS_FLOOR_DEG) + CHATTER_DEG_PER_KPA * c for e, f, c in zip(errors, self.floors, chatter)]
 
     def score(self, controller) -> float:
-        return geometric_mean(self.excess(self.errors(controller)))
+        errors = self.errors(controller)
+        return geometric_mean(self.excess(errors, self.last_chatter))
 
     def describe(self) -> dict:
-        return dict(objective="geometric mean over the references of (average |e| - the oracle's) [deg]",
-                    validation_seeds=list(self.seeds), steps=self.steps, oracle_floors_deg=list(self.floors))
+        return dict(objective="geometric mean over the references of (average |e| - the oracle's + "
+                              f"{CHATTER_DEG_PER_KPA:g} deg/kPa x RMS pressure step after {SETTLE_S:g} s) [deg], "
+                              f"references blended in from rest over {RAMP_IN:g} s",
+                    validation_seeds=list(self.seeds), steps=self.steps, oracle_floors_deg=list(self.floors),
+                    chatter_deg_per_kpa=CHATTER_DEG_PER_KPA, ramp_in_s=RAMP_IN, samples=self.samples)

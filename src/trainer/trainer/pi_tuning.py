@@ -3,7 +3,8 @@
 The closed loop runs in process (simulator core, no DDS), 400 steps from rest on the validation
 references of the training family (``objective.VALIDATION_SEEDS``, never the test trajectory); the
 score is ``objective.ValidationObjective``'s: the geometric mean of the average error in excess of
-the feasibility oracle's, in degrees. The grid is logarithmic (factor 2) and
+the feasibility oracle's plus the chatter charge (RMS pressure step), in degrees: a gain at the
+edge of stability rings and loses. The grid is logarithmic (factor 2) and
 centred on gains that keep the loop stable on the default finger; the best pair is written as
 an ``fmc_weights/1`` file (the PI is the linear FMC w = [-(kp + ki dt), kp]) and as the
 ``pi_controller`` node's params file.
@@ -36,8 +37,9 @@ def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig
     pairs = list(itertools.product(kp_grid, ki_grid))
     for i, (kp, ki) in enumerate(pairs):
         errors = objective.errors(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
-        table.append(dict(kp=kp, ki=ki, validation_excess_deg=geometric_mean(objective.excess(errors)),
-                          validation_error_deg=geometric_mean(errors)))
+        chatter = objective.last_chatter
+        table.append(dict(kp=kp, ki=ki, validation_excess_deg=geometric_mean(objective.excess(errors, chatter)),
+                          validation_error_deg=geometric_mean(errors), rms_step_kpa=geometric_mean(chatter)))
         if progress:
             progress(i + 1, len(pairs))
     best = min(table, key=lambda row: row["validation_excess_deg"])
@@ -66,3 +68,34 @@ def write_pi(result: dict, folder: Path) -> dict[str, Path]:
         {"/**": {"ros__parameters": {"use_sim_time": True, "kp": float(kp), "ki": float(ki),
                                         "dt": float(result["dt"]), "p_max": float(result["p_max"])}}}, sort_keys=False))
     return dict(weights=weights, params=params)
+
+
+def read_pi_gains(path, dt: float, p_max: float, plant: str) -> tuple[float, float]:
+    """(kp, ki) of a PI file: the ``pi_controller`` node's params file or a ``pi.yaml`` (fmc_weights/1)
+    written by ``write_pi``. ValueError (one line, the file and the field) for anything else, or for a
+    PI made for another plant (its dt or p_max differ from this plant's)."""
+    from finger_common.files import InputFileError, read_text
+
+    where = str(path)
+    try:
+        data = yaml.safe_load(read_text(Path(path), what="PI file"))
+    except InputFileError as exc:
+        raise ValueError(str(exc)) from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{where}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    if isinstance(data, dict) and isinstance(data.get("/**"), dict):  # a node's params file
+        params = (data["/**"].get("ros__parameters") or {})
+    elif isinstance(data, dict) and data.get("schema") == "fmc_weights/1":
+        params = dict(data.get("provenance") or {}, dt=data.get("dt"), p_max=data.get("p_max"))
+    else:
+        raise ValueError(f"{where}: not a PI file (a pi_controller params file or a pi.yaml from `trainer pi`)")
+    values = {}
+    for key in ("kp", "ki", "dt", "p_max"):
+        v = params.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v == v or abs(v) == float("inf"):
+            raise ValueError(f"{where}: {key} must be a number, got {v!r}")
+        values[key] = float(v)
+    if abs(values["dt"] - dt) > 1e-12 or abs(values["p_max"] - p_max) > 1e-9:
+        raise ValueError(f"{where}: a PI for another plant (dt {values['dt']:g} s, p_max {values['p_max']:g} Pa; "
+                         f"the {plant} plant has dt {dt:g} s, p_max {p_max:g} Pa)")
+    return values["kp"], values["ki"]

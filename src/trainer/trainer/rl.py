@@ -3,14 +3,16 @@
 Two kinds, three algorithms each (``train(Settings(kind, algorithm, ...))``):
 
 - ``fmc``: the paper's finite memory controllers (Algorithms 1-3). The observation is the error
-  memory [e_t ... e_{t-k}] and the actor is a single layer: DDPG ``net_arch pi=[]`` is
-  tanh(w . e + b) (the paper's tanh); SAC ``pi=[]`` has a linear mean (the paper's linear) that
-  SB3 squashes by tanh into the action bound, so its deterministic action is tanh(w . e + b)
-  too; DQN's Q-network scores each increment of F from the error memory through one hidden layer
-  of 64 sigmoid units (the paper's sigmoid, where it can shape the scores; on the output it could
-  not hold this reward's negative returns). Measured on the test trajectory in process after
-  12 000 samples: one linear layer (the previous FMC-DQN) 20.4 deg, as it cannot hold a return
-  quadratic in the errors; the sigmoid hidden layer 0.53 deg. Exported as ``fmc_weights/1`` files the ``fmc_controller`` node loads.
+  memory [e_t ... e_{t-k}] and the actor is a single layer without a bias (fmc_policies): DDPG
+  ``net_arch pi=[]`` is tanh(w . e) (the paper's tanh); SAC ``pi=[]`` has a linear mean (the
+  paper's linear) that SB3 squashes by tanh into the action bound, so its deterministic action is
+  tanh(w . e) too; DQN's Q-network is one layer of sigmoid scores over the increments,
+  sigmoid(W e + b) (the paper's sigmoid; ``dqn_hidden_units`` > 0 gives the earlier variant
+  with a hidden layer, its own row). The set-up a practitioner would use is in Settings, each
+  choice a named field: the actor starts as the tuned PI, learning starts after one batch, several
+  updates per sample, separate actor and critic rates, small exploration, a normalised reward, a
+  critic that also sees theta, the reference preview and the pressure. Exported as
+  ``fmc_weights/1`` files the ``fmc_controller`` node loads.
 - ``rl``: the paper's plain RL controllers for comparison: three-layer networks (two hidden
   layers of 64) with ReLU (DDPG), sigmoid (DQN) and ReLU (SAC), observing the tip angle, the
   reference and the pressure (envs.py). Exported as an ``rl_policy/1`` folder (policy.py) the
@@ -50,6 +52,12 @@ from .envs import FingerTrackingEnv
 from .objective import VALIDATION_SEEDS, ValidationObjective, geometric_mean
 
 KINDS = ("fmc", "rl")
+ACTOR_INITS = ("pi", "zero", "random")
+CRITIC_INPUTS = ("context", "errors")
+REFERENCE_PI = {"physical": (4000.0, 640000.0), "linear": (2e4, 3.2e6)}
+"""(kp [Pa/rad], ki [Pa/(rad s)]) the FMC actors start from on each plant: the physical finger's is the
+shipped pi_controller.yaml (`trainer pi`, 2026-12-18; a test keeps the two equal), the linear toy's
+the grid's choice on the training family in the committed linear-toy report (docs/reproduction.md)."""
 CHECKPOINT_SAMPLES = (400, 800, 2000, 4000, 8000, 20000)
 """Sample counts at which the best controller so far is kept (the paper's 400-sample claim)."""
 ALGORITHMS = ("ddpg", "dqn", "sac")
@@ -96,6 +104,39 @@ class Settings:
     validation runs 6 references of 400 steps, six times an episode's simulation."""
     hyperparameters: dict = field(default_factory=dict)
     """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
+    actor_init: str = field(default="pi", metadata=dict(choices=ACTOR_INITS))
+    """FMC actors (DDPG, SAC): the taps they start from. 'pi': the plant's tuned PI (REFERENCE_PI, or
+    --initial-pi) written in the actor's units, so training starts from a stable loop; 'zero': no
+    taps; 'random': PyTorch's uniform draw (the paper's "randomly initialize", about +-0.45 per
+    degree: 3 times the PI's gain with random signs)."""
+    initial_pi: str = ""
+    """A PI params or weights file (pi_controller.yaml or pi.yaml from `trainer pi`) for actor_init 'pi',
+    instead of REFERENCE_PI; its dt and p_max must be the plant's."""
+    learning_starts: int = field(default=256, metadata=dict(range=(1, 10**7), unit="samples"))
+    """Samples before the first update: one batch (what acts before it: ``warmup``)."""
+    warmup: str = field(default="actor", metadata=dict(choices=("actor", "uniform")))
+    """FMC actors: what acts before learning starts. 'actor': the initial actor plus the exploration
+    noise; 'uniform': SB3's uniform random actions (bang-bang increments of +-action_bound)."""
+    gradient_steps: int = field(default=4, metadata=dict(range=(1, 100)))
+    """Updates per sample (every algorithm's train_freq is 1 step)."""
+    actor_learning_rate: float = field(default=1e-4, metadata=dict(range=(1e-8, 1.0)))
+    """Adam's rate for the FMC actor (DDPG, SAC); each step moves the taps by about this much (per
+    degree, in units of action_bound), so it must be small against the PI's taps (about 0.08)."""
+    critic_learning_rate: float = field(default=1e-3, metadata=dict(range=(1e-8, 1.0)))
+    """Adam's rate for the critics (and DQN's Q-network, FMC kind)."""
+    exploration_sigma: float = field(default=0.015, metadata=dict(range=(0.0, 1.0), unit="of action_bound"))
+    """DDPG's Gaussian action noise (0.015 * 8 kPa = 120 Pa a step): it adds to an increment, so it
+    accumulates into a random walk of the pressure."""
+    reward_normalisation: bool = True
+    """The agent learns from (1 - gamma) (r - floor) / -floor, in [0, 1 - gamma] per step, so that
+    returns lie in [0, 1] (needed by FMC-DQN's sigmoid scores, and the critics' scale for every
+    method); needs reward_floor."""
+    critic_inputs: str = field(default="context", metadata=dict(choices=CRITIC_INPUTS))
+    """FMC kind: what the critic sees besides the action. 'context': the errors and theta, the
+    reference and the next one, and the pressure (fmc_policies); 'errors': the errors only, as the actor."""
+    dqn_hidden_units: int = field(default=0, metadata=dict(range=(0, 4096)))
+    """FMC-DQN: 0, the paper's single layer of sigmoid scores; > 0, a hidden layer of that many sigmoid
+    units before linear scores (the earlier variant, reported as its own row)."""
     mesh_nodes: int = field(default=0, metadata=dict(range=(0, 200_000)))
     """0: the plant's own mesh."""
     plant: str = field(default="physical", metadata=dict(choices=PLANTS))
@@ -107,6 +148,25 @@ class Settings:
         self.config()  # the plant's own checks (ConfigError, a ValueError: e.g. mesh_nodes in [50, 200000])
         if self.hyperparameters:
             self._check_hyperparameters()
+        if self.reward_normalisation and self.reward_floor is None:
+            raise ValueError("reward_normalisation needs a reward_floor (it maps [floor, 0] onto [0, 1 - gamma])")
+        if self.kind == "fmc" and self.actor_init == "pi" and self.algorithm != "dqn":
+            self.initial_gains()  # a PI file for another plant is one line now, not after the simulator is built
+
+    def initial_gains(self) -> tuple[float, float]:
+        """(kp, ki) of the PI the FMC actor starts from (ValueError naming the file for a wrong one)."""
+        if not self.initial_pi:
+            return REFERENCE_PI[self.plant]
+        from .pi_tuning import read_pi_gains
+
+        cfg = self.config()
+        return read_pi_gains(self.initial_pi, cfg.solver.dt, cfg.limits.p_max, self.plant)
+
+    @property
+    def gamma(self) -> float:
+        hp = dict(DEFAULTS[(self.kind, self.algorithm)])
+        hp.update(self.hyperparameters)
+        return float(hp.get("gamma", 0.99))
 
     def _check_hyperparameters(self):
         """Only what the SB3 constructor takes (and this project's ``noise``): a typo is one line, not
@@ -130,15 +190,14 @@ class Settings:
         return plant_config(self.plant, **({"mesh_nodes": self.mesh_nodes} if self.mesh_nodes else {}))
 
 
-# SB3 constructor arguments per (kind, algorithm); measured choices, see the README's trainer section
+# SB3 constructor arguments per (kind, algorithm); the FMC kind's rates, warm-up, updates and noise
+# come from Settings (sb3_arguments), the plain RL controllers' are the measured choices below
 DEFAULTS = {
-    ("fmc", "ddpg"): dict(learning_rate=3e-3, gamma=0.9, batch_size=256, learning_starts=400, noise=0.05,
-                          policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]))),
-    ("fmc", "sac"): dict(learning_rate=3e-3, gamma=0.9, batch_size=256, learning_starts=400, target_entropy=-3.0,
+    ("fmc", "ddpg"): dict(gamma=0.9, batch_size=256, policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]))),
+    ("fmc", "sac"): dict(gamma=0.9, batch_size=256, target_entropy=-3.0,
                          policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]), log_std_init=-3.0)),
-    ("fmc", "dqn"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400,
-                         exploration_fraction=0.3, exploration_final_eps=0.02, target_update_interval=400,
-                         train_freq=1, policy_kwargs=dict(net_arch=[64], activation_fn="sigmoid")),
+    ("fmc", "dqn"): dict(gamma=0.9, batch_size=256, exploration_fraction=0.3, exploration_final_eps=0.02,
+                         target_update_interval=400, policy_kwargs=dict(net_arch=[])),
     ("rl", "ddpg"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400, noise=0.05,
                          policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=[64, 64]), activation_fn="relu")),
     ("rl", "sac"): dict(learning_rate=1e-3, gamma=0.9, batch_size=256, learning_starts=400, target_entropy=-3.0,
@@ -148,31 +207,67 @@ DEFAULTS = {
                         exploration_fraction=0.3, exploration_final_eps=0.02, target_update_interval=400,
                         train_freq=1, policy_kwargs=dict(net_arch=[64, 64], activation_fn="sigmoid")),
 }
-"""Measured choices (README, trainer section): the actor sees errors in degrees, increments of up to
-20 kPa (``Settings.action_bound``), exploration small enough that the random walk it adds to the
-pressure (the action is an increment) does not swamp tracking: Gaussian sigma 0.05 (1 kPa) for DDPG,
-SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps about 1.8 kPa of noise), and a
-short horizon (gamma 0.9, about the finger's rise time of 10-15 steps)."""
+"""The plain RL controllers' choices (docs/training.md): the actor sees errors in degrees, increments
+of up to 0.8 p_max (``Settings.action_bound``), exploration small enough that the random walk it
+adds to the pressure (the action is an increment) does not swamp tracking: Gaussian sigma 0.05 for
+DDPG, SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps about 1.8 kPa of
+noise), and a short horizon (gamma 0.9, about the finger's rise time of 10-15 steps)."""
+
+
+def sb3_arguments(settings: Settings) -> dict:
+    """The SB3 constructor arguments of a training (plus this project's ``noise`` and
+    ``actor_learning_rate``): DEFAULTS, the FMC kind's named settings, then ``hyperparameters``."""
+    hp = json.loads(json.dumps(DEFAULTS[(settings.kind, settings.algorithm)]))  # a deep copy
+    if settings.kind == "fmc":
+        hp.update(learning_rate=settings.critic_learning_rate, learning_starts=settings.learning_starts,
+                  train_freq=1, gradient_steps=settings.gradient_steps)
+        if settings.algorithm == "ddpg":
+            hp["noise"] = settings.exploration_sigma
+        if settings.algorithm in ("ddpg", "sac"):
+            hp["actor_learning_rate"] = settings.actor_learning_rate
+        if settings.algorithm == "dqn" and settings.dqn_hidden_units:
+            hp["policy_kwargs"] = dict(net_arch=[settings.dqn_hidden_units], activation_fn="sigmoid")
+    hp.update(settings.hyperparameters)
+    return hp
+
+
+def env_arguments(settings: Settings) -> dict:
+    """The environment a training's agent sees (make_env; the topic backend's vectorised one too)."""
+    if settings.kind == "rl":
+        observation = "tip"
+    else:
+        observation = "context" if settings.critic_inputs == "context" and settings.algorithm != "dqn" else "errors"
+    scale, shift = 1.0, 0.0
+    if settings.reward_normalisation:  # [floor, 0] -> [0, 1 - gamma]
+        scale = (1.0 - settings.gamma) / -settings.reward_floor
+        shift = 1.0 - settings.gamma
+    return dict(observation=observation, memory_units=settings.memory_units,
+                action="discrete" if settings.algorithm == "dqn" else "continuous", action_bound=settings.action_bound,
+                increments=settings.increments, reward_floor=settings.reward_floor, reward=settings.reward,
+                reward_scale=scale, reward_shift=shift)
 
 
 def make_env(settings: Settings, backend=None, sim=None, episode_steps: int = 400) -> FingerTrackingEnv:
-    return FingerTrackingEnv(
-        observation="errors" if settings.kind == "fmc" else "tip", memory_units=settings.memory_units,
-        action="discrete" if settings.algorithm == "dqn" else "continuous", action_bound=settings.action_bound,
-        increments=settings.increments, episode_steps=episode_steps, reward_floor=settings.reward_floor,
-        reward=settings.reward,
-        config=None if sim else settings.config(),
-        sim=sim, backend=backend)
+    return FingerTrackingEnv(**env_arguments(settings), episode_steps=episode_steps,
+                             config=None if sim else settings.config(), sim=sim, backend=backend)
+
+
+def pi_taps(kp: float, ki: float, env: FingerTrackingEnv) -> list[float]:
+    """The incremental PI as the FMC actor's taps, in its units (errors per error_unit, increments per
+    action_bound, tanh(z) ~ z where the PI's increments are small against the bound); 0 on the older taps."""
+    w = [-(kp + ki * env.dt), kp] + [0.0] * env.k
+    return [wi * env.error_unit / env.action_bound for wi in w[:env.k + 1]]
 
 
 def make_model(settings: Settings, env, tensorboard_log: str | None = None):
-    """The SB3 algorithm configured for the paper's actor."""
+    """The SB3 algorithm configured for the paper's actor (fmc_policies for the FMC kind)."""
     import torch
     from stable_baselines3 import DDPG, DQN, SAC
     from stable_baselines3.common.noise import NormalActionNoise
 
-    hp = dict(DEFAULTS[(settings.kind, settings.algorithm)])
-    hp.update(settings.hyperparameters)
+    from . import fmc_policies
+
+    hp = sb3_arguments(settings)
     policy_kwargs = dict(hp.pop("policy_kwargs"))
     if "activation_fn" in policy_kwargs:
         policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "sigmoid": torch.nn.Sigmoid,
@@ -180,9 +275,27 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
     noise = hp.pop("noise", None)
     if noise:
         hp["action_noise"] = NormalActionNoise(np.zeros(1), noise * np.ones(1))
-    algorithm = {"ddpg": DDPG, "dqn": DQN, "sac": SAC}[settings.algorithm]
-    return algorithm("MlpPolicy", env, seed=settings.seed, policy_kwargs=policy_kwargs,
-                     tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
+    actor_rate = hp.pop("actor_learning_rate", None)
+    policy, algorithm = "MlpPolicy", {"ddpg": DDPG, "dqn": DQN, "sac": SAC}[settings.algorithm]
+    fmc = settings.kind == "fmc"
+    if fmc and settings.algorithm == "ddpg":
+        algorithm = fmc_policies.FmcDDPG
+        policy = fmc_policies.FmcTD3Policy if env.obs_kind == "context" else policy
+    elif fmc and settings.algorithm == "sac":
+        algorithm = fmc_policies.FmcSAC
+        policy = fmc_policies.FmcSACPolicy if env.obs_kind == "context" else policy
+    elif fmc and not settings.dqn_hidden_units and not policy_kwargs.get("net_arch"):
+        policy = fmc_policies.SigmoidScoresPolicy
+    model = algorithm(policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
+                      tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
+    if fmc and settings.algorithm != "dqn":
+        model.actor_learning_rate = actor_rate
+        model.warmup_with_actor = settings.warmup == "actor"
+        fmc_policies.freeze_actor_bias(model)
+        if settings.actor_init != "random":
+            taps = pi_taps(*settings.initial_gains(), env) if settings.actor_init == "pi" else [0.0] * (env.k + 1)
+            fmc_policies.set_actor_taps(model, taps)
+    return model
 
 
 # ----------------------------------------------------------------------------- export
@@ -191,7 +304,7 @@ def fmc_of(model, env: FingerTrackingEnv, provenance: dict | None = None):
     """The FMC inside a trained SB3 model, in physical units (weights per rad)."""
     from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController
 
-    if env.act_kind == "discrete":  # Sequential(Linear) or Sequential(Linear, Sigmoid, Linear)
+    if env.act_kind == "discrete":  # Sequential(Linear, Sigmoid) (argmax: that of the Linear) or (Linear, Sigmoid, Linear)
         layers = [m for m in model.q_net.q_net if hasattr(m, "weight")]
         if len(layers) > 2:
             raise ValueError(f"an FMC-DQN has at most one (sigmoid) hidden layer, this Q-network has {len(layers) - 1}")
@@ -211,13 +324,15 @@ def fmc_of(model, env: FingerTrackingEnv, provenance: dict | None = None):
                                               tuple(float(x) for x in b), tuple(float(f) for f in env.increments),
                                               env.p_max, provenance=provenance or {},
                                               hidden_weights=hidden_w, hidden_bias=hidden_b)
-    import torch
+    from .fmc_policies import actor_layer
 
-    mu = model.actor.mu  # DDPG: Sequential(Linear, Tanh); SAC: the Linear mean (squashed by tanh after)
-    layer = mu[0] if isinstance(mu, torch.nn.Sequential) else mu
+    layer = actor_layer(model)
     w = layer.weight.detach().cpu().numpy().ravel() / env.error_unit
-    return FiniteMemoryController(tuple(float(x) for x in w), float(layer.bias.detach().cpu().numpy()[0]), "tanh",
-                                  env.action_bound, env.p_max, provenance=provenance or {})
+    bias = float(layer.bias.detach().cpu().numpy()[0])
+    if bias != 0.0:
+        raise ValueError(f"the actor has a bias ({bias:g}): the paper's FMC has none (a constant ramp of the pressure)")
+    return FiniteMemoryController(tuple(float(x) for x in w), 0.0, "tanh", env.action_bound, env.p_max,
+                                  provenance=provenance or {})
 
 
 def controller_of(model, env: FingerTrackingEnv, settings: Settings):
@@ -313,24 +428,26 @@ class TrainingRun:
         self._last_steps = env_steps
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
                     or n == 1 or n == self.settings.episodes)
-        val = excess = math.nan
+        val = excess = chatter = math.nan
         if validate:
             errors = self.objective.errors(controller_of(model, self.env, self.settings))
-            val, excess = geometric_mean(errors), geometric_mean(self.objective.excess(errors))
+            val, chatter = geometric_mean(errors), geometric_mean(self.objective.last_chatter)
+            excess = geometric_mean(self.objective.excess(errors, self.objective.last_chatter))
         wall = time.perf_counter() - self.t0
         score = -mean_reward if self.settings.selection == "episode" else excess
         improved = validate and score < self.best_score
         if improved:
             self.best_score = score
-            self.best_at = dict(episode=n, env_steps=env_steps, wall_time_s=round(wall, 2),
-                                mean_episode_reward=mean_reward, validation_error_deg=val,
-                                validation_excess_deg=excess)
+            self.best_at = dict(episode=n, env_steps=env_steps, samples=env_steps + self.objective.samples,
+                                wall_time_s=round(wall, 2), mean_episode_reward=mean_reward,
+                                validation_error_deg=val, validation_excess_deg=excess, rms_step_kpa=chatter)
             export(model, self.env, self.settings, self.artifact, self.provenance(final=False))
         for c in checkpoints:  # what a training stopped after c samples would have returned
             self._checkpoint(c)
-        self.history.append(dict(episode=n, env_steps=env_steps, wall_time_s=round(wall, 3),
+        self.history.append(dict(episode=n, env_steps=env_steps, validation_samples=self.objective.samples,
+                                 samples=env_steps + self.objective.samples, wall_time_s=round(wall, 3),
                                  mean_episode_reward=mean_reward, validation_error_deg=val,
-                                 validation_excess_deg=excess, best=improved))
+                                 validation_excess_deg=excess, rms_step_kpa=chatter, best=improved))
         model.logger.record("finger/mean_episode_reward", mean_reward)
         if validate:
             model.logger.record("finger/validation_error_deg", val)
@@ -357,18 +474,20 @@ class TrainingRun:
 
     def provenance(self, final: bool, interrupted: bool = False) -> dict:
         s = self.settings
-        hp = dict(DEFAULTS[(s.kind, s.algorithm)])
-        hp.update(s.hyperparameters)
+        hp = sb3_arguments(s)
         return dict(
             algorithm=f"{s.label} (stable-baselines3 {s.algorithm.upper()}, "
                       + ("single-layer actor" if s.kind == "fmc" else "three-layer networks") + ")",
             run=self.name, seed=s.seed, training_samples=self.best_at.get("env_steps", 0),
+            samples_with_validation=self.best_at.get("samples", 0),
             episodes=self.best_at.get("episode", 0), episodes_run=len(self.episode_rewards),
             selection=s.selection, validation_seeds=list(s.validation_seeds), validate_every=s.validate_every,
             best=dict(self.best_at), date=datetime.date.today().isoformat(),
             complete=final and not interrupted, interrupted=interrupted,
             config=dict(memory_units=s.memory_units, action_bound=s.action_bound, increments=list(s.increments),
-                        reward_floor=s.reward_floor, reward=s.reward,
+                        reward_floor=s.reward_floor, reward=s.reward, actor_init=s.actor_init,
+                        initial_gains=list(s.initial_gains()) if s.actor_init == "pi" and s.algorithm != "dqn" and s.kind == "fmc" else None,
+                        critic_inputs=s.critic_inputs, reward_normalisation=s.reward_normalisation, warmup=s.warmup,
                         mesh_nodes=s.mesh_nodes or s.config().mesh_nodes, plant=s.plant, sb3=json.loads(json.dumps(hp, default=str))),
         )
 
@@ -426,7 +545,8 @@ class TrainingRun:
                           note="sb3_s: the rest, i.e. SB3's gradient steps, action selection and buffer")
         summary = dict(timing=timing, label=self.settings.label, settings=asdict(self.settings), artifact=str(self.artifact),
                        wall_time_s=round(wall, 2), episodes_run=len(self.episode_rewards),
-                       env_steps=int(model.num_timesteps), interrupted=interrupted,
+                       env_steps=int(model.num_timesteps), validation_samples=self.objective.samples,
+                       samples=int(model.num_timesteps) + self.objective.samples, interrupted=interrupted,
                        best=self.best_at, checkpoints=self.checkpoints, objective=self.objective.describe(),
                        machine=f"{platform.machine()}, {os.cpu_count()} cores",
                        provenance=self.provenance(final=True, interrupted=interrupted))

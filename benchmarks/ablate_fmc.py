@@ -1,0 +1,140 @@
+"""The FMC trainings' set-up, one choice at a time: each variant reverts one setting of rl.Settings
+to the earlier (or the paper's plain) choice, trains, and is scored on what matters:
+
+- its own training objective: the mean reward the agent learns from (-1000 e^2 clipped at -1, before
+  normalisation), on 8 training references (seeds 2000-2007) through the environment's ramp-in;
+- the selection score (objective.py, with its chatter charge) and the test trajectory's error and
+  RMS pressure step (in process, no ramp: as Table 5.1);
+- the same for the start PI itself, for reference.
+
+    PYTHONPATH=$(ls -d src/*/ | tr '\\n' ':') python benchmarks/ablate_fmc.py [--plant linear] \
+        [--algorithm ddpg] [--episodes 20] [--seed 0] [--variants all|name,name] [--chatter]
+
+``--chatter`` prints instead the PI's error and RMS pressure step on two validation references and
+`test` for a few gains (the basis of objective.CHATTER_DEG_PER_KPA).
+"""
+import os
+
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+for _pkg in ("finger_sim", "finger_common", "fmc_controller", "trainer", "rl_controller"):
+    sys.path.insert(0, str(ROOT / "src" / _pkg))
+
+from finger_sim import FingerSim  # noqa: E402
+from finger_sim.reference import random_training, trajectory_from_spec  # noqa: E402
+from fmc_controller import pi_controller  # noqa: E402
+from trainer.objective import VALIDATION_SEEDS, ValidationObjective, closed_loop  # noqa: E402
+from trainer.rl import REFERENCE_PI, Settings, make_env, train  # noqa: E402
+
+OWN_SEEDS = tuple(range(2000, 2008))
+VARIANTS = {
+    "new set-up": {},
+    "actor from zero": dict(actor_init="zero"),
+    "actor random (PyTorch)": dict(actor_init="random"),
+    "uniform warm-up, 400": dict(warmup="uniform", learning_starts=400),
+    "1 update per sample": dict(gradient_steps=1),
+    "one rate 3e-3": dict(actor_learning_rate=3e-3, critic_learning_rate=3e-3),
+    "sigma 0.05": dict(exploration_sigma=0.05),
+    "no reward normalisation": dict(reward_normalisation=False),
+    "critic sees errors only": dict(critic_inputs="errors"),
+    "earlier set-up (all reverted)": dict(actor_init="random", warmup="uniform", learning_starts=400, gradient_steps=1,
+                                          actor_learning_rate=3e-3, critic_learning_rate=3e-3,
+                                          exploration_sigma=0.05, reward_normalisation=False,
+                                          critic_inputs="errors"),
+}
+
+
+def own_objective(controller, settings: Settings, sim) -> float:
+    """The mean clipped reward per step on OWN_SEEDS, through the environment (ramp-in) as in training."""
+    env = make_env(dataclasses.replace(settings, reward_normalisation=False), sim=sim)
+    total, n = 0.0, 0
+    for seed in OWN_SEEDS:
+        env.reset(options={"reference": random_training(seed, duration=env.episode_steps * env.dt)})
+        memory = controller.initial_state()
+        theta = env._last.tip_angle
+        for k in range(env.episode_steps):
+            u, memory = controller.act(memory, theta, [env.target(k), env.target(k + 1)])
+            _, reward, done, _, _ = _step_to(env, u)
+            theta = env._last.tip_angle
+            total, n = total + reward, n + 1
+            if done:
+                break
+    return total / n
+
+
+def _step_to(env, u):
+    """One env step to the absolute pressure u (the controller's), through the env's own bookkeeping."""
+    env.u = u
+    env.backend.send(u)
+    return env.finish_step(env.backend.receive)
+
+
+def test_figures(controller, sim) -> tuple[float, float]:
+    errors, chatter = closed_loop(controller, [trajectory_from_spec("test")], sim.model.config, sim, 400, ramp_in=0.0)
+    return errors[0], chatter[0]
+
+
+def chatter_table(plant: str) -> None:
+    settings = Settings(plant=plant, actor_init="zero")
+    sim = FingerSim(settings.config())
+    cfg = sim.model.config
+    refs = {str(s): random_training(s, duration=20.0) for s in (1000, 1003)}
+    refs["test"] = trajectory_from_spec("test")
+    for name, ref in refs.items():
+        for kp, ki in ((2000, 640000), (4000, 640000), (8000, 640000)):
+            errors, chatter = closed_loop(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max), [ref], cfg, sim, 400,
+                                          ramp_in=0.0 if name == "test" else 1.0)
+            print(f"{name:>5}  kp {kp:>6g}  ki {ki:>8g}: error {errors[0]:.3f} deg, RMS pressure step "
+                  f"{chatter[0]:.3f} kPa", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plant", default="linear", choices=("linear", "physical"))
+    ap.add_argument("--algorithm", default="ddpg", choices=("ddpg", "sac"))
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--variants", default="all")
+    ap.add_argument("--chatter", action="store_true")
+    args = ap.parse_args()
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; plant {args.plant}", flush=True)
+    if args.chatter:
+        chatter_table(args.plant)
+        return
+    names = list(VARIANTS) if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
+    base = Settings(plant=args.plant, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed)
+    sim = FingerSim(base.config())
+    cfg = sim.model.config
+    kp, ki = REFERENCE_PI[args.plant]
+    pi = pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max)
+    objective = ValidationObjective(cfg, VALIDATION_SEEDS, cache=ROOT / "runs")
+    e, c = test_figures(pi, sim)
+    print(f"{'start PI':<32} own {own_objective(pi, base, sim):+.4f}  selection {objective.score(pi):.4f} deg  "
+          f"test {e:.4f} deg, {c:.3f} kPa", flush=True)
+    from fmc_controller import load_weights
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            settings = dataclasses.replace(base, **VARIANTS[name])
+            t0 = time.perf_counter()
+            summary = train(settings, Path(tmp), name.replace(" ", "_"), progress=False, floors=objective.floors)
+            controller, _ = load_weights(summary["artifact"])
+            e, c = test_figures(controller, sim)
+            print(f"{name:<32} own {own_objective(controller, base, sim):+.4f}  selection "
+                  f"{summary['best']['validation_excess_deg']:.4f} deg  test {e:.4f} deg, {c:.3f} kPa  "
+                  f"({summary['env_steps']} + {summary['validation_samples']} validation samples, "
+                  f"{time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()

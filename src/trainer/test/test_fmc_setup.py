@@ -1,0 +1,184 @@
+"""The FMC trainings as a practitioner sets them up: the paper's actor exactly (no bias, DQN's single
+layer of sigmoid scores), started from the PI, two learning rates, a normalised reward, a critic that
+sees more than the actor, and the one-line refusals of bad settings and files."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from finger_sim import FingerSim
+from finger_sim.config import linear_finger
+from fmc_controller import FiniteMemoryController, WeightsFileError, load_weights, pi_controller, save_weights
+from fmc_controller.fmc import FmcState
+from trainer.envs import CONTEXT
+from trainer.rl import REFERENCE_PI, Settings, fmc_of, make_env, make_model, pi_taps
+
+COARSE = 150
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return FingerSim(linear_finger().replace(mesh_nodes=COARSE))
+
+
+def _settings(**changes) -> Settings:
+    return Settings(plant="linear", mesh_nodes=COARSE, **changes)
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "sac"])
+def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algorithm):
+    settings = _settings(algorithm=algorithm, learning_starts=64, gradient_steps=2)
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    start = fmc_of(model, env)
+    assert start.bias == 0.0
+    kp, ki = REFERENCE_PI["linear"]
+    pi = pi_controller(kp, ki, env.dt, env.p_max)
+    state = FmcState((0.0,) * 5, 10e3)
+    for e in (1e-4, -3e-4):  # small errors: tanh(z) ~ z, so the FMC's increment is the PI's
+        u_fmc, _ = start.step(state, e, 0.0)
+        u_pi, _ = pi.step(FmcState((0.0, 0.0), 10e3), e, 0.0)
+        assert u_fmc - 10e3 == pytest.approx(u_pi - 10e3, rel=2e-3)
+    model.learn(200)
+    trained = fmc_of(model, env)
+    assert trained.bias == 0.0 and trained.weights != start.weights  # trained, and the bias stayed out
+    # two rates: the actor's own, the critic's from the schedule
+    assert model.actor.optimizer.param_groups[0]["lr"] == settings.actor_learning_rate
+    assert model.critic.optimizer.param_groups[0]["lr"] == settings.critic_learning_rate
+
+
+def test_an_actor_with_a_bias_is_not_exported(sim):
+    import torch
+
+    settings = _settings(algorithm="ddpg")
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    with torch.no_grad():
+        model.actor.mu[0].bias.fill_(0.01)
+    with pytest.raises(ValueError, match="bias.*the paper's FMC has none"):
+        fmc_of(model, env)
+
+
+def test_the_critic_sees_the_context_and_the_actor_only_the_errors(sim):
+    settings = _settings(algorithm="ddpg")
+    env = make_env(settings, sim=sim)
+    assert env.observation_space.shape == (settings.memory_units + 1 + CONTEXT,)
+    model = make_model(settings, env)
+    assert model.actor.mu[0].in_features == settings.memory_units + 1
+    assert model.critic.qf0[0].in_features == settings.memory_units + 1 + CONTEXT + 1  # + the action
+    obs, _ = env.reset(seed=0)
+    theta, r0 = env._last.tip_angle, env.target(0)
+    assert obs[settings.memory_units + 1:].tolist() == pytest.approx([theta, r0, env.target(1), 0.0], abs=1e-6)
+    # the actor's answer does not depend on the context
+    other = obs.copy()
+    other[settings.memory_units + 1:] = [0.5, -0.5, 0.2, 0.9]
+    a1, _ = model.predict(obs, deterministic=True)
+    a2, _ = model.predict(other, deterministic=True)
+    assert a1 == pytest.approx(a2)
+    plain = make_env(_settings(algorithm="ddpg", critic_inputs="errors"), sim=sim)
+    assert plain.observation_space.shape == (settings.memory_units + 1,)
+
+
+def test_fmc_dqn_is_one_layer_of_sigmoid_scores_and_exports_the_same_argmax(sim):
+    settings = _settings(algorithm="dqn")
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    layers = list(model.q_net.q_net)
+    assert [type(m).__name__ for m in layers] == ["Linear", "Sigmoid"]
+    controller = fmc_of(model, env)
+    assert not controller.hidden_weights
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs = rng.normal(0.0, 2.0, 5).astype(np.float32)
+        action, _ = model.predict(obs, deterministic=True)
+        assert int(np.argmax(controller.scores(obs.astype(float) * env.error_unit))) == int(action)
+    hidden = make_model(_settings(algorithm="dqn", dqn_hidden_units=16), env)
+    assert [type(m).__name__ for m in hidden.q_net.q_net] == ["Linear", "Sigmoid", "Linear"]
+
+
+def test_the_normalised_reward_keeps_returns_in_the_unit_interval(sim):
+    settings = _settings(algorithm="dqn")
+    env = make_env(settings, sim=sim)
+    env.reset(seed=3)
+    rewards, paper = [], []
+    for k in range(60):
+        _, r, _, _, info = env.step(0 if k < 30 else len(settings.increments) - 1)
+        rewards.append(r)
+        paper.append(info["paper_reward"])
+    gamma = settings.gamma
+    assert min(rewards) >= 0.0 and max(rewards) <= 1.0 - gamma + 1e-12
+    expected = [(1 - gamma) * (max(p, settings.reward_floor) - settings.reward_floor) / -settings.reward_floor
+                for p in paper]
+    assert rewards == pytest.approx(expected)
+    with pytest.raises(ValueError, match="reward_normalisation needs a reward_floor"):
+        _settings(reward_floor=None)
+
+
+def test_pi_taps_are_the_pi_in_the_actors_units(sim):
+    env = make_env(_settings(), sim=sim)
+    taps = pi_taps(1000.0, 2e5, env)
+    assert taps[0] == pytest.approx(-(1000.0 + 2e5 * env.dt) * env.error_unit / env.action_bound)
+    assert taps[1] == pytest.approx(1000.0 * env.error_unit / env.action_bound) and taps[2:] == [0.0] * 3
+
+
+def test_the_reference_pi_of_the_physical_finger_is_the_shipped_one():
+    from finger_common.paths import config_dir
+
+    params = yaml.safe_load((config_dir() / "pi_controller.yaml").read_text())["/**"]["ros__parameters"]
+    assert REFERENCE_PI["physical"] == (params["kp"], params["ki"])
+
+
+def test_an_initial_pi_file_is_read_and_one_for_another_plant_refused(tmp_path):
+    good = tmp_path / "pi_controller.yaml"
+    good.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"kp": 1234.0, "ki": 5e5, "dt": 0.05,
+                                                                 "p_max": 25e3}}}))
+    assert _settings(initial_pi=str(good)).initial_gains() == (1234.0, 5e5)
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"kp": 4000.0, "ki": 6.4e5, "dt": 0.05,
+                                                                  "p_max": 10e3}}}))
+    with pytest.raises(ValueError, match=r"other.yaml: a PI for another plant \(dt 0.05 s, p_max 10000 Pa; the "
+                                         r"linear plant has dt 0.05 s, p_max 25000 Pa\)"):
+        _settings(initial_pi=str(other))
+    with pytest.raises(ValueError, match="missing.yaml"):
+        _settings(initial_pi=str(tmp_path / "missing.yaml"))
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("{/**: {ros__parameters: {kp: fast}}}")
+    with pytest.raises(ValueError, match="broken.yaml: "):
+        _settings(initial_pi=str(broken))
+    assert _settings(initial_pi=str(other), actor_init="zero").actor_init == "zero"  # not read when not used
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("actor_learning_rate", 0.0, r"actor_learning_rate must be in \[1e-08, 1\]"),
+    ("gradient_steps", 0, r"gradient_steps must be in \[1, 100\]"),
+    ("exploration_sigma", 2.0, r"exploration_sigma must be in \[0, 1\]"),
+    ("actor_init", "pid", "actor_init must be one of pi, zero, random"),
+    ("critic_inputs", "all", "critic_inputs must be one of context, errors"),
+])
+def test_a_settings_value_out_of_range_is_one_line(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        _settings(**{field: value})
+
+
+def test_a_weights_file_with_a_bias_is_refused_until_converted(tmp_path):
+    path = save_weights(tmp_path / "biased.yaml", FiniteMemoryController((-20.0, 2.0, 0, 0, 0), 0.002, "tanh", 8000.0,
+                                                                         10e3), 0.05, {"algorithm": "test"})
+    with pytest.raises(WeightsFileError, match=r"biased.yaml: bias 0.002 .* 16 Pa per step, a constant ramp .*"
+                                               r"`finger sign .*biased.yaml`"):
+        load_weights(path)
+    data = yaml.safe_load(path.read_text())  # the conversion the message names: bias 0, then re-sign
+    data["bias"] = 0.0
+    path.write_text(yaml.safe_dump(data))
+    from finger_common.checksum import sign
+
+    sign(path)
+    controller, _ = load_weights(path)
+    assert controller.bias == 0.0
+    # a centred sigmoid (offset -scale/2, bias 0) has no ramp and loads
+    centred = save_weights(tmp_path / "sigmoid.yaml", FiniteMemoryController((-1.0, 0.5), 0.0, "sigmoid", 400.0, 10e3,
+                                                                             offset=-200.0), 0.05, {"algorithm": "t"})
+    assert load_weights(centred)[0].offset == -200.0
+    assert math.isfinite(load_weights(centred)[0].weights[0])
