@@ -1,6 +1,8 @@
 """The directly optimised FMC: CMA-ES from the PI, on the validation objective, never worse than its start."""
 import csv
 
+import numpy as np
+
 import pytest
 
 from fmc_controller import load_weights
@@ -43,3 +45,37 @@ def test_the_shipped_pi_is_the_default_start():
     from trainer.direct import shipped_pi_gains
 
     assert shipped_pi_gains() == (4e3, 6.4e5)  # config/pi_controller.yaml, from the physical finger's PI grid
+
+
+def test_the_closed_loop_gradient_is_the_finite_difference_of_its_cost():
+    from finger_sim import FingerSim
+    from finger_sim.reference import random_training
+    from trainer.adjoint import loop_cost_and_gradient
+
+    sim = FingerSim(SMALL.config())
+    w = np.array([-(2e4 + 3.2e6 * 0.05), 2e4, 300.0, -200.0, 100.0]) / 8000.0  # a PI with memory taps
+    reference = random_training(1003, duration=20.0)
+    g = loop_cost_and_gradient(sim, w, 8000.0, reference, 40, settle=5, rho=1e-8)  # chatter charged too
+    assert g.cost > 0 and g.error_deg > 0 and g.rms_step_kpa > 0
+    for j in range(len(w)):
+        h = 1e-5 * abs(w[j])
+        up, down = w.copy(), w.copy()
+        up[j] += h
+        down[j] -= h
+        fd = (loop_cost_and_gradient(sim, up, 8000.0, reference, 40, settle=5, rho=1e-8).cost
+              - loop_cost_and_gradient(sim, down, 8000.0, reference, 40, settle=5, rho=1e-8).cost) / (2 * h)
+        assert g.gradient[j] == pytest.approx(fd, rel=1e-3)
+
+
+@pytest.mark.slow  # 3 L-BFGS-B iterations over one reference of 400 steps on the linear toy, about 60 s
+def test_the_gradient_search_improves_on_the_pi_and_writes_an_fmc_of_the_class(tmp_path):
+    from trainer.direct import optimise_by_gradient
+
+    result = optimise_by_gradient(1e4, 3.2e6, iterations=3, settings=SMALL)
+    assert result["method"] == "adjoint" and result["cost"] < result["start_cost"]
+    assert result["validation_excess_deg"] <= result["start_validation_excess_deg"]
+    files = write_direct(result, tmp_path)
+    controller, meta = load_weights(files["weights"])
+    assert controller.bias == 0.0 and len(controller.weights) == 5
+    assert meta["provenance"]["algorithm"].startswith("L-BFGS-B")
+    assert (tmp_path / "curve.csv").read_text().startswith("evaluation,cost")

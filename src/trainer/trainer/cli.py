@@ -5,7 +5,7 @@
     trainer baseline --algorithm sac                      # the paper's plain RL controller
     trainer lstm --samples 20000                          # LSTM inverse model (samples also as a bag)
     trainer pi                                            # PI gains by grid search
-    trainer direct                                        # the best FMC of the class by CMA-ES, no RL
+    trainer direct                                        # the best FMC of the class by gradients (or CMA-ES), no RL
 
 The whole reproduction (training, evaluation in the ROS graph, the report) is `finger reproduce`.
 
@@ -89,7 +89,7 @@ def cmd_pi(args) -> int:
 
 
 def cmd_direct(args) -> int:
-    from .direct import DirectSettings, optimise, shipped_pi_gains, write_direct
+    from .direct import DirectSettings, optimise, optimise_by_gradient, shipped_pi_gains, write_direct
 
     try:
         settings = from_arguments(DirectSettings, args)
@@ -105,9 +105,17 @@ def cmd_direct(args) -> int:
         print(f"generation {row['generation']}: {row['evaluations']} evaluations, best {row['best_deg']:.4f} deg "
               f"(this generation {row['generation_best_deg']:.4f}), {row['wall_time_s']:.0f} s", flush=True)
 
-    result = optimise(kp, ki, settings.evaluations, settings.workers, settings.seed, progress=progress, cache=args.out)
+    def step(row):
+        print(f"evaluation {row['evaluation']}: mean cost {row['cost']:.4g}", flush=True)
+
+    if settings.method == "adjoint":
+        result = optimise_by_gradient(kp, ki, settings.iterations, progress=step, cache=args.out)
+    else:
+        result = optimise(kp, ki, settings.evaluations, settings.workers, settings.seed, progress=progress,
+                          cache=args.out)
     files = write_direct(result, args.out / (args.name or "fmc_direct"))
-    print(f"FMC, direct (CMA-ES): validation excess {result['validation_excess_deg']:.4f} deg (the PI it started from "
+    how = "gradient" if settings.method == "adjoint" else "CMA-ES"
+    print(f"FMC, direct ({how}): validation excess {result['validation_excess_deg']:.4f} deg (the PI it started from "
           f"{result['start_validation_excess_deg']:.4f}), {result['evaluations']} evaluations, {result['wall_time_s']:.0f} s "
           f"-> {files['weights']}")
     return 0
@@ -148,7 +156,8 @@ def main(argv=None) -> int:
     p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_pi)
-    p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class for the validation objective, by CMA-ES")
+    p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class: by the exact gradient through the "
+                                      "plant, or CMA-ES")
     add_arguments(p, DirectSettings)
     p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))

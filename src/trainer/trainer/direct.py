@@ -9,7 +9,12 @@ written in this class and keeps the best candidate it evaluated, so what it retu
 ceiling the RL should approach: the best FMC of the class on the training family that a plain
 search finds.
 
-    trainer direct [--evaluations 160] [--workers 2] [--seed 0]  -> runs/fmc_direct/fmc_direct.yaml
+With ``method = "adjoint"`` (the default) the search is instead L-BFGS-B on the closed loop's exact
+gradient through the plant (trainer.adjoint): the class's ceiling by gradients, scored by the same
+objective; CMA-ES (``method = "cma"``) stays as the check that needs no gradient.
+
+    trainer direct [--method adjoint|cma] [--iterations 20] [--evaluations 160] [--workers 2] [--seed 0]
+        -> runs/fmc_direct/fmc_direct.yaml
 """
 from __future__ import annotations
 
@@ -41,8 +46,12 @@ _worker: dict = {}
 class DirectSettings:
     """One direct optimisation of the FMC (CMA-ES on the validation objective, from the tuned PI)."""
 
+    method: str = field(default="adjoint", metadata=dict(choices=("adjoint", "cma")))
+    """'adjoint': L-BFGS-B on the exact gradient through the plant; 'cma': CMA-ES, no gradient."""
+    iterations: int = field(default=20, metadata=dict(range=(1, 10**4)))
+    """adjoint: L-BFGS-B iterations (each one or a few forward runs and reverse sweeps of the six references)."""
     evaluations: int = field(default=160, metadata=dict(range=(2, 10**6)))
-    """objective evaluations (each runs the six validation references, 400 steps each)."""
+    """cma: objective evaluations (each runs the six validation references, 400 steps each)."""
     workers: int = field(default=2, metadata=dict(range=(1, 1024)))
     """processes evaluating candidates in parallel."""
     seed: int = field(default=0, metadata=dict(range=(0, 2**32 - 1)))
@@ -135,12 +144,46 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
                 validation_seeds=list(settings.validation_seeds))
 
 
+def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: Settings | None = None,
+                         progress=None, floors=None, cache: Path | None = None) -> dict:
+    """L-BFGS-B on the closed loop's exact gradient (trainer.adjoint) from the PI; the result as optimise's."""
+    from finger_sim import FingerSim
+
+    from .adjoint import descend
+
+    settings = settings or Settings(kind="fmc", algorithm="ddpg")
+    config = settings.config()
+    x0, scale = start_point(kp, ki, settings, config.solver.dt)
+    if floors is None:
+        floors = oracle_floors(config, settings.validation_seeds, STEPS, cache)
+    objective = ValidationObjective(config, settings.validation_seeds, STEPS, floors=floors)
+    t0 = time.perf_counter()
+    start = fmc_of(x0, scale, settings, config.limits.p_max)
+    start_score = objective.score(start)
+    found = descend(FingerSim(config), start.weights, settings.action_bound, objective.references, STEPS, iterations,
+                    progress)
+    controller = FiniteMemoryController(tuple(found["taps"]), 0.0, "tanh", settings.action_bound, config.limits.p_max)
+    score = objective.score(controller)
+    if not score <= start_score:  # the smooth cost and the selection score disagree: keep what the score prefers
+        controller, score = start, start_score
+    history = [dict(evaluation=h["evaluation"], cost=h["cost"]) for h in found["history"]]
+    return dict(controller=controller, validation_excess_deg=score, start_validation_excess_deg=start_score,
+                history=history, evaluations=found["evaluations"],
+                samples=(found["evaluations"] + 2) * len(settings.validation_seeds) * STEPS,
+                wall_time_s=round(time.perf_counter() - t0, 2), seed=0, scale=scale, dt=config.solver.dt,
+                validation_seeds=list(settings.validation_seeds), method="adjoint", cost=found["cost"],
+                start_cost=found["start_cost"], message=found["message"])
+
+
 def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[str, Path]:
     """<name>.yaml (fmc_weights/1 with its provenance) and curve.csv (the search's progress)."""
     import cma
 
     folder.mkdir(parents=True, exist_ok=True)
-    provenance = dict(algorithm=f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI",
+    method = (f"L-BFGS-B (scipy) on the closed loop's exact gradient through the plant (mean e^2 + chatter), "
+              f"scored by the validation objective, from the tuned PI" if result.get("method") == "adjoint" else
+              f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI")
+    provenance = dict(algorithm=method,
                       validation_excess_deg=result["validation_excess_deg"], start_validation_excess_deg=result["start_validation_excess_deg"],
                       validation_seeds=result["validation_seeds"], evaluations=result["evaluations"],
                       training_samples=result["samples"], wall_time_s=result["wall_time_s"], seed=result["seed"],
@@ -148,8 +191,7 @@ def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[s
     weights = save_weights(folder / f"{name}.yaml", result["controller"], result["dt"], provenance)
     curve = folder / "curve.csv"
     with curve.open("w", newline="") as f:
-        fields = ["generation", "evaluations", "best_deg", "generation_best_deg", "generation_median_deg",
-                  "wall_time_s"]
+        fields = list(result["history"][0]) if result["history"] else ["evaluations"]
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(result["history"])
