@@ -32,12 +32,14 @@ from finger_common.run_spec import RunSpecError, absolute_namespace
 
 from .controllers import RegistryError, registry
 from .metrics import markdown_table, tracking_metrics
-from .runs import describe_run, free_bag_dir, with_recorder
+from .runs import describe_run, free_bag_dir, with_recorder, with_run_key
 
 def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
     from .plots import ANGLE, PRESSURE, Curve, tracking_plot
 
     m = tracking_metrics(t, theta, ref, u)
+    if not np.isfinite(m["mean_abs_deg"]):  # never a NaN figure with exit 0
+        raise LaunchError(f"the average tracking error from {source} is {m['mean_abs_deg']}: not a figure")
     table = markdown_table({spec.name: m})
     out.mkdir(parents=True, exist_ok=True)
     head = (f"Run `{spec.name}`: {int(m['samples'])} steps ({m['duration_s']:.2f} s simulated) in {wall:.1f} s wall, "
@@ -64,6 +66,23 @@ def cmd_run(args) -> int:
     except (RunSpecError, RegistryError) as exc:
         print(f"finger run: {exc}", file=sys.stderr)
         return 2
+    import shutil
+    import tempfile
+
+    key_folder = None if args.open else tempfile.mkdtemp(prefix="finger-key-")
+    try:
+        if key_folder is not None:
+            spec = with_run_key(spec, Path(key_folder))
+        else:
+            print("finger run: open run (--open): no run key, so the nodes neither sign nor check what they read; "
+                  "the figure is checked only for contamination", file=sys.stderr)
+        return _run(args, spec, bag, key_folder)
+    finally:
+        if key_folder is not None:
+            shutil.rmtree(key_folder, ignore_errors=True)
+
+
+def _run(args, spec, bag, key_folder) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -78,7 +97,13 @@ def cmd_run(args) -> int:
         print(f"finger run: {spec.namespace} is in use: {taken}; stop that run or choose another --namespace",
               file=sys.stderr)
         return 2
-    monitor = Monitor(spec.namespace).start() if bag is None else None
+    key = None
+    if key_folder is not None:
+        from finger_common import auth
+
+        key = auth.load_key(Path(key_folder) / "run.key")
+    monitor = Monitor(spec.namespace, key).start() if bag is None else None
+    mode = "authenticated run" if key is not None else "open run"
     t0 = time.monotonic()
     launcher = None
     try:
@@ -91,14 +116,20 @@ def cmd_run(args) -> int:
             t, theta, ref, u = monitor.series()
             if len(t) == 0:
                 raise LaunchError("the monitor received no state with its reference: nothing to evaluate")
-            report(spec, t, theta, ref, u, out, wall, "the live monitor (no bag: --no-record)")
+            dirty = monitor.contamination
+            if dirty and not args.allow_contaminated:
+                raise LaunchError(f"the live monitor: contaminated: {dirty}: its figure would not be the run's own "
+                                  f"(--allow-contaminated reports it anyway, marked CONTAMINATED)")
+            report(spec, t, theta, ref, u, out, wall, f"the live monitor (no bag: --no-record; {mode})"
+                   + (f"; CONTAMINATED: {dirty}" if dirty else ""))
         else:
             from .evaluate import EvaluationError, read_run
             try:
-                r = read_run(bag, spec.namespace)
+                r = read_run(bag, spec.namespace, allow_contaminated=args.allow_contaminated)
             except EvaluationError as exc:
                 raise LaunchError(str(exc)) from None
-            report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag}")
+            report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag} ({mode}"
+                   + (f"; CONTAMINATED: {r.contamination}" if r.contamination else "") + ")")
         return 0
     except LaunchError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
@@ -190,9 +221,13 @@ def cmd_evaluate(args) -> int:
               file=sys.stderr)
         return 2
     try:
-        rows = evaluate(args.bags, args.out, args.namespace, args.allow_partial)
+        rows = evaluate(args.bags, args.out, args.namespace, args.allow_partial, args.allow_contaminated)
     except EvaluationError as exc:
         print(f"finger evaluate: {exc}", file=sys.stderr)
+        return 2
+    bad = [name for name, m in rows.items() if not np.isfinite(m.get("mean_abs_deg", np.nan))]
+    if bad:
+        print(f"finger evaluate: {', '.join(bad)}: the average tracking error is not a number", file=sys.stderr)
         return 2
     print(markdown_table(rows))
     if args.out:
@@ -215,7 +250,10 @@ def live_evaluate(args) -> int:
             time.sleep(args.every)
             t, theta, ref, u = monitor.series()
             if len(t):
-                rows = {"live": tracking_metrics(t, theta, ref, u)}
+                dirty = monitor.contamination
+                rows = {"live (CONTAMINATED)" if dirty else "live": tracking_metrics(t, theta, ref, u)}
+                if dirty:
+                    print(f"finger evaluate --live: CONTAMINATED: {dirty}", flush=True)
                 print(markdown_table(rows), flush=True)
     except KeyboardInterrupt:
         pass
@@ -428,12 +466,18 @@ def _main(argv=None) -> int:
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
     run.add_argument("--compression", choices=["", "zstd", "lz4"], default="zstd", help="bag chunk compression")
     run.add_argument("--timeout", type=positive_seconds, default=600.0, help="wall seconds before the run is abandoned")
+    run.add_argument("--open", action="store_true",
+                     help="no run key: nothing signed or checked (a node of your own that takes no run_key_file)")
+    run.add_argument("--allow-contaminated", action="store_true",
+                     help="report a run whose topics hold strangers' messages (marked CONTAMINATED) instead of refusing it")
     ev = sub.add_parser("evaluate", help="tracking errors, tables and plots from bags (or --live)")
     ev.add_argument("bags", nargs="*", type=Path)
     ev.add_argument("--out", type=Path, help="folder for evaluation.{md,csv,png}")
     ev.add_argument("--namespace", type=absolute_namespace, help="the finger's namespace when a bag holds several")
     ev.add_argument("--allow-partial", action="store_true",
                     help="evaluate a bag that misses samples of its run (its row marked PARTIAL) instead of refusing it")
+    ev.add_argument("--allow-contaminated", action="store_true",
+                    help="evaluate a bag whose topics hold messages that are not the run's (marked CONTAMINATED)")
     ev.add_argument("--live", action="store_true", help="listen to a running graph instead of reading bags")
     ev.add_argument("--every", type=float, default=2.0, help="--live: seconds between reports")
     ev.add_argument("--duration", type=float, default=0.0, help="--live: stop after this many seconds (0: Ctrl-C)")

@@ -17,6 +17,8 @@ import numpy as np
 import yaml
 
 from finger_common.bag import BagError, BagReader
+from finger_common.bag.marks import is_side_channel, marks_of
+from finger_common.lockstep import HORIZON_NS, reference_problem, state_problem
 
 from .metrics import COLUMNS, markdown_table, tracking_metrics
 from .plots import Curve, tracking_plot
@@ -24,6 +26,8 @@ from .plots import Curve, tracking_plot
 STATE_TYPE = "sensor_msgs/msg/JointState"
 REFERENCE_TYPE = "trajectory_msgs/msg/JointTrajectory"
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+PRESSURE_TYPE = "sensor_msgs/msg/FluidPressure"
+JOINT = "tip_angle"
 
 
 class EvaluationError(ValueError):
@@ -72,6 +76,34 @@ class RunData:
     pressure: np.ndarray
     config: dict = field(default_factory=dict)
     coverage: Coverage | None = None
+    contamination: str = ""
+    """why the bag holds messages that are not the run's (evaluated with allow_contaminated), or ""."""
+    authenticated: bool = False
+    """whether the run was keyed: its topics hold only messages signed with its key."""
+    ignored: dict = field(default_factory=dict)
+    """messages left out, by reason: invalid (what no controller takes), stray (a stamp far past the run)."""
+
+
+def _span(stamps) -> str:
+    shown = ", ".join(f"{s * 1e-9:.3f}" for s in stamps[:3])
+    return f"{shown}{' ...' if len(stamps) > 3 else ''} s"
+
+
+def contamination(topics: dict[str, dict[int, set]], writers: dict[str, list]) -> str:
+    """Why these topics are not one run's own ('' if they are): a stamp claimed by two different
+    messages, or a topic with a second writer. One line naming each topic, its stamps and count."""
+    parts = []
+    for topic, by_stamp in topics.items():
+        clashes = sorted(stamp for stamp, values in by_stamp.items() if len(values) > 1)
+        nodes = sorted(set(writers.get(topic) or ()))
+        what = []
+        if clashes:
+            what.append(f"{len(clashes)} stamps with different messages ({_span(clashes)})")
+        if len(nodes) > 1:
+            what.append(f"{len(nodes)} writers ({', '.join(nodes)})")
+        if what:
+            parts.append(f"{topic}: {' and '.join(what)}")
+    return "; ".join(parts)
 
 
 def coverage(stamps_ns, state_stamps_ns, sim_steps: int | None) -> Coverage:
@@ -122,39 +154,59 @@ def topics_by_type(reader: BagReader) -> dict[str, list[str]]:
     return by_type
 
 
-def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = False) -> RunData:
+def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = False,
+             allow_contaminated: bool = False) -> RunData:
     """The tracking series of one bag; the state and reference topics are found by type. A bag that
     misses samples of its run, or that ``finger bag repair`` recorded as having lost messages, is
-    refused (EvaluationError) unless ``allow_partial``; its ``coverage`` says how much it holds."""
+    refused (EvaluationError) unless ``allow_partial``; its ``coverage`` says how much it holds.
+
+    Only the run's own messages count: a keyed run's strangers are on side channels, never read;
+    every message is checked as the controllers check it (what they refuse is left out); a state
+    or diagnostics stamped more than the controllers' horizon past the last sample is a stranger's
+    stray (left out: it cannot make a whole run partial); and a bag whose state, reference or
+    command topic has two different messages for one stamp, or a second writer, is contaminated:
+    refused unless ``allow_contaminated`` (then its name is marked CONTAMINATED)."""
     bag = Path(bag)
     reader = open_bag(bag)
     if bag.is_dir() and not (bag / "metadata.yaml").is_file():
         raise EvaluationError(f"{bag}: no metadata.yaml: the recording did not close (killed?); "
                               f"repair it with `finger bag repair {bag}`")
-    states, refs = {}, {}
-    config, sim_steps = {}, None
+    states, refs, commands = {}, {}, {}
+    seen: dict[str, dict[int, set]] = {}
+    ignored: dict[str, int] = {}
+    config, steps_at = {}, []
+    marks = marks_of(reader.custom_data())
     kept = reader.kept()
     lost = f"{bag}: a partial run: {kept.describe()}; " if kept is not None and kept.partial else ""
     try:
-        by_type = topics_by_type(reader)
+        by_type = {t: [n for n in names if not is_side_channel(n)] for t, names in topics_by_type(reader).items()}
         state_topic = _pick(bag, by_type.get(STATE_TYPE, []), "state", namespace)
         ref_topic = _pick(bag, by_type.get(REFERENCE_TYPE, []), "reference", namespace)
+        loop_ns = state_topic.rsplit("/", 1)[0]
+        cmd_topics = [t for t in by_type.get(PRESSURE_TYPE, []) if t.rsplit("/", 1)[0].startswith(loop_ns)]
         for name, data in reader.metadata():
             if name == "finger_run":
                 config = yaml.safe_load(data.get("config", "{}")) or {}
         diagnostics = list(by_type.get(DIAGNOSTICS_TYPE, []))
-        for item in reader.messages([state_topic, ref_topic] + diagnostics, decode=True):
+        for item in reader.messages([state_topic, ref_topic] + cmd_topics + diagnostics, decode=True):
             msg = item.message
             if item.topic in diagnostics:
                 found = _sim_steps_of(msg, state_topic)
                 if found is not None:
-                    sim_steps = found if sim_steps is None else max(sim_steps, found)
+                    steps_at.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, found))
                 continue
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            value = _checked(item.topic, msg, stamp, state_topic, ref_topic)
+            if value is None:
+                ignored["invalid"] = ignored.get("invalid", 0) + 1
+                continue
+            seen.setdefault(item.topic, {}).setdefault(stamp, set()).add(value)
             if item.topic == state_topic:
-                states[stamp] = (float(msg.position[0]), float(msg.effort[0]) if len(msg.effort) else np.nan)
+                states.setdefault(stamp, (value[0], value[2]))
+            elif item.topic == ref_topic:
+                refs.setdefault(stamp, value[0])
             else:
-                refs[stamp] = float(msg.points[0].positions[0])
+                commands.setdefault(stamp, value)
     except EvaluationError as exc:
         if lost:  # nothing of a topic survived the repair
             raise EvaluationError(lost + str(exc).removeprefix(f"{bag}: ")) from None
@@ -165,6 +217,20 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
     stamps = sorted(s for s in states if s in refs)
     if not stamps:
         raise EvaluationError(f"{lost or f'{bag}: '}{len(states)} states and {len(refs)} references, none with a common stamp")
+    # a stamp far past the run's last sample is no simulator's step (the controllers refuse it too)
+    end = stamps[-1] + HORIZON_NS
+    strays = [s for s in states if s > end]
+    for s in strays:
+        del states[s]
+        seen[state_topic].pop(s, None)
+    if strays:
+        ignored["stray"] = len(strays)
+    steps = [n for at, n in steps_at if at <= end]
+    sim_steps = max(steps) if steps else None
+    why = contamination(seen, {} if marks.authenticated else marks.writers)
+    if why and not allow_contaminated:
+        raise EvaluationError(f"{bag}: contaminated: {why}: its figure would not be the run's own "
+                              f"(--allow-contaminated evaluates it anyway, marked CONTAMINATED)")
     covered = coverage(stamps, states, sim_steps)
     if lost:  # the states the bag held before it was cut bound the run
         covered = replace(covered, expected=max(covered.expected, kept.of_topic(state_topic) or 0),
@@ -176,9 +242,36 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
     name = bag.name if bag.is_dir() else bag.stem
     if not covered.complete:
         name += f" ({covered.mark()})"
+    if why:
+        name += " (CONTAMINATED)"
     return RunData(name=name, t=np.array(stamps, float) * 1e-9,
                    theta=np.array([states[s][0] for s in stamps]), theta_ref=np.array([refs[s] for s in stamps]),
-                   pressure=np.append(applied[1:], applied[-1]), config=config, coverage=covered)
+                   pressure=np.append(applied[1:], applied[-1]), config=config, coverage=covered,
+                   contamination=why, authenticated=marks.authenticated, ignored=ignored)
+
+
+def _checked(topic: str, msg, stamp: int, state_topic: str, ref_topic: str):
+    """The values of a message as the controllers (and the simulator, for a command) check them,
+    or None for one they refuse: a state (theta, velocity, effort), a reference (its preview), a
+    command (its pressure,)."""
+    try:
+        if topic == state_topic:
+            if list(msg.name) != [JOINT] or len(msg.position) != 1 or state_problem(stamp, float(msg.position[0])):
+                return None
+            effort = float(msg.effort[0]) if len(msg.effort) else np.nan
+            velocity = float(msg.velocity[0]) if len(msg.velocity) else np.nan
+            return float(msg.position[0]), velocity, effort
+        if topic == ref_topic:
+            if list(msg.joint_names) != [JOINT] or len(msg.points) > 1000:
+                return None
+            preview = tuple(float(p.positions[0]) for p in msg.points if len(p.positions))
+            if len(preview) != len(msg.points) or reference_problem(stamp, list(preview)):
+                return None
+            return preview
+        pressure = float(msg.fluid_pressure)
+        return (pressure,) if np.isfinite(pressure) and pressure >= 0 else None
+    except (AttributeError, TypeError, ValueError):
+        return None
 
 
 def _sim_steps_of(msg, state_topic: str) -> int | None:
@@ -205,10 +298,12 @@ def _pick(bag, topics, what, namespace):
     return topics[0]
 
 
-def evaluate(bags, out: Path | None = None, namespace: str | None = None, allow_partial: bool = False) -> dict[str, dict]:
+def evaluate(bags, out: Path | None = None, namespace: str | None = None, allow_partial: bool = False,
+             allow_contaminated: bool = False) -> dict[str, dict]:
     """Metrics of each bag; with ``out``, also evaluation.md, evaluation.csv and the plots. A partial
-    bag is refused unless ``allow_partial`` (then its row is marked PARTIAL in every output)."""
-    runs = [read_run(Path(b), namespace, allow_partial) for b in bags]
+    bag is refused unless ``allow_partial`` (then its row is marked PARTIAL in every output), a
+    contaminated one unless ``allow_contaminated`` (marked CONTAMINATED)."""
+    runs = [read_run(Path(b), namespace, allow_partial, allow_contaminated) for b in bags]
     names = _unique([r.name for r in runs])
     rows = {n: tracking_metrics(r.t, r.theta, r.theta_ref, r.pressure) for n, r in zip(names, runs)}
     if out is not None:

@@ -27,10 +27,12 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from finger_common import cdr
+from finger_common import auth, cdr, lockstep
 from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
+from finger_common.bag.marks import AUTHENTICATION, SIDE_PREFIX, WRITERS
 from finger_common.memory import fix_mmap_threshold
+from finger_common.run_key import RunKey
 
 #: the design's topics (relative to the namespace) and their types
 DESIGN_TOPICS = {
@@ -93,6 +95,7 @@ class Recorder(Node):
         self.declare_parameter("flush_period", 1.0, d("wall s between flushes of the chunk in progress to disk: the most "
                                                       "a SIGKILL can lose (0: only whole chunks, by chunk_size)"))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.key = RunKey.of(self)  # keyed: each message of a signed topic is marked the run's or a stranger's
         try:
             run_config = json.loads(p("run_config"))
         except json.JSONDecodeError as exc:
@@ -106,6 +109,11 @@ class Recorder(Node):
         self.wanted = {self._resolve(t): DESIGN_TOPICS.get(t) for t in p("topics")}
         self.state_topic = self._resolve(ri.STATE)
         self.republished = {self._resolve(ri.REFERENCE), ri.CLOCK}
+        self.signed = {self.resolve_topic_name(self._resolve(t)) for t in auth.SIGNED_TOPICS}
+        self.strangers: dict[str, int] = {}  # stored topic -> messages kept on its side channel
+        self.stored_types: dict[str, tuple[str, list]] = {}
+        self.writers: dict[str, set[str]] = {}  # stored topic -> every node seen publishing it
+        self.create_timer(0.5, self._note_writers)
         self.heard: set[str] = set()
         self.stamps_heard: dict[str, set[int | None]] = {name: set() for name in self.republished}  # until state
         self.subs = {}
@@ -174,6 +182,7 @@ class Recorder(Node):
         infos = self.get_publishers_info_by_topic(stored)
         offered = [_qos_of(i) for i in infos] or [qos_dict(depth=ri.CONTROL_QOS.depth)]
         self.writer.add_topic(stored, type_name, qos_profiles=offered)
+        self.stored_types[stored] = (type_name, offered)
         qos = QoSProfile(depth=ri.CONTROL_QOS.depth, reliability=ReliabilityPolicy.RELIABLE)
         if infos and any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
@@ -199,22 +208,67 @@ class Recorder(Node):
                 self.get_logger().warning(f"the bag {self.bag_path} was deleted while recording: put back, with "
                                           f"everything recorded so far; recording goes on")
 
+    def _note_writers(self):
+        """Every node seen publishing a recorded topic, kept in the bag: an open run's evaluation
+        refuses a loop topic with a second writer (it may have steered or faked the run)."""
+        for stored in self.stored_types:
+            for info in self.get_publishers_info_by_topic(stored):
+                self.writers.setdefault(stored, set()).add(ri.endpoint_node(info))
+
+    def _stranger(self, stored: str, data: bytes) -> bool:
+        """Keyed: whether a message of a signed topic is not the run's (then it goes, still kept, to
+        its side channel ``/unauthenticated<topic>``, which every bag reader opens as a topic)."""
+        if not self.key.keyed or stored not in self.signed or self.key.accepts(stored, data):
+            return False
+        side = SIDE_PREFIX + stored
+        if side not in self.strangers:
+            type_name, offered = self.stored_types[stored]
+            self.writer.add_topic(side, type_name, qos_profiles=offered)
+            self.strangers[side] = 0
+        self.strangers[side] += 1
+        return True
+
     def _on_message(self, name, stored, data: bytes, info):
-        self.heard.add(name)
+        data = bytes(data)
+        stranger = self._stranger(stored, data)
         self.written_since_flush = True
-        if name in self.stamps_heard and self.state_topic not in self.subs:
+        if not stranger:
+            self.heard.add(name)
+        if name in self.stamps_heard and self.state_topic not in self.subs and not stranger:
             stamps = self.stamps_heard[name]
             if len(stamps) > 1000:  # a flood before the loop starts: keep the newest
                 stamps.clear()
-            stamps.add(cdr.read_stamp(bytes(data)))
+            if name != ri.CLOCK and not _valid_reference(data):
+                return self._write(SIDE_PREFIX + stored if stranger else stored, data, info)
+            stamps.add(cdr.read_stamp(data))
+        self._write(SIDE_PREFIX + stored if stranger else stored, data, info)
+
+    def _write(self, topic, data: bytes, info):
         received = info.get("received_timestamp") if isinstance(info, dict) else getattr(info, "received_timestamp", 0)
         source = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", 0)
-        self.writer.write(stored, bytes(data), log_time_ns=received or time.time_ns(), publish_time_ns=source or None)
+        self.writer.write(topic, data, log_time_ns=received or time.time_ns(), publish_time_ns=source or None)
 
     def close(self):
+        self.writer.set_custom_data(AUTHENTICATION, json.dumps(
+            {"mode": "authenticated" if self.key.keyed else "open", "signed_topics": sorted(self.signed),
+             "side_channel": SIDE_PREFIX, "unauthenticated": self.strangers}, sort_keys=True))
+        self.writer.set_custom_data(WRITERS, json.dumps({t: sorted(w) for t, w in self.writers.items()},
+                                                        sort_keys=True))
         self.writer.close()
         counts = ", ".join(f"{t}: {n}" for t, n in sorted(self.writer.counts.items()))
         print(f"bag closed: {self.bag_path} ({counts})", file=sys.stderr)  # rclpy may be shut down by now
+
+
+def _valid_reference(data: bytes) -> bool:
+    """Whether a reference is one a controller would take (a NaN copy of a real one proves nothing)."""
+    try:
+        read = cdr.read_reference(data)
+    except ValueError:
+        return False
+    if read is None:
+        return True  # not little-endian CDR: nothing to check here
+    stamp, preview = read
+    return lockstep.reference_problem(stamp, preview) == ""
 
 
 def main(args=None) -> int:

@@ -174,6 +174,18 @@ def run_config(spec: RunSpec) -> dict:
     return {"run_name": spec.name, "namespace": spec.namespace, "nodes": nodes}
 
 
+def with_run_key(spec: RunSpec, folder: Path) -> RunSpec:
+    """The run with a new key (a file of mode 600 in ``folder``, which the caller removes after the
+    run) named to every node: each signs what it publishes and takes only what is signed with it
+    (finger_common.auth). `finger run` and the launch file both call this; the key never goes over DDS."""
+    from finger_common import auth
+
+    key = auth.new_key_file(folder)
+    for node in spec.node_names:
+        spec = spec.with_parameters(node, {auth.KEY_PARAMETER: str(key)})
+    return spec
+
+
 def with_recorder(spec: RunSpec, bag: Path, compression: str) -> RunSpec:
     """The run with a recorder of its namespace writing ``bag`` (the run's description in the bag)."""
     recorder = NodeSpec(name="recorder", package="finger_bringup", executable="recorder",

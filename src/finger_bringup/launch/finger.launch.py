@@ -2,9 +2,12 @@
 
 The nodes come from the run description `finger run` starts (finger_bringup.runs.describe_run), so
 the two cannot drift apart. Arguments (`--show-args` lists them): controller, controller_file,
-trajectory, max_steps, record, bag, namespace, mode, plant. The launch ends when the simulator
+trajectory, max_steps, record, bag, namespace, mode, plant, open (no run key: see docs/ros-graph.md). The launch ends when the simulator
 finishes the run (every node stopped, the bag closed); it exits non-zero when a node dies.
 """
+import atexit
+import shutil
+import tempfile
 from pathlib import Path
 
 from launch import LaunchDescription
@@ -15,7 +18,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from finger_bringup.controllers import registry
-from finger_bringup.runs import MODES, PLANTS, describe_run, free_bag_dir, with_recorder
+from finger_bringup.runs import MODES, PLANTS, describe_run, free_bag_dir, with_recorder, with_run_key
 
 ARGUMENTS = (
     ("controller", "pi", "the controller node", sorted(registry())),
@@ -27,6 +30,8 @@ ARGUMENTS = (
     ("namespace", "/finger", "the finger's namespace", None),
     ("mode", "lockstep", "lockstep: step on each command; realtime: on a wall timer", list(MODES)),
     ("plant", "physical", "the simulator's plant", list(PLANTS)),
+    ("open", "false", "true: no run key, nothing signed or checked (for a node of your own that takes no key)",
+     ["true", "false"]),
 )
 
 
@@ -44,6 +49,12 @@ def _nodes(context):
                         namespace=arg["namespace"], mode=arg["mode"])
     if arg["record"] == "true":
         spec = with_recorder(spec, Path(arg["bag"]) if arg["bag"] else free_bag_dir(Path("bags"), spec.name), "zstd")
+    if arg["open"] != "true":  # the run's key, as finger run makes it: a file of mode 600, removed at exit
+        folder = tempfile.mkdtemp(prefix="finger-key-")
+        atexit.register(shutil.rmtree, folder, True)
+        spec = with_run_key(spec, Path(folder))
+    else:
+        print("[finger.launch.py] open run: no run key; the nodes neither sign nor check what they read")
     actions = []
     for n in spec.nodes:
         node = Node(package=n.package, executable=n.executable, name=n.name, namespace=spec.namespace,

@@ -24,9 +24,10 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import cdr
+from . import auth, cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
+from .run_key import RunKey
 
 
 class NonFiniteAnswer(ValueError):
@@ -44,6 +45,7 @@ class ControllerNode(Node):
     def __init__(self, name: str, build: Callable[[Node], object]):
         super().__init__(name)
         self.follow = ri.follow_loop_time(self)  # its time: the states it answers, not /clock
+        self.key = RunKey.of(self)  # keyed: only the run's signed states and references are read
         self.controller = build(self)
         ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
@@ -81,8 +83,8 @@ class ControllerNode(Node):
         """The loop's time went back: a new simulator's first state (or a replayed clock). The
         memory of the stream answered before is not this loop's: it starts over, as at start."""
         self.memory = self.controller.initial_state()
-        self.restarts(lambda n: f"the loop's time went back {seconds_back:.0f} s (a new simulator, or a replayed "
-                                f"clock): controller memory cleared ({n} so far)")
+        self.restarts(lambda n: f"a new simulator run (or a replayed clock; the loop's time went back "
+                                f"{seconds_back:.0f} s): controller memory cleared ({n} so far)")
 
     def _drain(self, what: str, data: bytes):
         """This message, then every one already queued on its topic: a flood of inputs the
@@ -95,6 +97,9 @@ class ControllerNode(Node):
         if len(data) > MESSAGE_BYTES_LIMIT:
             self.answerer.refuse(what, f"{len(data)} bytes (at most {MESSAGE_BYTES_LIMIT})")
             return
+        if not self.key.accepts(self.subs[what].topic_name, data):
+            self.answerer.refuse("unauthenticated", f"{what}: {self.key.last_refusal}")
+            return
         kind, read_bytes, read_message, answer = self.readers[what]
         try:
             values = ri.read_serialized(data, read_bytes, kind, read_message)
@@ -102,6 +107,8 @@ class ControllerNode(Node):
             problem = str(exc)
             self.ignored(lambda n: f"ignored {what}: {problem} ({n} ignored so far)")
             return
+        if what == "state":  # the simulator run it names: a new one is a restart (lockstep.Answerer)
+            values = (*values, auth.run_of(auth.read_frame(data)))
         self._publish(answer(*values))
 
     def _decide(self, theta: float, preview: list[float]) -> float:
@@ -122,8 +129,8 @@ class ControllerNode(Node):
         message = self.answerer.last_refusal
         self.get_logger().warning(f"{message} ({', '.join(f'{k}: {v}' for k, v in refused.items())} refused so far)")
         stamp = self.answerer.answered[0] if self.answerer.answered else 0
-        self.pub_diag.publish(ri.diagnostics_msg(stamp, self.get_fully_qualified_name(), ri.WARN, message,
-                                                 {f"refused_{k}": v for k, v in refused.items()}))
+        self.key.publish(self.pub_diag, ri.diagnostics_msg(stamp, self.get_fully_qualified_name(), ri.WARN, message,
+                                                           {f"refused_{k}": v for k, v in refused.items()}))
 
     def _publish(self, answer: tuple[int, float] | None):
         """Publish a new answer at once; the same answer again (its state republished) at most once
@@ -137,7 +144,7 @@ class ControllerNode(Node):
         if answer != self.last_answer:
             self.follow(answer[0])
         self.last_answer, self.last_answer_at = answer, now
-        self.pub.publish(ri.pressure_msg(*answer))
+        self.key.publish(self.pub, ri.pressure_msg(*answer))
 
 
 def run(name: str, build: Callable[[Node], object], args=None) -> int:

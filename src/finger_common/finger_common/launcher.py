@@ -114,8 +114,12 @@ def write_params_file(fqn: str, parameters: Mapping, path: str | Path) -> Path:
     would not apply to a node in a namespace.
     """
     path = Path(path)
-    path.write_text(yaml.safe_dump({fqn: {"ros__parameters": dict(parameters)}}, sort_keys=False),
-                    encoding="utf-8")
+    text = yaml.safe_dump({fqn: {"ros__parameters": dict(parameters)}}, sort_keys=False).encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)  # mode 600: it may name the run's key
+    try:
+        os.write(fd, text)
+    finally:
+        os.close(fd)
     return path
 
 

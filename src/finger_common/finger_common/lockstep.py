@@ -164,6 +164,24 @@ adopted: it would make every real state look old); one this far behind it is a r
 simulator (answered: the loop resynchronises). Closer behind, it is a late duplicate (ignored)."""
 
 
+def state_problem(stamp: int, theta: float) -> str:
+    """Why no finger sends this state ('' if one could): every reader of a run (controllers,
+    recorder, evaluation, monitor) refuses what this refuses."""
+    if not (math.isfinite(theta) and abs(theta) <= ANGLE_LIMIT) or stamp < 0:
+        return f"tip angle {theta!r} rad at stamp {stamp} (no finger's)"
+    return ""
+
+
+def reference_problem(stamp: int, preview: list[float]) -> str:
+    """Why no reference publisher sends this reference ('' if one could), as `state_problem`."""
+    if len(preview) > PREVIEW_LIMIT:
+        return f"{len(preview)} points (at most {PREVIEW_LIMIT})"
+    if not preview or not all(math.isfinite(v) and abs(v) <= ANGLE_LIMIT for v in preview) or stamp < 0:
+        return (f"values beyond a finger's angles (|theta_r| <= {ANGLE_LIMIT:.3f} rad) "
+                f"or not numbers at stamp {stamp}")
+    return ""
+
+
 class Answerer:
     """The controller's rules: answer each state stamp once, with that stamp, once its reference is in.
 
@@ -172,11 +190,14 @@ class Answerer:
     it, and states just older than the last answer are ignored. What no finger sends (NaN, inf,
     beyond `ANGLE_LIMIT`, stamps from the future, references far from the states, an answer that is
     no pressure) is refused and counted in ``refused``: it never reaches the controller's memory.
-    Each method returns the (stamp, pressure) to publish, or None. A state more than `HORIZON_NS`
-    behind the last answer is a new simulator (or a replayed clock) and is followed; when it is
-    answered (its reference came too), ``on_restart(seconds back)`` comes first: its node clears
-    the controller's memory there, so nothing of the stream answered before (a stranger's coherent
-    fake one too) reaches the new loop's answers, and a lone old state clears nothing.
+    Each method returns the (stamp, pressure) to publish, or None. A state of another simulator run
+    (``run``: the id a simulator writes in its states' frame) is a new simulator, whatever its stamp
+    and however long the run before it (issue 29); a state of no run id more than `HORIZON_NS` behind
+    the last answer is one too (a simulator that names no run, or a replayed clock). Either is
+    followed; when it is answered (its reference came too), ``on_restart(seconds back)`` comes first:
+    its node clears the controller's memory there, so nothing of the stream answered before (a
+    stranger's coherent fake one too) reaches the new loop's answers, and a lone old state clears
+    nothing. A state of the loop's own run id behind the last answer is a late copy, never a restart.
     """
 
     def __init__(self, decide: Callable[[float, list[float]], float], keep: int = REFERENCES_KEPT,
@@ -185,7 +206,11 @@ class Answerer:
         self.references: OrderedDict[int, list[float]] = OrderedDict()
         self.pending: tuple[int, float] | None = None
         self.answered: tuple[int, float] | None = None  # (stamp, pressure) of the last answer
+        self.run = ""  # the simulator run id of the last answer
         self.latest_state: int | None = None
+        self.arrivals = 0  # references received so far; `answered_after`: that count at the last answer
+        self.arrival: dict[int, int] = {}
+        self.answered_after = 0
         self.refused: dict[str, int] = {}
         self.last_refusal = ""
 
@@ -194,10 +219,20 @@ class Answerer:
         self.refused[what] = self.refused.get(what, 0) + 1
         self.last_refusal = f"{what} refused: {why}"
 
-    def on_state(self, stamp: int, theta: float) -> tuple[int, float] | None:
-        if not (math.isfinite(theta) and abs(theta) <= ANGLE_LIMIT) or stamp < 0:
-            self.refuse("state", f"tip angle {theta!r} rad at stamp {stamp} (no finger's)")
+    def on_state(self, stamp: int, theta: float, run: str = "") -> tuple[int, float] | None:
+        problem = state_problem(stamp, theta)
+        if problem:
+            self.refuse("state", problem)
             return None
+        if self.answered is not None and run != self.run:
+            # the explicit signal of a new simulator: followed whatever its stamp; the references
+            # that came before the last answer were the old loop's
+            for old in [s for s, k in self.arrival.items() if k <= self.answered_after]:
+                self.references.pop(old, None)
+                self.arrival.pop(old, None)
+            self.latest_state = stamp
+            self.pending = (stamp, theta, run)
+            return self._answer()
         # the loop's time: its last answer; before the first, the state it waits with (so a state
         # from the future sent before the loop starts cannot become the loop's time)
         anchor = self.answered[0] if self.answered is not None else self.latest_state
@@ -209,19 +244,16 @@ class Answerer:
         if self.answered is not None:
             if ahead == 0:
                 return self.answered
-            if -HORIZON_NS <= ahead < 0:
-                return None  # a late duplicate of an older state
+            if ahead < 0 and (run or ahead >= -HORIZON_NS):
+                return None  # a late duplicate of an older state (of this run: however old)
         self.latest_state = stamp
-        self.pending = (stamp, theta)
+        self.pending = (stamp, theta, run)
         return self._answer()
 
     def on_reference(self, stamp: int, preview: list[float]) -> tuple[int, float] | None:
-        if len(preview) > PREVIEW_LIMIT:
-            self.refuse("reference", f"{len(preview)} points (at most {PREVIEW_LIMIT})")
-            return None
-        if not preview or not all(math.isfinite(v) and abs(v) <= ANGLE_LIMIT for v in preview) or stamp < 0:
-            self.refuse("reference", f"values beyond a finger's angles (|theta_r| <= {ANGLE_LIMIT:.3f} rad) "
-                                      f"or not numbers at stamp {stamp}")
+        problem = reference_problem(stamp, preview)
+        if problem:
+            self.refuse("reference", problem)
             return None
         # near the newest state (a restarted simulator's too) or the last answer (a stranger's
         # state stamped long ago must not make the loop's own references look far)
@@ -231,8 +263,10 @@ class Answerer:
                                       f"{self.latest_state * 1e-9:.3f} s")
             return None
         self.references[stamp] = preview
+        self.arrivals += 1
+        self.arrival[stamp] = self.arrivals
         while len(self.references) > self.keep:
-            self.references.popitem(last=False)
+            self.arrival.pop(self.references.popitem(last=False)[0], None)
         return self._answer()
 
     def forget_pending(self) -> None:
@@ -242,11 +276,11 @@ class Answerer:
     def _answer(self) -> tuple[int, float] | None:
         if self.pending is None:
             return None
-        stamp, theta = self.pending
+        stamp, theta, run = self.pending
         preview = self.references.get(stamp)
         if preview is None:
             return None
-        if self.answered is not None and stamp < self.answered[0] - HORIZON_NS:
+        if self.answered is not None and (run != self.run or stamp < self.answered[0] - HORIZON_NS):
             # a new loop, told when it is answered: a lone old state (a stranger's) never is
             self.on_restart((self.answered[0] - stamp) * 1e-9)
         pressure = self.decide(theta, preview)
@@ -254,5 +288,5 @@ class Answerer:
         if not math.isfinite(pressure):
             self.refuse("answer", f"the controller's pressure {pressure!r} Pa for stamp {stamp}")
             return None
-        self.answered = (stamp, pressure)
+        self.answered, self.run, self.answered_after = (stamp, pressure), run, self.arrivals
         return self.answered

@@ -21,9 +21,14 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from finger_common import cdr
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock as RclClock, ClockType
+from std_msgs.msg import Header
+
+from finger_common import auth, cdr
 from finger_common import ros_interface as ri
 from finger_common.lockstep import ANGLE_LIMIT, HORIZON_NS
+from finger_common.run_key import RunKey
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
@@ -52,6 +57,7 @@ class ReferencePublisher(Node):
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=f"[rad] the plant's static tip angle {what} (finger run and the launch file set it "
                             "from the simulator): a trajectory beyond it is warned about", floating_point_range=angles))
+        self.key = RunKey.of(self)  # keyed: it follows the simulator's signed ticks (clock_tag), not /clock
         text = self.get_parameter("trajectory").value
         try:
             spec = yaml.safe_load(text) if text.strip().startswith("{") else text.strip()
@@ -70,8 +76,15 @@ class ReferencePublisher(Node):
         self.ignored_ticks = ri.RareWarning(self.get_logger())
         self.follow = ri.follow_loop_time(self)  # one /clock subscription, not two: the TimeSource's goes
         # raw, in a LoopGroup (one reused wait set, ri.loop_spin): a tick costs its stamp's read
-        self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS, raw=True,
-                                                  callback_group=ri.LoopGroup())
+        if self.key.keyed:  # a Clock has no header to sign: the simulator's signed copy of each tick
+            self.clock_sub = self.create_subscription(Header, auth.CLOCK_TAG, self._on_clocks, ri.CONTROL_QOS,
+                                                      raw=True, callback_group=ri.LoopGroup())
+        else:
+            self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS, raw=True,
+                                                      callback_group=ri.LoopGroup())
+        self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
+        self.reported = 0
+        self.create_timer(1.0, self._report_strangers, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
@@ -89,8 +102,13 @@ class ReferencePublisher(Node):
         In lockstep the next state comes only after this tick's command, so the reference for it
         is already with the controller when it arrives: the loop's critical path loses two hops.
         """
+        if not self.key.accepts(self.clock_sub.topic_name, data):
+            return  # counted, reported by _report_strangers
         try:
-            ns = ri.read_serialized(data, cdr.read_stamp, Clock, lambda msg: ri.stamp_ns(msg.clock))
+            if self.key.keyed:
+                ns = ri.read_serialized(data, cdr.read_stamp, Header, lambda msg: ri.stamp_ns(msg.stamp))
+            else:
+                ns = ri.read_serialized(data, cdr.read_stamp, Clock, lambda msg: ri.stamp_ns(msg.clock))
         except ValueError as exc:
             problem = str(exc)
             self.ignored_ticks(lambda n: f"ignored a /clock message: {problem} ({n} so far)")
@@ -111,11 +129,22 @@ class ReferencePublisher(Node):
             # just started, and late joiners get no old samples): this tick's reference goes again
             if now - self.sent.get(stamp, -math.inf) < RESEND_S:
                 continue
-            self.pub.publish(ri.reference_msg(stamp, self.dt, preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
+            self.key.publish(self.pub, ri.reference_msg(stamp, self.dt,
+                                                        preview(self.trajectory, stamp * 1e-9, self.dt, self.n)))
             self.sent[stamp] = now
             self.sent.move_to_end(stamp)
             if len(self.sent) > SENT_KEPT:
                 self.sent.popitem(last=False)
+
+
+    def _report_strangers(self):
+        """Ticks not signed with the run's key, on /diagnostics (WARN) at most once a second."""
+        n = sum(self.key.refused.values())
+        if n != self.reported:
+            self.reported = n
+            self.get_logger().warning(f"{self.key.last_refusal} ({n} ignored so far)")
+            self.key.publish(self.pub_diag, ri.diagnostics_msg(self.newest_tick or 0, self.get_fully_qualified_name(),
+                                                               ri.WARN, self.key.last_refusal, self.key.counts()))
 
 
 REACH_SLACK = 1e-3

@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import math
 import os
+import secrets
 import socket
 import sys
 import time
@@ -22,14 +23,16 @@ from rclpy.node import Node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 
-from finger_common import cdr, lockstep
+from finger_common import auth, cdr, lockstep
 from finger_common.claims import Claim, TopicTaken
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
+from finger_common.run_key import RunKey
 from geometry_msgs.msg import Point, PointStamped
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
@@ -77,6 +80,7 @@ class FingerSimNode(Node):
         super().__init__("finger_sim")
         self.claim = None
         self._declare()
+        self.key = RunKey.of(self)  # keyed: states, diagnostics and ticks signed; only signed commands taken
         # this machine's second simulator here stops at once; the graph's twin check (_check_graph)
         # sees those on other hosts, once discovery does
         self.claim = Claim(self.context.get_domain_id(), self.resolve_topic_name(ri.STATE),
@@ -91,6 +95,9 @@ class FingerSimNode(Node):
         # who this run is, in every diagnostics message: of two simulators in one namespace the
         # younger stops (see _check_graph); wall clock, as the other may be on another host
         self.run_id = f"{socket.gethostname()} pid {os.getpid()}"
+        # in every state's frame (run:<token>): a controller follows a new token as a new simulator,
+        # whatever the length of the run it answered before (issue 29)
+        self.run_token = secrets.token_hex(8)
         self.started_at = time.time()
         self.side = lockstep.SimulatorSide(self.p, self.dt_ns, self.created, realtime=self.p("mode") == "realtime")
         self.counts = self.side.counts
@@ -108,6 +115,8 @@ class FingerSimNode(Node):
         self.pub_tip = self.create_publisher(PointStamped, ri.TIP, q)
         self.pub_mesh = self.create_publisher(Marker, ri.MESH, ri.LATEST_QOS)
         self.pub_diag = self.create_publisher(ri.DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
+        # keyed: each /clock tick again, signed, for the reference publisher (a Clock has no header)
+        self.pub_tick = self.create_publisher(Header, auth.CLOCK_TAG, q) if self.key.keyed else None
         # raw: a command's size is checked and its stamp and value read from its bytes (cdr): a flood
         # of refused commands costs a few microseconds each
         self.cmd_sub = self.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_commands, ri.CONTROL_QOS, raw=True,
@@ -121,9 +130,10 @@ class FingerSimNode(Node):
         self.command_writers: list[str] = []
         self.standing_warning = ""
         """What every diagnostics report says while it lasts: more than one writer of the commands."""
-        self.create_subscription(ri.DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, ri.LATEST_QOS)
+        self.diag_sub = self.create_subscription(ri.DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics,
+                                                 ri.LATEST_QOS, raw=True)
         self.create_timer(0.5, self._check_graph)
-        self.last_refusal, self.reported_refusals = "", 0
+        self.last_refusal, self.reported_refusals, self.reported_strangers = "", 0, 0
         self.create_timer(1.0, self._report_refusals)
         self.get_logger().info(
             f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
@@ -189,8 +199,9 @@ class FingerSimNode(Node):
         obs = self.sim.observe()
         # the state first: the controller answers it while this node publishes the rest (the
         # reference publisher is a step ahead of /clock, so the reference is already there)
-        self.pub_state.publish(ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure))
-        self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
+        self.key.publish(self.pub_state, ri.state_msg(self.t_ns, obs.tip_angle, obs.tip_angular_velocity, obs.pressure),
+                         auth.RUN_PREFIX + self.run_token)
+        self._publish_clock()
         tip = PointStamped()
         tip.header.stamp = ri.time_msg(self.t_ns)
         tip.header.frame_id = self.p("frame_id")
@@ -200,6 +211,11 @@ class FingerSimNode(Node):
         if fresh and every and self.k % every == 0:
             self.pub_mesh.publish(self._mesh_marker())
         self.side.published(now, fresh)
+
+    def _publish_clock(self):
+        self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
+        if self.pub_tick is not None:
+            self.key.publish(self.pub_tick, Header(stamp=ri.time_msg(self.t_ns)))
 
     def _on_commands(self, data: bytes):
         """This command, then every other one already queued (ri.take_queued): a flood of stale or
@@ -212,6 +228,8 @@ class FingerSimNode(Node):
 
     def _read_command(self, data: bytes) -> tuple[int, float] | None:
         """(stamp, pressure), or None for a command no controller sends (counted and reported)."""
+        if not self.key.accepts(self.cmd_sub.topic_name, data):
+            return None  # counted by the key, reported with the refusals
         if len(data) <= lockstep.MESSAGE_BYTES_LIMIT:
             try:
                 return ri.read_serialized(data, cdr.read_pressure, FluidPressure,
@@ -268,7 +286,7 @@ class FingerSimNode(Node):
     def _lockstep_watch(self):
         action = self.side.watch(time.monotonic(), self.pub_state.get_subscription_count)
         if action.kind == lockstep.CLOCK:
-            self.pub_clock.publish(Clock(clock=ri.time_msg(self.t_ns)))
+            self._publish_clock()
         elif action.kind in (lockstep.PUBLISH, lockstep.REPUBLISH):
             self._publish_state(fresh=action.kind == lockstep.PUBLISH)
         elif action.kind == lockstep.FAIL:
@@ -284,6 +302,10 @@ class FingerSimNode(Node):
         self._advance(self.side.last_pressure if self.newest_cmd is None else self.newest_cmd)
 
     def _fail(self, message):
+        if self.key.keyed and self.key.refused and not self.side.started:
+            message += (f"; refused {sum(self.key.refused.values())} pressure commands without this run's tag and "
+                        f"took none with it: is a node of this run started open (without run_key_file)? Start "
+                        f"every node with the run's key, or the whole run open (finger run --open)")
         self._diagnose(ri.ERROR, message)
         self.get_logger().error(message)
         self.exit_code = 1
@@ -293,7 +315,9 @@ class FingerSimNode(Node):
         """Wait until the subscribers hold the last messages (they are lost if the process ends first)."""
         from rclpy.duration import Duration
 
-        for pub in (self.pub_state, self.pub_clock, self.pub_diag, self.pub_tip):
+        for pub in (self.pub_state, self.pub_clock, self.pub_diag, self.pub_tip, self.pub_tick):
+            if pub is None:
+                continue
             pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def _on_reset(self, _request, response):
@@ -334,10 +358,20 @@ class FingerSimNode(Node):
             self.reported_refusals = refused
             self.get_logger().warning(f"{self.last_refusal} ({refused} refused so far)")
             self._diagnose(ri.WARN, self.last_refusal)
+        strangers = sum(self.key.refused.values())
+        if strangers != self.reported_strangers:
+            self.reported_strangers = strangers
+            self.get_logger().warning(f"{self.key.last_refusal} ({strangers} ignored so far)")
+            self._diagnose(ri.WARN, self.key.last_refusal)
 
-    def _on_diagnostics(self, msg):
-        """Stop if an older simulator of this name runs: its diagnostics carry its run and start."""
-        if self.done:
+    def _on_diagnostics(self, data: bytes):
+        """Stop if an older simulator of this name runs: its diagnostics carry its run and start.
+        Keyed, only the run's own (signed) diagnostics count: a stranger's cannot stop the run."""
+        if self.done or not self.key.accepts(self.diag_sub.topic_name, data):
+            return
+        try:
+            msg = deserialize_message(data, ri.DiagnosticArray)
+        except RuntimeError:
             return
         me = self.get_fully_qualified_name()
         for status in msg.status:
@@ -357,8 +391,8 @@ class FingerSimNode(Node):
                 return
 
     def _diagnose(self, level, message, result=None, extra=None):
-        values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts,
-                      run_id=self.run_id, run_started_at=f"{self.started_at:.6f}")
+        values = dict(step=self.k, sim_time=f"{self.t_ns * 1e-9:.3f}", **self.counts, **self.key.counts(),
+                      run_id=self.run_id, run_started_at=f"{self.started_at:.6f}", run_token=self.run_token)
         wall = time.monotonic() - self.created
         values["real_time_factor"] = f"{self.t_ns * 1e-9 / wall:.2f}" if wall > 0 else "0"
         values["step_cpu_ms"] = f"{1e3 * self.step_wall / max(self.k, 1):.3f}"
@@ -380,7 +414,8 @@ class FingerSimNode(Node):
             values["command_writers"] = ", ".join(self.command_writers)
             if level == ri.OK:
                 level, message = ri.WARN, f"{message}; {self.standing_warning}"
-        self.pub_diag.publish(ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message, values))
+        self.key.publish(self.pub_diag, ri.diagnostics_msg(self.t_ns, self.get_fully_qualified_name(), level, message,
+                                                           values))
 
     def _mesh_marker(self) -> Marker:
         m = Marker()
@@ -409,6 +444,9 @@ def main(args=None) -> int:
         node.flush()
     except SettingError as exc:
         print(f"finger_sim: bad parameter: {exc}", file=sys.stderr)
+        code = 2
+    except auth.KeyFileError as exc:
+        print(f"finger_sim: {exc}", file=sys.stderr)
         code = 2
     except TopicTaken as exc:
         print(f"finger_sim: {exc}: one run per namespace", file=sys.stderr)

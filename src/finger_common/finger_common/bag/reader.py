@@ -156,6 +156,26 @@ class BagReader:
                     return None
         return None
 
+    def custom_data(self) -> dict:
+        """The bag's ``custom_data`` ({} if none): from ``metadata.yaml``, or for one file (or a
+        folder without it) from its ``rosbag2`` record."""
+        if self.path.is_dir():
+            try:
+                found = read_metadata(self.path)['rosbag2_bagfile_information'].get('custom_data')
+                return found if isinstance(found, dict) else {}
+            except FileNotFoundError:
+                pass
+            except (OSError, ValueError, TypeError, KeyError, AttributeError):
+                return {}
+        try:
+            for name, data in self.metadata():
+                if name == 'rosbag2':
+                    found = yaml.safe_load(data.get('serialized_metadata', '')).get('custom_data')
+                    return found if isinstance(found, dict) else {}
+        except (BagError, yaml.YAMLError, AttributeError):
+            return {}
+        return {}
+
     def metadata(self) -> Iterator[tuple[str, dict[str, str]]]:
         """(name, data) of every MCAP metadata record, file after file."""
         for path in self.files:

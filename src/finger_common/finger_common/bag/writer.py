@@ -241,6 +241,10 @@ class BagWriter:
         except OSError as exc:
             raise self._fail(exc, f'writing metadata {name}') from None
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """One entry of ``custom_data`` (metadata.yaml and the ``rosbag2`` record), written at close."""
+        self._custom_data[str(key)] = str(value)
+
     def flush(self) -> None:
         """Write the chunk in progress to the file and fsync it: a crash after this loses
         nothing written before (at some cost in compression)."""
