@@ -338,3 +338,61 @@ def test_an_answer_that_is_no_pressure_is_not_published():
     a.on_reference(0, [0.1])
     assert a.on_state(0, 0.0) is None and a.refused == {"answer": 1}
     assert "the controller's pressure nan Pa" in a.last_refusal
+
+
+# ---- a restart is a restart (issue 29): the simulator's run id in its states ----------------
+def run_loop(a: ls.Answerer, run: str, steps: int, theta: float = 0.0) -> list[tuple[int, float]]:
+    """One simulator run of ``steps`` steps as the loop sends it: each tick's references (t and
+    t + dt), then the state stamped t; a state left unanswered gets its tick's reference again (the
+    simulator republishes its tick while it waits; a first reference far from the old loop is
+    refused until its state has come)."""
+    answers = []
+    for k in range(steps + 1):
+        a.on_reference(k * DT_NS, [theta])
+        a.on_reference((k + 1) * DT_NS, [theta])
+        answer = a.on_state(k * DT_NS, theta, run)
+        answers.append(answer if answer is not None else a.on_reference(k * DT_NS, [theta]))
+    return answers
+
+
+@pytest.mark.parametrize("steps", [5, 50, 500])
+def test_a_new_simulator_run_is_followed_whatever_the_length_of_the_one_before(steps):
+    """Before, a run shorter than the 10 s horizon (200 steps) left the controller taking the new
+    simulator's states for late copies: the new simulator waited at stamp 0 for ever."""
+    backs = []
+    c = Controller()
+    a = ls.Answerer(c, on_restart=backs.append)
+    first = run_loop(a, "aaaa", steps)
+    assert all(x is not None for x in first) and backs == []
+    second = run_loop(a, "bbbb", 5, theta=0.3)
+    assert [s for s, _ in second] == [k * DT_NS for k in range(6)], "every state of the new run is answered"
+    assert len(backs) == 1, "the memory is cleared once, when the new run's first state is answered"
+    assert c.calls[steps + 1] == (0.3, [0.3]), "the new run's first answer uses its own reference"
+
+
+def test_an_old_state_of_the_loops_own_run_is_a_copy_never_a_restart():
+    """A replayed (or late) state of the run the loop follows, however old, restarts nothing."""
+    backs = []
+    a = ls.Answerer(Controller(), on_restart=backs.append)
+    run_loop(a, "aaaa", 400)  # 20 s
+    assert a.on_state(0, 0.0, "aaaa") is None and backs == []
+    a.on_reference(401 * DT_NS, [0.0])
+    assert a.on_state(401 * DT_NS, 0.0, "aaaa") is not None and backs == []
+
+
+def test_a_new_runs_state_alone_clears_nothing_and_the_loop_goes_on():
+    """A lone state naming another run (a stranger's, in an open run) without its reference is
+    never answered, and the loop's next state is answered as before."""
+    backs = []
+    a = ls.Answerer(Controller(), on_restart=backs.append)
+    run_loop(a, "aaaa", 10)
+    assert a.on_state(50_000 * 10**9, 0.1, "ffff") is None
+    a.on_reference(11 * DT_NS, [0.0])
+    assert a.on_state(11 * DT_NS, 0.0, "aaaa") == (11 * DT_NS, pytest.approx(12e3)) and backs == []
+
+
+def test_the_shared_checks_refuse_what_the_answerer_refuses():
+    assert ls.state_problem(0, 0.5) == "" and ls.reference_problem(0, [0.5, 0.6]) == ""
+    assert ls.state_problem(0, math.nan) and ls.state_problem(0, 7.0) and ls.state_problem(-1, 0.0)
+    assert ls.reference_problem(0, [7.0]) and ls.reference_problem(0, [math.nan]) and ls.reference_problem(0, [])
+    assert "points" in ls.reference_problem(0, [0.0] * (ls.PREVIEW_LIMIT + 1))
