@@ -391,7 +391,7 @@ def test_a_coherent_fake_stream_before_the_loop_leaves_nothing_in_the_controller
         calm = answers_to(fresh, real)
     assert [s for s, _ in calm] == [s for s, _, _ in real], calm
     assert attacked[0][0] == FUTURE and attacked[1:] == calm, (attacked, calm)
-    assert ("the loop's time went back 50000 s (a new simulator, or a replayed clock): controller memory "
+    assert ("a new simulator run (or a replayed clock; the loop's time went back 50000 s): controller memory "
             "cleared (1 so far)") in faked.out, faked.out
 
 
