@@ -1,6 +1,6 @@
 """Closed loop in lockstep over DDS: simulator, reference publisher and PI as separate processes.
 
-    .venv/bin/python benchmarks/bench_loop.py [--steps 2000]
+    .venv/bin/python benchmarks/bench_loop.py [--steps 2000] [--plant linear] [--keyed]
 
 Prints control steps per wall-clock second and the round-trip latency from the state's
 publication to the arrival of the command that answers it (median, p99), as the simulator
@@ -160,6 +160,43 @@ def run_loop(spec, on_state=lambda msg: None, timeout: float = 600.0, raw: bool 
     return final
 
 
+SIGNED_PER_STEP = 4
+"""Messages a keyed loop signs a step: the state, the tick (clock_tag), the command and one
+reference (the publisher sends each stamp's once, a step ahead); and checks: the controller the
+state and the reference, the simulator the command, the reference publisher the tick."""
+CHECKED_PER_STEP = 4
+
+
+def signing_cost(n: int = 20000) -> tuple[float, float]:
+    """(sign, verify) [us per message] of a state: what a keyed node spends on a publication before
+    rclpy's (the serialization in Python and the tag's HMAC; counted whole, though rclpy's publish
+    of the message itself would have serialized it too) and on a read (the check)."""
+    import timeit
+
+    from rclpy.serialization import serialize_message
+
+    from finger_common import auth
+
+    key = bytes(range(32))
+    m = ri.state_msg(50_000_000, 0.3, 0.1, 5e3)
+    m.header.frame_id = auth.run_frame("0123456789abcdef", signed=True)
+    data = serialize_message(m)
+    signed = auth.sign(key, "/finger/state", data)
+    sign = timeit.timeit(lambda: auth.sign(key, "/finger/state", serialize_message(m)), number=n) / n
+    verify = timeit.timeit(lambda: auth.verify(key, "/finger/state", signed), number=n) / n
+    return sign * 1e6, verify * 1e6
+
+
+def keyed(spec, folder):
+    """The spec with a run key for every node, as `finger run` gives one (finger_bringup.runs)."""
+    from finger_common import auth
+
+    path = auth.new_key_file(folder)
+    for node in spec.node_names:
+        spec = spec.with_parameters(node, {auth.KEY_PARAMETER: str(path)})
+    return spec
+
+
 def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
@@ -169,8 +206,14 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--mesh-every", type=int, default=0, help="publish the mesh every N steps (0: never)")
     ap.add_argument("--plant", choices=("physical", "linear"), default="physical")
+    ap.add_argument("--keyed", action="store_true", help="the run's key for every node, as finger run gives it: "
+                                                          "states, ticks, references and commands signed and checked")
     args = ap.parse_args()
-    final = run_loop(loop_spec(args.plant, args.steps, args.mesh_every))
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        spec = loop_spec(args.plant, args.steps, args.mesh_every)
+        final = run_loop(keyed(spec, folder) if args.keyed else spec)
     executor = ri.executor_choice()
     print(f"closed loop, lockstep over DDS (rmw_fastrtps_cpp, loopback), {args.plant} plant, {final['step']} steps, "
           f"{executor} executor ({ri.EXECUTOR_VARIABLE}), {machine()}\n")
@@ -180,6 +223,12 @@ def main():
     print("|---:|---:|---:|---:|---:|")
     print(f"| {final['loop_steps_per_s']} | {final['latency_median_ms']} | {final['latency_p99_ms']} | "
           f"{final['step_cpu_ms']} | {overhead:.2f} |")
+    sign, verify = signing_cost()
+    period = 1e3 / float(final["loop_steps_per_s"])
+    per_step = (SIGNED_PER_STEP * sign + CHECKED_PER_STEP * verify) * 1e-3
+    print(f"\nsigning (finger_common.auth, timeit): {sign:.1f} us to sign and {verify:.1f} us to check a state; "
+          f"{SIGNED_PER_STEP} signed and {CHECKED_PER_STEP} checked a step: {per_step:.3f} ms, "
+          f"{100 * per_step / period:.1f} % of this loop's period ({period:.2f} ms){' (keyed run)' if args.keyed else ''}")
 
 
 if __name__ == "__main__":

@@ -128,6 +128,7 @@ class Recorder(Node):
             self.create_timer(1.0, self._check_idle)
         if p("flush_period") > 0:
             self.create_timer(float(p("flush_period")), self._flush)
+        self.key.announce()
         self.get_logger().info(f"recording {len(self.wanted)} topics (+ patterns) to {self.bag_path}")
 
     def _resolve(self, name: str) -> str:

@@ -61,7 +61,7 @@ def test_the_launch_file_offers_every_controller_and_refuses_others(monkeypatch)
     module = load_launch_file(monkeypatch)
     declared = {a.args[0]: a.kwargs for a in module.generate_launch_description().args[0][:-1]}
     assert set(declared) == {"controller", "controller_file", "trajectory", "max_steps", "record", "bag",
-                             "namespace", "mode", "plant"}
+                             "namespace", "mode", "plant", "open"}
     assert declared["controller"]["choices"] == sorted(registry())
     assert declared["max_steps"]["default_value"] == "400"
 
@@ -75,13 +75,18 @@ def test_the_launch_file_starts_the_run_finger_run_describes(monkeypatch, tmp_pa
     expected = with_recorder(describe_run(controller="lstm_closed", steps=120, trajectory="test", namespace="/f3",
                                           mode="lockstep"), tmp_path / "bag", "zstd")
     assert [n.kwargs["name"] for n in nodes] == expected.node_names
+    keys = set()
     for node, want in zip(nodes, expected.nodes):
         assert node.kwargs["package"] == want.package and node.kwargs["executable"] == want.executable
         assert node.kwargs["namespace"] == "/f3"
         got = [p for p in node.kwargs["parameters"] if not (isinstance(p, dict) and "run_config" in p)]
+        *got, key = got  # the run's key, as finger run gives it: a file of mode 600
+        assert list(key) == ["run_key_file"] and Path(key["run_key_file"]).stat().st_mode & 0o777 == 0o600
+        keys.add(key["run_key_file"])
         assert got == [str(p) if isinstance(p, Path) else p for p in want.parameters if not
                        (isinstance(p, dict) and "run_config" in p)]
     assert len(actions) == 2 * len(nodes), "every node has its exit handler"
+    assert len(keys) == 1, "one key for the whole run"
 
 
 def test_the_launch_ends_with_the_simulator_and_fails_when_a_node_dies(monkeypatch):

@@ -71,6 +71,7 @@ class ControllerNode(Node):
         # own (sim time) fired the timer at every tick of a fake /clock jumping ahead and back (192
         # reports in 4 s, each a log line and a diagnostics message)
         self.create_timer(1.0, self._report_refusals, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.key.announce()
 
     def _on_reset(self, _request, response):
         """Clear the controller's memory (errors, integrator, hidden state), as at start."""

@@ -22,20 +22,22 @@ class RunKey:
 
     @classmethod
     def of(cls, node) -> RunKey:
-        """Declare ``run_key_file``, load the key it names, and say once whether the node is keyed."""
+        """Declare ``run_key_file`` and load the key it names (`announce` says which, once the node is up)."""
         node.declare_parameter(auth.KEY_PARAMETER, "", ParameterDescriptor(
             description="the run's key file (mode 600; finger run and the launch file write it): sign what "
                         "this node publishes and accept only what is signed with it ('': open, nothing checked)",
             read_only=True))
         path = node.get_parameter(auth.KEY_PARAMETER).value
-        if not path:
-            node.get_logger().info("open: no run_key_file, so nothing this node reads is checked and nothing it "
-                                   "publishes is signed")
-            return cls(node, None)
-        key = auth.load_key(path)  # KeyFileError is a ValueError: one line, exit 2
-        node.get_logger().info("authenticated: what this node publishes is signed with the run's key, and only "
-                               "messages signed with it are accepted")
-        return cls(node, key)
+        return cls(node, auth.load_key(path) if path else None)  # KeyFileError is a ValueError: one line, exit 2
+
+    def announce(self) -> None:
+        """Say once, when the node is up (a node that stops on a bad setting says only that), whether it is keyed."""
+        if self.key is None:
+            self.node.get_logger().info("open: no run_key_file, so nothing this node reads is checked and nothing "
+                                        "it publishes is signed")
+        else:
+            self.node.get_logger().info("authenticated: what this node publishes is signed with the run's key, and "
+                                        "only messages signed with it are accepted")
 
     @property
     def keyed(self) -> bool:

@@ -86,6 +86,7 @@ class ReferencePublisher(Node):
         self.reported = 0
         self.create_timer(1.0, self._report_strangers, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
+        self.key.announce()
         self.get_logger().info(f"reference '{self.trajectory.name}', {self.trajectory.duration:g} s, "
                                f"preview {self.n - 1} step(s) of {self.dt:g} s")
 

@@ -135,6 +135,7 @@ class FingerSimNode(Node):
         self.create_timer(0.5, self._check_graph)
         self.last_refusal, self.reported_refusals, self.reported_strangers = "", 0, 0
         self.create_timer(1.0, self._report_refusals)
+        self.key.announce()
         self.get_logger().info(
             f"finger ready: {self.sim.model.description}, {cfg.material.law}, dt {cfg.solver.dt} s, "
             f"p_max {cfg.limits.p_max:g} Pa, mode {self.p('mode')}")
