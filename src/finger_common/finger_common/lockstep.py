@@ -191,8 +191,8 @@ class Answerer:
     beyond `ANGLE_LIMIT`, stamps from the future, references far from the states, an answer that is
     no pressure) is refused and counted in ``refused``: it never reaches the controller's memory.
     Each method returns the (stamp, pressure) to publish, or None. A state of another simulator run
-    (``run``: the id a simulator writes in its states' frame) is a new simulator, whatever its stamp
-    and however long the run before it (issue 29); a state of no run id more than `HORIZON_NS` behind
+    (``run``: the id a simulator writes in its states' frame) not far ahead of the loop is a new
+    simulator, however long the run before it (issue 29); a state of no run id more than `HORIZON_NS` behind
     the last answer is one too (a simulator that names no run, or a replayed clock). Either is
     followed; when it is answered (its reference came too), ``on_restart(seconds back)`` comes first:
     its node clears the controller's memory there, so nothing of the stream answered before (a
@@ -224,8 +224,10 @@ class Answerer:
         if problem:
             self.refuse("state", problem)
             return None
-        if self.answered is not None and run != self.run:
-            # the explicit signal of a new simulator: followed whatever its stamp; the references
+        if (self.answered is not None and run and run != self.run
+                and stamp - self.answered[0] <= HORIZON_NS):
+            # the explicit signal of a new simulator (which starts at 0: never far ahead): followed
+            # whatever the length of the run before; the references
             # that came before the last answer were the old loop's
             for old in [s for s, k in self.arrival.items() if k <= self.answered_after]:
                 self.references.pop(old, None)
@@ -280,7 +282,7 @@ class Answerer:
         preview = self.references.get(stamp)
         if preview is None:
             return None
-        if self.answered is not None and (run != self.run or stamp < self.answered[0] - HORIZON_NS):
+        if self.answered is not None and ((run and run != self.run) or stamp < self.answered[0] - HORIZON_NS):
             # a new loop, told when it is answered: a lone old state (a stranger's) never is
             self.on_restart((self.answered[0] - stamp) * 1e-9)
         pressure = self.decide(theta, preview)
@@ -288,5 +290,5 @@ class Answerer:
         if not math.isfinite(pressure):
             self.refuse("answer", f"the controller's pressure {pressure!r} Pa for stamp {stamp}")
             return None
-        self.answered, self.run, self.answered_after = (stamp, pressure), run, self.arrivals
+        self.answered, self.run, self.answered_after = (stamp, pressure), run or self.run, self.arrivals
         return self.answered
