@@ -67,6 +67,7 @@ class ControllerNode(Node):
         self.restarts = ri.RareWarning(self.get_logger())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
+        self.reported_at = -math.inf
         # at most one report a wall second, however many arrive: on the steady clock, as the node's
         # own (sim time) fired the timer at every tick of a fake /clock jumping ahead and back (192
         # reports in 4 s, each a log line and a diagnostics message)
@@ -100,6 +101,8 @@ class ControllerNode(Node):
             return
         if not self.key.accepts(self.subs[what].topic_name, data):
             self.answerer.refuse("unauthenticated", f"{what}: {self.key.last_refusal}")
+            if time.monotonic() - self.reported_at >= 1.0:  # the first at once, then at most once a second
+                self._report_refusals()
             return
         kind, read_bytes, read_message, answer = self.readers[what]
         try:
@@ -126,7 +129,7 @@ class ControllerNode(Node):
         refused = self.answerer.refused
         if refused == self.reported:
             return
-        self.reported = dict(refused)
+        self.reported, self.reported_at = dict(refused), time.monotonic()
         message = self.answerer.last_refusal
         self.get_logger().warning(f"{message} ({', '.join(f'{k}: {v}' for k, v in refused.items())} refused so far)")
         stamp = self.answerer.answered[0] if self.answerer.answered else 0

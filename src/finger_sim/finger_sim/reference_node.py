@@ -83,7 +83,7 @@ class ReferencePublisher(Node):
             self.clock_sub = self.create_subscription(Clock, ri.CLOCK, self._on_clocks, ri.CONTROL_QOS, raw=True,
                                                       callback_group=ri.LoopGroup())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
-        self.reported = 0
+        self.reported, self.reported_at = 0, -math.inf
         self.create_timer(1.0, self._report_strangers, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         ri.refuse_runtime_changes(self)  # the trajectory and preview are read once
         self.key.announce()
@@ -104,7 +104,9 @@ class ReferencePublisher(Node):
         is already with the controller when it arrives: the loop's critical path loses two hops.
         """
         if not self.key.accepts(self.clock_sub.topic_name, data):
-            return  # counted, reported by _report_strangers
+            if time.monotonic() - self.reported_at >= 1.0:  # the first at once, then at most once a second
+                self._report_strangers()
+            return
         try:
             if self.key.keyed:
                 ns = ri.read_serialized(data, cdr.read_stamp, Header, lambda msg: ri.stamp_ns(msg.stamp))
@@ -142,7 +144,7 @@ class ReferencePublisher(Node):
         """Ticks not signed with the run's key, on /diagnostics (WARN) at most once a second."""
         n = sum(self.key.refused.values())
         if n != self.reported:
-            self.reported = n
+            self.reported, self.reported_at = n, time.monotonic()
             self.get_logger().warning(f"{self.key.last_refusal} ({n} ignored so far)")
             self.key.publish(self.pub_diag, ri.diagnostics_msg(self.newest_tick or 0, self.get_fully_qualified_name(),
                                                                ri.WARN, self.key.last_refusal, self.key.counts()))
