@@ -24,9 +24,10 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import cdr
+from . import auth, cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
+from .run_key import RunKey
 
 
 class NonFiniteAnswer(ValueError):
@@ -44,6 +45,7 @@ class ControllerNode(Node):
     def __init__(self, name: str, build: Callable[[Node], object]):
         super().__init__(name)
         self.follow = ri.follow_loop_time(self)  # its time: the states it answers, not /clock
+        self.key = RunKey.of(self)  # keyed: only the run's signed states and references are read
         self.controller = build(self)
         ri.refuse_runtime_changes(self)  # kp, a weights file, a model: read once, by build
         self.memory = self.controller.initial_state()
@@ -65,10 +67,12 @@ class ControllerNode(Node):
         self.restarts = ri.RareWarning(self.get_logger())
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
+        self.reported_at = -math.inf
         # at most one report a wall second, however many arrive: on the steady clock, as the node's
         # own (sim time) fired the timer at every tick of a fake /clock jumping ahead and back (192
         # reports in 4 s, each a log line and a diagnostics message)
         self.create_timer(1.0, self._report_refusals, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.key.announce()
 
     def _on_reset(self, _request, response):
         """Clear the controller's memory (errors, integrator, hidden state), as at start."""
@@ -81,8 +85,8 @@ class ControllerNode(Node):
         """The loop's time went back: a new simulator's first state (or a replayed clock). The
         memory of the stream answered before is not this loop's: it starts over, as at start."""
         self.memory = self.controller.initial_state()
-        self.restarts(lambda n: f"the loop's time went back {seconds_back:.0f} s (a new simulator, or a replayed "
-                                f"clock): controller memory cleared ({n} so far)")
+        self.restarts(lambda n: f"a new simulator run (or a replayed clock; the loop's time went back "
+                                f"{seconds_back:.0f} s): controller memory cleared ({n} so far)")
 
     def _drain(self, what: str, data: bytes):
         """This message, then every one already queued on its topic: a flood of inputs the
@@ -95,6 +99,11 @@ class ControllerNode(Node):
         if len(data) > MESSAGE_BYTES_LIMIT:
             self.answerer.refuse(what, f"{len(data)} bytes (at most {MESSAGE_BYTES_LIMIT})")
             return
+        if not self.key.accepts(self.subs[what].topic_name, data):
+            self.answerer.refuse("unauthenticated", f"{what}: {self.key.last_refusal}")
+            if time.monotonic() - self.reported_at >= 1.0:  # the first at once, then at most once a second
+                self._report_refusals()
+            return
         kind, read_bytes, read_message, answer = self.readers[what]
         try:
             values = ri.read_serialized(data, read_bytes, kind, read_message)
@@ -102,6 +111,8 @@ class ControllerNode(Node):
             problem = str(exc)
             self.ignored(lambda n: f"ignored {what}: {problem} ({n} ignored so far)")
             return
+        if what == "state":  # the simulator run it names: a new one is a restart (lockstep.Answerer)
+            values = (*values, auth.run_of(auth.read_frame(data)))
         self._publish(answer(*values))
 
     def _decide(self, theta: float, preview: list[float]) -> float:
@@ -118,12 +129,12 @@ class ControllerNode(Node):
         refused = self.answerer.refused
         if refused == self.reported:
             return
-        self.reported = dict(refused)
+        self.reported, self.reported_at = dict(refused), time.monotonic()
         message = self.answerer.last_refusal
         self.get_logger().warning(f"{message} ({', '.join(f'{k}: {v}' for k, v in refused.items())} refused so far)")
         stamp = self.answerer.answered[0] if self.answerer.answered else 0
-        self.pub_diag.publish(ri.diagnostics_msg(stamp, self.get_fully_qualified_name(), ri.WARN, message,
-                                                 {f"refused_{k}": v for k, v in refused.items()}))
+        self.key.publish(self.pub_diag, ri.diagnostics_msg(stamp, self.get_fully_qualified_name(), ri.WARN, message,
+                                                           {f"refused_{k}": v for k, v in refused.items()}))
 
     def _publish(self, answer: tuple[int, float] | None):
         """Publish a new answer at once; the same answer again (its state republished) at most once
@@ -137,7 +148,7 @@ class ControllerNode(Node):
         if answer != self.last_answer:
             self.follow(answer[0])
         self.last_answer, self.last_answer_at = answer, now
-        self.pub.publish(ri.pressure_msg(*answer))
+        self.key.publish(self.pub, ri.pressure_msg(*answer))
 
 
 def run(name: str, build: Callable[[Node], object], args=None) -> int:
