@@ -18,6 +18,7 @@
   <exec_depend>lstm_controller</exec_depend>
   <exec_depend>rl_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip keys (docker/Dockerfile skips them and pins them from PyPI, with torch, tqdm, rich, tensorboard) -->
   <exec_depend>python3-gymnasium-pip</exec_depend>

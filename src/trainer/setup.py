@@ -12,7 +12,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("lib/" + package_name, ["lib_shims/trainer"]),
     ],
-    install_requires=["setuptools", "numpy", "gymnasium", "stable-baselines3", "cma"],
+    install_requires=["setuptools", "numpy", "scipy", "gymnasium", "stable-baselines3", "cma"],
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",
