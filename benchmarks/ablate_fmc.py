@@ -39,6 +39,7 @@ from trainer.rl import REFERENCE_PI, Settings, make_env, train  # noqa: E402
 OWN_SEEDS = tuple(range(2000, 2008))
 VARIANTS = {
     "new set-up": {},
+    "actor not delayed": dict(actor_delay=0),
     "actor from zero": dict(actor_init="zero"),
     "actor random (PyTorch)": dict(actor_init="random"),
     "uniform warm-up, 400": dict(warmup="uniform", learning_starts=400),
@@ -48,6 +49,7 @@ VARIANTS = {
     "no reward normalisation": dict(reward_normalisation=False),
     "critic sees errors only": dict(critic_inputs="errors"),
     "earlier set-up (all reverted)": dict(actor_init="random", warmup="uniform", learning_starts=400, gradient_steps=1,
+                                          actor_delay=0,
                                           actor_learning_rate=3e-3, critic_learning_rate=3e-3,
                                           exploration_sigma=0.05, reward_normalisation=False,
                                           critic_inputs="errors"),

@@ -30,7 +30,7 @@ def _settings(**changes) -> Settings:
 
 @pytest.mark.parametrize("algorithm", ["ddpg", "sac"])
 def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algorithm):
-    settings = _settings(algorithm=algorithm, learning_starts=64, gradient_steps=2)
+    settings = _settings(algorithm=algorithm, learning_starts=64, gradient_steps=2, actor_delay=100)
     env = make_env(settings, sim=sim)
     model = make_model(settings, env)
     start = fmc_of(model, env)
@@ -42,7 +42,10 @@ def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algori
         u_fmc, _ = start.step(state, e, 0.0)
         u_pi, _ = pi.step(FmcState((0.0, 0.0), 10e3), e, 0.0)
         assert u_fmc - 10e3 == pytest.approx(u_pi - 10e3, rel=2e-3)
-    model.learn(200)
+    model.learn(90)  # the critic learns, the actor waits for actor_delay samples
+    assert fmc_of(model, env).weights == start.weights
+    assert model.actor.optimizer.param_groups[0]["lr"] == 0.0
+    model.learn(200, reset_num_timesteps=False)
     trained = fmc_of(model, env)
     assert trained.bias == 0.0 and trained.weights != start.weights  # trained, and the bias stayed out
     # two rates: the actor's own, the critic's from the schedule

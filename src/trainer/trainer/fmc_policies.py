@@ -8,8 +8,9 @@
   (``envs.CONTEXT``); the actor's features extractor keeps the k + 1 errors only, so the actor
   stays an FMC while the critic can tell a rising reference from a falling one and a saturated
   pressure from a free one (an actor-critic's critic may see any state; only the actor is deployed).
-- **Two learning rates.** SB3 sets every optimiser to one schedule at each update; these
-  algorithms set the actor's to its own rate after that (a practitioner's 1e-4 / 1e-3).
+- **Two learning rates, the actor's delayed.** SB3 sets every optimiser to one schedule at each
+  update; these algorithms set the actor's to its own rate after that (a practitioner's 1e-4 /
+  1e-3), and to 0 until the critic has seen ``actor_delay`` samples of the initial actor.
 - **Warm-up by the actor.** Before learning starts, SB3 draws uniform random actions; for an
   increment that is bang-bang data. These algorithms act with the initial actor (the PI) and the
   exploration noise instead.
@@ -79,16 +80,20 @@ class SigmoidScoresPolicy(DQNPolicy):
 
 
 class _ActorRate:
-    """Keeps the actor's optimiser at ``actor_learning_rate`` (the critic's follows the schedule)."""
+    """Keeps the actor's optimiser at ``actor_learning_rate`` (the critic's follows the schedule), and
+    at 0 for the first ``actor_delay`` samples: until the critic has learnt the initial actor's
+    values, its gradient points anywhere, and the first updates would undo the PI the actor starts as."""
 
     actor_learning_rate: float | None = None
+    actor_delay: int = 0
 
     def _update_learning_rate(self, optimizers) -> None:
         super()._update_learning_rate(optimizers)
         if self.actor_learning_rate is not None:
+            rate = self.actor_learning_rate if self.num_timesteps >= self.actor_delay else 0.0
             for group in self.actor.optimizer.param_groups:
-                group["lr"] = self.actor_learning_rate
-            self.logger.record("train/actor_learning_rate", self.actor_learning_rate)
+                group["lr"] = rate
+            self.logger.record("train/actor_learning_rate", rate)
 
 
 class _ActorWarmup:

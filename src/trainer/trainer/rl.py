@@ -122,6 +122,10 @@ class Settings:
     actor_learning_rate: float = field(default=1e-4, metadata=dict(range=(1e-8, 1.0)))
     """Adam's rate for the FMC actor (DDPG, SAC); each step moves the taps by about this much (per
     degree, in units of action_bound), so it must be small against the PI's taps (about 0.08)."""
+    actor_delay: int = field(default=2000, metadata=dict(range=(0, 10**7), unit="samples"))
+    """FMC actors (DDPG, SAC): samples before the actor learns at all (the critic learns from the first
+    batch): until the critic knows the initial actor's values its gradient undoes the PI the actor
+    starts as (benchmarks/ablate_fmc.py)."""
     critic_learning_rate: float = field(default=1e-3, metadata=dict(range=(1e-8, 1.0)))
     """Adam's rate for the critics (and DQN's Q-network, FMC kind)."""
     exploration_sigma: float = field(default=0.015, metadata=dict(range=(0.0, 1.0), unit="of action_bound"))
@@ -289,7 +293,7 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
     model = algorithm(policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                       tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
     if fmc and settings.algorithm != "dqn":
-        model.actor_learning_rate = actor_rate
+        model.actor_learning_rate, model.actor_delay = actor_rate, settings.actor_delay
         model.warmup_with_actor = settings.warmup == "actor"
         fmc_policies.freeze_actor_bias(model)
         if settings.actor_init != "random":
@@ -488,6 +492,7 @@ class TrainingRun:
                         reward_floor=s.reward_floor, reward=s.reward, actor_init=s.actor_init,
                         initial_gains=list(s.initial_gains()) if s.actor_init == "pi" and s.algorithm != "dqn" and s.kind == "fmc" else None,
                         critic_inputs=s.critic_inputs, reward_normalisation=s.reward_normalisation, warmup=s.warmup,
+                        actor_delay=s.actor_delay,
                         mesh_nodes=s.mesh_nodes or s.config().mesh_nodes, plant=s.plant, sb3=json.loads(json.dumps(hp, default=str))),
         )
 
