@@ -8,7 +8,9 @@ to the earlier (or the paper's plain) choice, trains, and is scored on what matt
 - the same for the start PI itself, for reference.
 
     PYTHONPATH=$(ls -d src/*/ | tr '\\n' ':') python benchmarks/ablate_fmc.py [--plant linear] \
-        [--algorithm ddpg] [--episodes 20] [--seed 0] [--variants all|name,name] [--chatter]
+        [--algorithm ddpg] [--episodes 20] [--seed 0] [--variants all|none|name,name] [--chatter]
+
+``--variants none`` prints only the start rows: the PI, and the PI as the tanh FMC the actor starts as.
 
 ``--chatter`` prints instead the PI's error and RMS pressure step on two validation references and
 `test` for a few gains (the basis of objective.CHATTER_DEG_PER_KPA).
@@ -32,17 +34,18 @@ for _pkg in ("finger_sim", "finger_common", "fmc_controller", "trainer", "rl_con
 
 from finger_sim import FingerSim  # noqa: E402
 from finger_sim.reference import random_training, trajectory_from_spec  # noqa: E402
-from fmc_controller import pi_controller  # noqa: E402
+from fmc_controller import FiniteMemoryController, pi_controller  # noqa: E402
 from trainer.objective import VALIDATION_SEEDS, ValidationObjective, closed_loop  # noqa: E402
-from trainer.rl import REFERENCE_PI, Settings, make_env, train  # noqa: E402
+from trainer.rl import REFERENCE_PI, Settings, make_env, pi_taps, train  # noqa: E402
 
 OWN_SEEDS = tuple(range(2000, 2008))
 VARIANTS = {
+    "none": None,
     "new set-up": {},
     "actor not delayed": dict(actor_delay=0),
     "actor from zero": dict(actor_init="zero"),
     "actor random (PyTorch)": dict(actor_init="random"),
-    "uniform warm-up, 400": dict(warmup="uniform", learning_starts=400),
+    "uniform warm-up of 400": dict(warmup="uniform", learning_starts=400),
     "1 update per sample": dict(gradient_steps=1),
     "one rate 3e-3": dict(actor_learning_rate=3e-3, critic_learning_rate=3e-3),
     "sigma 0.05": dict(exploration_sigma=0.05),
@@ -113,16 +116,21 @@ def main():
     if args.chatter:
         chatter_table(args.plant)
         return
-    names = list(VARIANTS) if args.variants == "all" else [v.strip() for v in args.variants.split(",")]
+    names = [n for n in VARIANTS if VARIANTS[n] is not None] if args.variants == "all" else \
+        [v.strip() for v in args.variants.split(",") if VARIANTS.get(v.strip()) is not None]
     base = Settings(plant=args.plant, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed)
     sim = FingerSim(base.config())
     cfg = sim.model.config
     kp, ki = REFERENCE_PI[args.plant]
     pi = pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max)
     objective = ValidationObjective(cfg, VALIDATION_SEEDS, cache=ROOT / "runs")
-    e, c = test_figures(pi, sim)
-    print(f"{'start PI':<32} own {own_objective(pi, base, sim):+.4f}  selection {objective.score(pi):.4f} deg  "
-          f"test {e:.4f} deg, {c:.3f} kPa", flush=True)
+    env = make_env(base, sim=sim)
+    tanh_pi = FiniteMemoryController(tuple(t / env.error_unit for t in pi_taps(kp, ki, env)), 0.0, "tanh",
+                                     env.action_bound, cfg.limits.p_max)
+    for label, controller in (("PI (linear)", pi), ("PI as the tanh FMC the actor starts as", tanh_pi)):
+        e, c = test_figures(controller, sim)
+        print(f"{label:<32} own {own_objective(controller, base, sim):+.4f}  selection "
+              f"{objective.score(controller):.4f} deg  test {e:.4f} deg, {c:.3f} kPa", flush=True)
     from fmc_controller import load_weights
 
     with tempfile.TemporaryDirectory() as tmp:

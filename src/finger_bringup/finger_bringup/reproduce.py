@@ -34,19 +34,21 @@ PAPER = {  # Table 5.1, average tracking error [deg]; the oracle, the direct FMC
     "pi": ("PI controller", 0.05369), "lstm_open": ("Open-loop LSTM-based", 2.02744),
     "lstm_closed": ("Closed-loop LSTM-based", 0.02454), "fmc_sac": ("FMC, SAC algorithm", 0.75345),
     "fmc_dqn": ("FMC, DQN algorithm", 0.25283), "fmc_ddpg": ("FMC, DDPG algorithm", 0.00154),
-    "fmc_direct": ("FMC, direct optimisation (CMA-ES)", None),
+    "fmc_direct": ("FMC, direct optimisation (exact gradient)", None),
     "rl_ddpg": ("DDPG (plain RL)", None), "rl_dqn": ("DQN (plain RL)", None), "rl_sac": ("SAC (plain RL)", None),
 }
 ORDER = list(PAPER)
 BUDGETS = {
     "full": dict(pi_grid=None, lstm_samples=20000, lstm_epochs=1000, lstm_efficiency=(2000, 5000),
                  fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
-                 direct_evaluations=64, validation_seeds=None),
+                 direct_evaluations=64, direct_iterations=20, validation_seeds=None),
     "quick": dict(pi_grid=((2e3, 4e3, 8e3), (6.4e5, 1.28e6, 2.56e6)), lstm_samples=1200, lstm_epochs=15,
                   lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
-                  direct_evaluations=4, validation_seeds=(1000, 1003)),
+                  direct_evaluations=4, direct_iterations=1, validation_seeds=(1000, 1003)),
 }
-"""validation_seeds None: trainer.objective.VALIDATION_SEEDS."""
+"""validation_seeds None: trainer.objective.VALIDATION_SEEDS. The direct FMC is found by the exact
+gradient (direct_iterations of L-BFGS-B); direct_evaluations is CMA-ES's budget where a
+run asks for the check without gradients (job_direct's method)."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
 EVALUATION_DOMAINS_VARIABLE = "FINGER_EVALUATION_DOMAINS"
@@ -92,19 +94,26 @@ def job_pi(folder: Path, grid, seeds, floors, plant: str = "physical") -> dict:
              f"{len(result['seeds'])} references of 400 steps"))
 
 
-def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, plant: str = "physical") -> dict:
-    """CMA-ES from this run's PI on the validation objective of the RL rows."""
-    from trainer.direct import optimise, write_direct
+def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, plant: str = "physical",
+               iterations: int = 20, method: str = "adjoint") -> dict:
+    """The class's ceiling from this run's PI on the validation objective of the RL rows: by the exact
+    gradient through the plant (``adjoint``), or CMA-ES (``cma``, the check without gradients)."""
+    from trainer.direct import optimise, optimise_by_gradient, write_direct
     from trainer.rl import Settings
 
     kp, ki = gains
     settings = Settings(kind="fmc", algorithm="ddpg", validation_seeds=tuple(seeds), plant=plant)
-    result = optimise(kp, ki, evaluations, workers=1, seed=seed, settings=settings, floors=floors)
+    if method == "adjoint":
+        result = optimise_by_gradient(kp, ki, iterations, settings=settings, floors=floors)
+        how = f"L-BFGS-B on the exact gradient, {result['evaluations']} evaluations"
+    else:
+        result = optimise(kp, ki, evaluations, workers=1, seed=seed, settings=settings, floors=floors)
+        how = f"CMA-ES, {result['evaluations']} evaluations"
     files = write_direct(result, folder)
     return dict(file=_relative(files["weights"], folder), training=dict(
         samples=result["samples"], episodes=result["evaluations"] * len(result["validation_seeds"]),
-        wall_time_s=result["wall_time_s"], algorithm="CMA-ES on the validation objective (no RL)",
-        note=f"{result['evaluations']} evaluations from the PI (kp {kp:g}, ki {ki:g}): validation excess "
+        wall_time_s=result["wall_time_s"], algorithm=f"{how} on the validation objective (no RL)",
+        note=f"{how} from the PI (kp {kp:g}, ki {ki:g}): validation excess "
              f"{result['start_validation_excess_deg']:.4f} -> {result['validation_excess_deg']:.4f} deg"))
 
 
@@ -151,7 +160,8 @@ def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_se
     for seed in seeds:
         if "fmc_direct" in keys:
             jobs.append(Job("fmc_direct", seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=seed: dict(
-                evaluations=budget["direct_evaluations"], seed=seed, gains=done["pi/s0"]["gains"],
+                evaluations=budget["direct_evaluations"], iterations=budget["direct_iterations"], seed=seed,
+                gains=done["pi/s0"]["gains"],
                 seeds=validation_seeds, floors=floors, plant=plant)))
         for key in ("fmc_sac", "rl_sac", "fmc_ddpg", "rl_ddpg", "fmc_dqn", "rl_dqn"):
             if key in keys:
