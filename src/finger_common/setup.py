@@ -1,15 +1,19 @@
+import sys
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "finger_common"))  # its packaging, before it is installed
+from finger_common.packaging import cmdclass, ros_data_files  # noqa: E402
+
 package_name = "finger_common"
+SCRIPTS = []
 
 setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-    ],
+    data_files=ros_data_files(package_name, SCRIPTS),
     install_requires=["setuptools", "PyYAML", "mcap", "zstandard", "lz4"],
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
@@ -17,4 +21,6 @@ setup(
     description="What every part of the soft-finger stack shares: topics, QoS, the controller node, bags, the launcher.",
     license="Apache-2.0",
     tests_require=["pytest"],
+    entry_points={"console_scripts": SCRIPTS},
+    cmdclass=cmdclass(),
 )

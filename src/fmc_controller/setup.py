@@ -1,18 +1,24 @@
+import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "finger_common"))  # its packaging, before it is installed
+from finger_common.packaging import cmdclass, ros_data_files  # noqa: E402
+
 package_name = "fmc_controller"
+SCRIPTS = [
+    "pi_controller = fmc_controller.pi_node:main",
+    "fmc_controller = fmc_controller.fmc_node:main",
+]  # each also gets lib/<package>/<name> for ros2 run (finger_common.packaging)
 
 setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+    data_files=ros_data_files(package_name, SCRIPTS) + [
         ("share/" + package_name + "/weights", sorted(glob("weights/*.yaml"))),
-        ("lib/" + package_name, ["lib_shims/pi_controller", "lib_shims/fmc_controller"]),
     ],
     install_requires=["setuptools", "numpy", "PyYAML"],
     zip_safe=True,
@@ -21,6 +27,6 @@ setup(
     description="Finite memory controllers (the paper's FMC) and the PI as their special case.",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["pi_controller = fmc_controller.pi_node:main",
-                                      "fmc_controller = fmc_controller.fmc_node:main"]},
+    entry_points={"console_scripts": SCRIPTS},
+    cmdclass=cmdclass(),
 )

@@ -1,17 +1,22 @@
+import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "finger_common"))  # its packaging, before it is installed
+from finger_common.packaging import cmdclass, ros_data_files  # noqa: E402
+
 package_name = "rl_controller"
+SCRIPTS = [
+    "rl_controller = rl_controller.node:main",
+]  # each also gets lib/<package>/<name> for ros2 run (finger_common.packaging)
 
 setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("lib/" + package_name, ["lib_shims/rl_controller"]),
+    data_files=ros_data_files(package_name, SCRIPTS) + [
     ] + [("share/" + package_name + "/" + folder, sorted(glob(folder + "/*")))
          for folder in sorted(glob("policies/*"))],
     install_requires=["setuptools", "numpy", "stable-baselines3"],
@@ -21,5 +26,6 @@ setup(
     description="The paper's plain RL controllers (SB3 policies) as a deployable node, without the trainer.",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["rl_controller = rl_controller.node:main"]},
+    entry_points={"console_scripts": SCRIPTS},
+    cmdclass=cmdclass(),
 )

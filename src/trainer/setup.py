@@ -1,17 +1,22 @@
+import sys
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "finger_common"))  # its packaging, before it is installed
+from finger_common.packaging import cmdclass, ros_data_files  # noqa: E402
+
 package_name = "trainer"
+SCRIPTS = [
+    "trainer = trainer.cli:main",
+]  # each also gets lib/<package>/<name> for ros2 run (finger_common.packaging)
 
 
 setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("lib/" + package_name, ["lib_shims/trainer"]),
-    ],
+    data_files=ros_data_files(package_name, SCRIPTS),
     install_requires=["setuptools", "numpy", "gymnasium", "stable-baselines3", "cma"],
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
@@ -19,5 +24,6 @@ setup(
     description="Gymnasium environments and training of the soft finger's controllers.",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["trainer = trainer.cli:main"]},
+    entry_points={"console_scripts": SCRIPTS},
+    cmdclass=cmdclass(),
 )

@@ -106,10 +106,11 @@ def executables(package: str) -> set[str]:
     """What `ros2 run PACKAGE ...` finds: console scripts (setup.cfg puts them in lib/PACKAGE) and lib/ shims."""
     kw = setup_kwargs(package)
     scripts = {s.split("=")[0].strip() for s in kw.get("entry_points", {}).get("console_scripts", [])}
-    shims = {Path(f).name for dest, files in kw.get("data_files", []) if dest == f"lib/{package}" for f in files}
+    shims = [f for dest, files in kw.get("data_files", []) if dest == f"lib/{package}" for f in files]
     for shim in shims:
-        assert os.access(ROOT / "src" / package / "lib_shims" / shim, os.X_OK), f"{package}/lib_shims/{shim} not executable"
-    return scripts | shims
+        assert os.access(ROOT / "src" / package / shim, os.X_OK), f"{package}/{shim} not executable"
+    assert {Path(f).name for f in shims} == scripts, "finger_common.packaging makes one shim per console script"
+    return scripts
 
 
 def imported_modules(folder: Path) -> set[str]:
