@@ -15,11 +15,12 @@ echo "bootstrap: installing pinned dependencies into .venv (first run: about a m
 "${pip[@]}" install -c constraints.txt -r requirements.txt
 packages=()
 for pkg in src/*/; do
-  [ -f "$pkg/setup.py" ] && packages+=("$pkg")
+  [ -f "$pkg/setup.py" ] && packages+=(-e "$pkg")
 done
-# A regular (not editable) install: editable installs skip data_files, and `ros2 run` needs the
-# lib/<package>/<executable> shims and the share/ files. Run the bootstrap again after editing src/.
-"${pip[@]}" install -c constraints.txt --no-deps --force-reinstall "${packages[@]}"
+# Editable: the Python modules are the source tree's, so an edit is live at once. The data_files
+# (lib/<package>/<executable> shims, the ament index markers, share/<package>/) are copies in .venv:
+# a new console script, launch file or shipped artefact needs the bootstrap again (README "Packages").
+"${pip[@]}" install -c constraints.txt --no-deps --no-build-isolation "${packages[@]}"
 # `source .venv/bin/activate` then is all `ros2 run` / `ros2 launch` need to find these packages
 if ! grep -q 'finger: AMENT_PREFIX_PATH' .venv/bin/activate; then
   cat >> .venv/bin/activate <<'EOF'

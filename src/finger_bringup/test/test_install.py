@@ -119,3 +119,22 @@ def test_ci_runs_the_test_command_of_the_readme():
     commands = re.findall(r"^\./scripts/bootstrap\.sh && .+$", section, flags=re.M)
     assert len(commands) == 1, commands
     assert commands[0] in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+PACKAGES = sorted(p.parent.name for p in (ROOT / "src").glob("*/setup.py"))
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_the_packages_are_installed_editable_so_an_edit_is_live(package):
+    """The bootstrap installs each package editable: its modules are the source tree's; the shims
+    and share/ files, which pip copies (README "Packages"), are still installed."""
+    import importlib
+    import importlib.metadata
+    import json
+
+    module = importlib.import_module(package)
+    assert Path(module.__file__).resolve().is_relative_to(ROOT / "src" / package), \
+        f"{package} imports from {module.__file__}, a copy: run scripts/bootstrap.sh"
+    direct = json.loads(importlib.metadata.distribution(package).read_text("direct_url.json") or "{}")
+    assert direct.get("dir_info", {}).get("editable") is True, f"{package} is not an editable install"
+    assert (Path(sys.prefix) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
