@@ -3,38 +3,16 @@
 An entry names the node that serves a controller, its params file in ``config/`` and which
 parameter ``--controller-file`` sets. The built-in entries are below; another package adds one
 without editing this project by declaring an entry point in the group ``finger.controllers``
-whose object is a :class:`ControllerEntry` (the recipe is in docs/controllers.md).
+whose object is a `finger_common.registry.ControllerEntry` (the recipe is in docs/controllers.md).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from typing import Mapping
 
-ENTRY_POINT_GROUP = "finger.controllers"
+# the contract lives in the ground package (a plug-in imports it from there); kept here for old imports
+from finger_common.registry import ENTRY_POINT_GROUP, ControllerEntry, RegistryError, with_installed
 
-
-class RegistryError(ValueError):
-    """A controller entry that cannot be used; the message names it."""
-
-
-@dataclass(frozen=True)
-class ControllerEntry:
-    """One controller choice: ``name`` is what ``--controller`` takes."""
-
-    name: str
-    package: str
-    executable: str
-    node: str
-    params: str | None = None
-    """params file in finger_bringup's config/ (None: the node's own defaults)."""
-    inline: Mapping[str, object] = field(default_factory=dict)
-    """parameters set on top of the file (e.g. the LSTM's mode)."""
-    file_parameter: str | None = None
-    """the parameter ``--controller-file`` sets; None: the file is a params YAML added to the node's."""
-    file_kind: str = "a params YAML"
-    summary: str = ""
-
+__all__ = ["BUILT_IN", "ENTRY_POINT_GROUP", "ControllerEntry", "RegistryError", "registry", "lookup", "markdown_table"]
 
 BUILT_IN = (
     ControllerEntry("pi", "fmc_controller", "pi_controller", "pi_controller", "pi_controller.yaml",
@@ -59,21 +37,7 @@ BUILT_IN = (
 
 def registry() -> dict[str, ControllerEntry]:
     """The built-in entries, then those installed packages declare (a name taken twice is an error)."""
-    entries = {e.name: e for e in BUILT_IN}
-    for point in entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            entry = point.load()
-        except Exception as exc:  # a broken plug-in must not take `finger run` down with a traceback
-            raise RegistryError(f"controller entry point {point.name!r} ({point.value}) cannot be loaded: "
-                                f"{type(exc).__name__}: {exc}") from None
-        if not isinstance(entry, ControllerEntry):
-            raise RegistryError(f"controller entry point {point.name!r} ({point.value}) is a "
-                                f"{type(entry).__name__}, not a finger_bringup.controllers.ControllerEntry")
-        if entry.name in entries and entries[entry.name] != entry:
-            raise RegistryError(f"controller {entry.name!r} of entry point {point.value} is already registered "
-                                f"(package {entries[entry.name].package})")
-        entries[entry.name] = entry
-    return entries
+    return with_installed(BUILT_IN)
 
 
 def lookup(name: str, entries: Mapping[str, ControllerEntry] | None = None) -> ControllerEntry:
@@ -84,8 +48,8 @@ def lookup(name: str, entries: Mapping[str, ControllerEntry] | None = None) -> C
 
 
 def markdown_table(entries: Mapping[str, ControllerEntry] | None = None) -> str:
-    """The table docs/controllers.md shows (a test keeps the two equal)."""
-    entries = registry() if entries is None else entries
+    """The table docs/controllers.md shows: the shipped entries unless told others (a test keeps the two equal)."""
+    entries = {e.name: e for e in BUILT_IN} if entries is None else entries
     rows = ["| `--controller` | node (package/executable) | `--controller-file` | what it is |",
             "|---|---|---|---|"]
     for e in entries.values():

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_bringup.controllers import ControllerEntry, RegistryError, lookup, markdown_table, registry
+from finger_bringup.controllers import BUILT_IN, lookup, markdown_table, registry
 from finger_bringup.evaluate import read_run
 from finger_bringup.runs import describe_run
 from finger_common.launcher import find_executable
 from finger_common.paths import config_dir
+from finger_common.registry import ControllerEntry, RegistryError
 
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "controllers.md"
 
@@ -25,12 +26,16 @@ def test_every_registered_controller_has_its_executable_and_params_file(entry):
 
 
 def test_the_docs_show_the_registry():
+    """The shipped entries: a plug-in installed beside them must not make the docs stale."""
     assert markdown_table() in DOCS.read_text(), \
         "docs/controllers.md's table is stale: python -m finger_bringup.controllers prints it"
 
 
 def test_an_unknown_controller_is_one_line_with_the_choices():
-    with pytest.raises(RegistryError, match="unknown controller 'pid'; choose one of fmc, lstm_closed"):
+    with pytest.raises(RegistryError, match="unknown controller 'pid'; choose one of fmc, lstm_closed, lstm_open, "
+                                            "oracle, pi, rl$"):
+        lookup("pid", {e.name: e for e in BUILT_IN})
+    with pytest.raises(RegistryError, match=f"choose one of {', '.join(sorted(registry()))}$"):
         lookup("pid")
 
 
@@ -50,8 +55,8 @@ PLUGIN = '''
 """A controller that holds 1 kPa: one file and one registry entry (docs/controllers.md's recipe)."""
 import sys
 
-from finger_bringup.controllers import ControllerEntry
 from finger_common.controller_node import run
+from finger_common.registry import ControllerEntry
 
 
 class Hold:
@@ -75,28 +80,57 @@ if __name__ == "__main__":
 '''
 
 
-def plugin_env(tmp_path, entry_points_txt):
-    """A package installed as pip would: the module, its dist-info with entry points, its script."""
-    site, bin_dir = tmp_path / "site", tmp_path / "bin"
-    info = site / "hold_controller-0.1.dist-info"
-    info.mkdir(parents=True)
-    bin_dir.mkdir()
-    (site / "hold_controller.py").write_text(PLUGIN)
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hold_controller\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(textwrap.dedent(entry_points_txt))
-    script = bin_dir / "hold_controller"
-    script.write_text(f"#!{sys.executable}\nimport sys\nfrom hold_controller import main\nsys.exit(main())\n")
-    script.chmod(0o755)
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]),
-                PATH=os.pathsep.join([str(bin_dir), os.environ["PATH"]]))
+SETUP = '''
+"""docs/controllers.md's setup.py: one entry point, one console script; finger_common makes the rest."""
+from setuptools import setup
+
+from finger_common.packaging import cmdclass, ros_data_files
+
+SCRIPTS = ["hold_controller = hold_controller:main"]
+setup(name="hold_controller", version="0.1", py_modules=["hold_controller"],
+      entry_points={"finger.controllers": ["hold = hold_controller:ENTRY"], "console_scripts": SCRIPTS},
+      data_files=ros_data_files("hold_controller", SCRIPTS), cmdclass=cmdclass())
+'''
+
+
+def pip_installed_plugin(tmp_path) -> tuple[Path, dict]:
+    """The plug-in built and installed by pip into a prefix of its own (as a colcon workspace's or
+    a second venv's), and the environment that sees it beside this one; the shared .venv is untouched."""
+    source, prefix = tmp_path / "hold_pkg", tmp_path / "prefix"
+    source.mkdir()
+    (source / "hold_controller.py").write_text(PLUGIN)
+    (source / "setup.py").write_text(SETUP)
+    done = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index",
+                           "--no-build-isolation", "--disable-pip-version-check", "--prefix", str(prefix), str(source)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    return prefix, dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in [str(site), os.environ.get("PYTHONPATH")] if p),
+                        PATH=os.pathsep.join([str(prefix / "bin"), os.environ["PATH"]]),
+                        AMENT_PREFIX_PATH=os.pathsep.join(p for p in [str(prefix), os.environ.get("AMENT_PREFIX_PATH")] if p))
+
+
+LAUNCH_LOOKUP = """
+import sys
+from ament_index_python.packages import get_package_prefix
+from finger_bringup.controllers import registry
+from finger_bringup.runs import describe_run
+entry = registry()["hold"]
+node = describe_run(controller="hold").node(entry.node)
+print(get_package_prefix(node.package) + "/lib/" + node.package + "/" + node.executable)
+"""
 
 
 @pytest.mark.slow
-def test_a_controller_added_in_one_file_and_one_entry_point_runs_in_the_loop(tmp_path):
-    env = plugin_env(tmp_path, """
-        [finger.controllers]
-        hold = hold_controller:ENTRY
-        """)
+def test_a_controller_pip_installed_from_one_file_and_one_entry_point_runs_everywhere(tmp_path):
+    """finger run, the launch file's lookup (ament index, lib/<package>/<executable>, as launch_ros
+    and ros2 run do) and the registry's own tests, with the plug-in installed beside the project."""
+    prefix, env = pip_installed_plugin(tmp_path)
+    shim = prefix / "lib" / "hold_controller" / "hold_controller"
+    assert os.access(shim, os.X_OK) and (prefix / "share/ament_index/resource_index/packages/hold_controller").is_file()
+    found = subprocess.run([sys.executable, "-c", LAUNCH_LOOKUP], capture_output=True, text=True, timeout=60, env=env)
+    assert found.stdout.strip() == str(shim), found.stderr[-2000:]
+    assert find_executable("hold_controller", "hold_controller", env) == shim, "finger run starts the same file"
     done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller", "hold",
                            "--plant", "linear", "--steps", "20", "--bags", str(tmp_path / "bags"),
                            "--out", str(tmp_path / "out"), "--timeout", "120"],
@@ -104,6 +138,21 @@ def test_a_controller_added_in_one_file_and_one_entry_point_runs_in_the_loop(tmp
     assert done.returncode == 0, done.stderr[-3000:]
     run = read_run(tmp_path / "bags" / "hold_test")
     assert len(run.t) == 21 and np.all(run.pressure[1:] == 1000.0)
+    suite = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-m", "not slow", "-p", "no:cacheprovider",
+                            str(Path(__file__)), str(Path(__file__).with_name("test_install.py")), "-k", "not benchmark"],
+                           capture_output=True, text=True, timeout=600, env=env, cwd=DOCS.parents[1])
+    assert suite.returncode == 0, suite.stdout[-3000:]
+
+
+def plugin_env(tmp_path, entry_points_txt):
+    """A distribution's metadata alone (a dist-info with entry points), for a broken entry point."""
+    site = tmp_path / "site"
+    info = site / "hold_controller-0.1.dist-info"
+    info.mkdir(parents=True)
+    (site / "hold_controller.py").write_text(PLUGIN)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hold_controller\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(textwrap.dedent(entry_points_txt))
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]))
 
 
 def test_a_broken_entry_point_is_one_line(tmp_path):
@@ -126,8 +175,8 @@ def test_an_entry_point_that_is_not_an_entry_is_refused(monkeypatch):
         def load(self):
             return "not an entry"
 
-    monkeypatch.setattr("finger_bringup.controllers.entry_points", lambda group: [Point()])
-    with pytest.raises(RegistryError, match="is a str, not a finger_bringup.controllers.ControllerEntry"):
+    monkeypatch.setattr("finger_common.registry.entry_points", lambda group: [Point()])
+    with pytest.raises(RegistryError, match="is a str, not a finger_common.registry.ControllerEntry"):
         registry()
     same = ControllerEntry("pi", "elsewhere", "pi", "pi")
     monkeypatch.setattr(Point, "load", lambda self: same)
