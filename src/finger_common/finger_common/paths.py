@@ -7,14 +7,18 @@ from pathlib import Path
 
 
 def installed_share(package: str, relative: str, marker: str, module_file: str, source: Path | None = None) -> Path:
-    """share/<package>/<relative> holding ``marker``, under this interpreter's prefix, any
-    AMENT_PREFIX_PATH prefix (a colcon workspace, /opt/ros) or the prefix the calling module
-    (``module_file``, its ``__file__``) is installed in; else ``source`` (default: the source tree's,
-    beside the module's package)."""
+    """share/<package>/<relative> holding ``marker``, from the install that runs: the prefix the
+    calling module (``module_file``, its ``__file__``) is installed in, then each AMENT_PREFIX_PATH
+    prefix whose ament index has ``package`` (a colcon workspace, /opt/ros: in their order, as
+    ``ros2 launch`` finds it), then this interpreter's prefix; else ``source`` (default: the source
+    tree's, beside the module's package). The venv is last so a sourced workspace reads its own files."""
     here = Path(module_file).resolve()
-    prefixes = [Path(sys.prefix)] + [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes = []
     if len(here.parents) > 4 and here.parents[2].name == "site-packages":  # <prefix>/lib/pythonX.Y/site-packages
         prefixes.append(here.parents[4])
+    prefixes += [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+                 if p and (Path(p) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()]
+    prefixes.append(Path(sys.prefix))
     for prefix in dict.fromkeys(prefixes):
         candidate = prefix / "share" / package / relative
         if (candidate / marker).is_file():
