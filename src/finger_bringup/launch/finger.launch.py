@@ -4,9 +4,14 @@ The nodes come from the run description `finger run` starts (finger_bringup.runs
 the two cannot drift apart. Arguments (`--show-args` lists them): controller, controller_file,
 trajectory, max_steps, record, bag, namespace, mode, plant. The launch ends when the simulator
 finishes the run (every node stopped, the bag closed); it exits non-zero when a node dies.
+Every node's executable is found before any starts, and each starts through
+finger_common.parent_death, so a launch that fails or is killed leaves no node behind.
 """
+import shlex
+import signal
 from pathlib import Path
 
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -16,6 +21,8 @@ from launch_ros.actions import Node
 
 from finger_bringup.controllers import registry
 from finger_bringup.runs import MODES, PLANTS, describe_run, free_bag_dir, with_recorder
+from finger_common.launcher import is_recorder
+from finger_common.parent_death import prefix
 
 ARGUMENTS = (
     ("controller", "pi", "the controller node", sorted(registry())),
@@ -44,13 +51,29 @@ def _nodes(context):
                         namespace=arg["namespace"], mode=arg["mode"])
     if arg["record"] == "true":
         spec = with_recorder(spec, Path(arg["bag"]) if arg["bag"] else free_bag_dir(Path("bags"), spec.name), "zstd")
+    for n in spec.nodes:  # all before any starts: a missing one must not leave the others running
+        _find(n.package, n.executable)
     actions = []
     for n in spec.nodes:
+        death = signal.SIGTERM if is_recorder(n) else signal.SIGKILL  # the recorder closes its bag on SIGTERM
         node = Node(package=n.package, executable=n.executable, name=n.name, namespace=spec.namespace,
+                    prefix=" ".join(shlex.quote(word) for word in prefix(death)),
                     parameters=[str(p) if isinstance(p, Path) else p for p in n.parameters],
                     remappings=list(n.remappings.items()), arguments=list(n.arguments), output="screen")
         actions += [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_exit(n.name, spec.ends_with)))]
     return actions
+
+
+def _find(package: str, executable: str) -> None:
+    """What launch_ros looks up (the ament index, then lib/<package>/<executable>), as one line."""
+    try:
+        found = Path(get_package_prefix(package)) / "lib" / package / executable
+    except PackageNotFoundError:
+        raise RuntimeError(f"package {package!r} not found in the ament index (AMENT_PREFIX_PATH); a pip-installed "
+                           f"package gets its marker and lib/ shims from finger_common.packaging "
+                           f"(docs/controllers.md)") from None
+    if not found.is_file():
+        raise RuntimeError(f"{found} not found: declare {executable!r} in the console scripts of {package}'s setup.py")
 
 
 def _on_exit(name: str, ends_with: str):

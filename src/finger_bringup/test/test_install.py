@@ -51,6 +51,8 @@ def load_launch_file(monkeypatch):
                "launch_ros.actions": dict(Node=Recorded)}
     for name, attrs in modules.items():
         monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+    if not os.environ.get("AMENT_PREFIX_PATH"):  # as `source .venv/bin/activate` sets it for ros2 launch
+        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
     spec = importlib.util.spec_from_file_location("finger_launch", LAUNCH)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

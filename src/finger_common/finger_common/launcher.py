@@ -20,7 +20,6 @@ it), so nothing outlives a launcher killed with SIGKILL. No rclpy here.
 from __future__ import annotations
 
 import collections
-import ctypes
 import os
 import shutil
 import signal
@@ -35,6 +34,7 @@ from typing import IO, Mapping, Sequence
 import yaml
 
 from . import shm
+from .parent_death import preexec
 from .run_spec import NodeSpec, RunSpec, RunSpecError, check_params_file, load_run_spec, node_fqn
 
 __all__ = ["LaunchError", "Terminated", "Launcher", "find_executable", "node_command", "write_params_file",
@@ -145,35 +145,6 @@ def node_command(node: NodeSpec, namespace: str, params_files: Sequence[str | Pa
 
 
 # ---------------------------------------------------------------------------------------- processes
-
-_PR_SET_PDEATHSIG = 1
-try:
-    _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
-except (OSError, AttributeError):
-    _prctl = None
-
-
-def _child_preexec(parent_pid: int, death_signal: int = signal.SIGKILL):
-    """In the child, before exec: SIGINT back to its default (a launcher started from a background
-    shell inherits it ignored, and the nodes' clean stop is on SIGINT), and `death_signal` when the
-    launcher dies (Linux). SIGKILL for a node: with SIGTERM a simulator still ran 1.5 s after its
-    launcher's SIGKILL (its clean stop and Fast DDS's teardown), and a node has nothing to save
-    that the recorder does not hold. A recorder gets SIGTERM: it closes its bag on it.
-
-    The death signal follows the *thread* that forked: start a graph from a thread that outlives it.
-    """
-    death_signal = int(death_signal)
-
-    def setup() -> None:
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-        if _prctl is None:
-            return
-        _prctl(_PR_SET_PDEATHSIG, death_signal, 0, 0, 0)
-        if os.getppid() != parent_pid:          # the launcher died before prctl took effect
-            os.kill(os.getpid(), death_signal)
-
-    return setup
-
 
 def is_recorder(node: NodeSpec) -> bool:
     """A recorder writes the run's bag: it is stopped last, and it is never killed while it may
@@ -390,7 +361,7 @@ class Launcher:
         try:
             proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
-                                    preexec_fn=_child_preexec(os.getpid(), death))
+                                    preexec_fn=preexec(os.getpid(), death))
         except OSError as e:
             raise LaunchError(f"node {node.name!r}: cannot start {cmd[0]}: {e}", node=node.name) from None
         self.processes[node.name] = proc
