@@ -13,6 +13,7 @@ import ast
 import dataclasses
 import inspect
 import math
+import re
 import textwrap
 import typing
 from typing import Any, Iterable
@@ -34,6 +35,13 @@ def field_docs(cls) -> dict[str, str]:
                     and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
                 docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
+
+
+def help_text(doc: str) -> str:
+    """A field's docstring up to its first sentence that starts "Measured": what was measured, on
+    which plant, stays beside the code and in docs/training.md, not in ``--help``, where it would
+    outlive the plant it was measured on."""
+    return re.split(r"(?:^|(?<=[.;:)]) )Measured\b", doc, maxsplit=1)[0].strip()
 
 
 def check_ranges(settings) -> None:
@@ -77,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser, cls, skip: Iterable[str] = ()
         kind, many = _base_type(hints[f.name])
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
-        text = f"{docs.get(f.name, '')}{unit} (default {default!r})".strip().replace("%", "%%")
+        text = f"{help_text(docs.get(f.name, ''))}{unit} (default {default!r})".strip().replace("%", "%%")
         option = "--" + f.name.replace("_", "-")
         if kind is bool:
             parser.add_argument(option, action=argparse.BooleanOptionalAction, default=default, help=text)

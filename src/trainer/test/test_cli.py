@@ -52,3 +52,22 @@ def test_help_lists_the_memory_units_with_their_docstring():
                           timeout=120)
     assert done.returncode == 0 and "--memory-units" in done.stdout
     assert "k, the FMC's past errors" in " ".join(done.stdout.split())
+
+
+@pytest.mark.parametrize("cls", [Settings, DirectSettings, LstmSettings], ids=lambda c: c.__name__)
+def test_the_help_carries_no_measured_figures(cls):
+    """What a default was measured to do, on which plant, is in the docstring and docs/training.md;
+    in --help it would outlive the plant it was measured on (PI 0.70 deg was the earlier plant's)."""
+    import re
+
+    text = " ".join(parser_for(cls, skip=("kind", "hyperparameters")).format_help().split())
+    assert "Measured" not in text and "measured" not in text
+    assert not re.search(r"\d\.\d+ ?deg\b(?! ?\))", text), re.findall(r".{60}\d\.\d+ ?deg.{20}", text)
+
+
+def test_help_text_stops_at_the_first_measured_sentence():
+    from finger_common.settings import help_text
+
+    assert help_text("k taps. Measured: 0.2 deg.") == "k taps."
+    assert help_text("the F (a factor 3). Measured on X: 1 deg") == "the F (a factor 3)."
+    assert help_text("unmeasured alone") == "unmeasured alone"

@@ -82,11 +82,12 @@ class Settings:
     20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart, 0.54 / 0.51."""
     reward_floor: float | None = field(default=-1.0, metadata=dict(range=(-1e9, 0.0)))
     """The agent's per-step reward is clipped here (|e| > 1.8 deg); curves keep the paper's reward.
-    Measured on FMC-DDPG (test trajectory, in process): no clip 1.3-1.4 deg and erratic, -10: 1.0-1.4,
-    -3: 1.18, -1: 0.82-0.84, -0.3: 0.83; the tuned PI 0.70."""
+    Measured on FMC-DDPG on the earlier 25 kPa linear plant (test trajectory, in process): no clip
+    1.3-1.4 deg and erratic, -10: 1.0-1.4, -3: 1.18, -1: 0.82-0.84, -0.3: 0.83; that plant's tuned
+    PI 0.70 (docs/training.md)."""
     reward: str = field(default="squared", metadata=dict(choices=("squared", "absolute")))
-    """What the agent learns from: the paper's squared error, or "absolute" (envs.py; measured worse
-    for FMC-DDPG: 1.33-1.37 deg on the test trajectory)."""
+    """What the agent learns from: the paper's squared error, or "absolute" (envs.py). Measured worse
+    for FMC-DDPG on the earlier linear plant: 1.33-1.37 deg on the test trajectory."""
     selection: str = field(default="validation", metadata=dict(choices=SELECTIONS))
     """keep the best validation error (objective.py), or the paper's best mean episode reward."""
     validation_seeds: tuple[int, ...] = field(default=VALIDATION_SEEDS, metadata=dict(range=(0, 2**32 - 1)))
@@ -130,7 +131,7 @@ class Settings:
         return plant_config(self.plant, **({"mesh_nodes": self.mesh_nodes} if self.mesh_nodes else {}))
 
 
-# SB3 constructor arguments per (kind, algorithm); measured choices, see the README's trainer section
+# SB3 constructor arguments per (kind, algorithm); measured choices, see docs/training.md
 DEFAULTS = {
     ("fmc", "ddpg"): dict(learning_rate=3e-3, gamma=0.9, batch_size=256, learning_starts=400, noise=0.05,
                           policy_kwargs=dict(net_arch=dict(pi=[], qf=[64, 64]))),
@@ -148,7 +149,7 @@ DEFAULTS = {
                         exploration_fraction=0.3, exploration_final_eps=0.02, target_update_interval=400,
                         train_freq=1, policy_kwargs=dict(net_arch=[64, 64], activation_fn="sigmoid")),
 }
-"""Measured choices (README, trainer section): the actor sees errors in degrees, increments of up to
+"""Measured choices (docs/training.md): the actor sees errors in degrees, increments of up to
 20 kPa (``Settings.action_bound``), exploration small enough that the random walk it adds to the
 pressure (the action is an increment) does not swamp tracking: Gaussian sigma 0.05 (1 kPa) for DDPG,
 SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps about 1.8 kPa of noise), and a
