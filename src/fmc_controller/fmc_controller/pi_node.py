@@ -18,6 +18,9 @@ GAINS = {
     "p_max": (10000.0, "pressure limit [Pa] when run alone; beside the launcher's simulator, its limits.p_max", (1.0, 1e7)),
 }
 
+UNTUNED = ("; these are the node's own defaults, not the tuned gains `finger run` and the launch file pass "
+           "(--ros-args --params-file <share>/finger_bringup/config/pi_controller.yaml)")
+
 
 def build(node):
     for name, (default, description, (lo, hi)) in GAINS.items():
@@ -26,8 +29,10 @@ def build(node):
     v = {name: node.get_parameter(name).value for name in GAINS}
     sim_dt, sim_p_max = simulator_plant(node)  # gains are per radian and second: they follow the plant
     v["dt"], v["p_max"] = sim_dt or v["dt"], sim_p_max or v["p_max"]
+    untuned = all(v[k] == GAINS[k][0] for k in ("kp", "ki", "kd"))  # started alone, without a params file
     node.get_logger().info(f"PI{'D' if v['kd'] else ''} kp={v['kp']:g} Pa/rad, ki={v['ki']:g} Pa/(rad s), "
-                           f"kd={v['kd']:g} Pa s/rad, dt={v['dt']:g} s, p_max={v['p_max']:g} Pa")
+                           f"kd={v['kd']:g} Pa s/rad, dt={v['dt']:g} s, p_max={v['p_max']:g} Pa"
+                           + (UNTUNED if untuned else ""))
     if v["kd"]:
         return pid_controller(v["kp"], v["ki"], v["kd"], v["dt"], v["p_max"])
     return pi_controller(v["kp"], v["ki"], v["dt"], v["p_max"])
