@@ -70,8 +70,10 @@ def describe_run(*, spec_file: Path | None = None, controller: str = "pi", contr
         spec = spec.with_parameters(sim, {"max_steps": steps})
     if mode is not None:
         spec = spec.with_parameters(sim, {"mode": mode})
-    # the loop starts when the controller and the listener (recorder or monitor) subscribe
-    spec = spec.with_parameters(sim, {"start_after_subscribers": 2})
+    # the loop starts when the controller and the listener (recorder or monitor) subscribe; a run
+    # description with more controllers (config/run_swap.yaml) says how many itself
+    if not any(isinstance(p, dict) and "start_after_subscribers" in p for p in spec.node(sim).parameters):
+        spec = spec.with_parameters(sim, {"start_after_subscribers": 2})
     if trajectory is not None:
         spec = spec.with_parameters("reference_publisher", {"trajectory": trajectory})
     if name:

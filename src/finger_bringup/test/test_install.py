@@ -140,3 +140,13 @@ def test_the_packages_are_installed_editable_so_an_edit_is_live(package):
     direct = json.loads(importlib.metadata.distribution(package).read_text("direct_url.json") or "{}")
     assert direct.get("dir_info", {}).get("editable") is True, f"{package} is not an editable install"
     assert (Path(sys.prefix) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
+
+
+def test_the_readme_swap_recipe_points_the_simulator_at_the_second_controllers_own_output():
+    from finger_common.run_spec import load_run_spec
+
+    spec = load_run_spec(ROOT / "src" / "finger_bringup" / "config" / "run_swap.yaml")
+    heard = spec.node("finger_sim").remappings["pressure_cmd"]
+    assert spec.node("lstm_controller").remappings["pressure_cmd"] == heard == "lstm/pressure_cmd"
+    assert "pressure_cmd" not in spec.node("pi_controller").remappings, "the first one answers on its own topic"
+    assert "run_swap.yaml" in (ROOT / "README.md").read_text()
