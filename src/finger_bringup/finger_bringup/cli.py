@@ -418,7 +418,7 @@ def _main(argv=None) -> int:
                      help="the controller's file: " + "; ".join(f"{e.name}: {e.file_kind}" for e in controllers.values()))
     run.add_argument("--steps", type=int, help="control steps before the simulator ends the run")
     run.add_argument("--plant", choices=("physical", "linear"), default="physical",
-                     help="the simulator's plant: the physical finger (default) or the 8x faster linear model "
+                     help="the simulator's plant: the physical finger (default) or the faster linear model "
                           "(not the finger's physics: for quick experiments)")
     run.add_argument("--trajectory", help="reference: 'test' (default), 'stress' or a YAML mapping, e.g. \"{kind: sine}\"")
     run.add_argument("--name", help="run name: names bags/<name> and results/<name>")
