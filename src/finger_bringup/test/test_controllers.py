@@ -1,5 +1,6 @@
 """The controller registry: what `finger run --controller` and the launch file offer, and adding one."""
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -51,55 +52,20 @@ def test_the_run_description_puts_the_chosen_controller_in_place_of_the_pi(tmp_p
     assert sim_params["max_steps"] == 50 and sim_params["mode"] == "realtime"
 
 
-PLUGIN = '''
-"""A controller that holds 1 kPa: one file and one registry entry (docs/controllers.md's recipe)."""
-import sys
-
-from finger_common.controller_node import run
-from finger_common.registry import ControllerEntry
-
-
-class Hold:
-    def initial_state(self):
-        return None
-
-    def act(self, state, measurement, reference_preview):
-        return 1000.0, state
-
-
-ENTRY = ControllerEntry("hold", package="hold_controller", executable="hold_controller", node="hold_controller",
-                        summary="holds 1 kPa")
-
-
-def main(args=None):
-    return run("hold_controller", lambda node: Hold(), args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-'''
-
-
-SETUP = '''
-"""docs/controllers.md's setup.py: one entry point, one console script; finger_common makes the rest."""
-from setuptools import setup
-
-from finger_common.packaging import cmdclass, ros_data_files
-
-SCRIPTS = ["hold_controller = hold_controller:main"]
-setup(name="hold_controller", version="0.1", py_modules=["hold_controller"],
-      entry_points={"finger.controllers": ["hold = hold_controller:ENTRY"], "console_scripts": SCRIPTS},
-      data_files=ros_data_files("hold_controller", SCRIPTS), cmdclass=cmdclass())
-'''
+def recipe(name: str) -> str:
+    """The code block of docs/controllers.md's recipe that starts ``# name``: the test builds what the docs show."""
+    blocks = re.findall(r"```python\n(# (\S+)\n.*?)```", DOCS.read_text(), flags=re.S)
+    return {file: code for code, file in blocks}[name]
 
 
 def pip_installed_plugin(tmp_path) -> tuple[Path, dict]:
     """The plug-in built and installed by pip into a prefix of its own (as a colcon workspace's or
-    a second venv's), and the environment that sees it beside this one; the shared .venv is untouched."""
+    a second venv's), and the environment that sees it beside this one (as `source .venv/bin/activate`
+    and a sourced workspace would); the shared .venv is untouched."""
     source, prefix = tmp_path / "hold_pkg", tmp_path / "prefix"
     source.mkdir()
-    (source / "hold_controller.py").write_text(PLUGIN)
-    (source / "setup.py").write_text(SETUP)
+    (source / "hold_controller.py").write_text(recipe("hold_controller.py"))
+    (source / "setup.py").write_text(recipe("setup.py"))
     done = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index",
                            "--no-build-isolation", "--disable-pip-version-check", "--prefix", str(prefix), str(source)],
                           capture_output=True, text=True, timeout=300)
@@ -107,7 +73,7 @@ def pip_installed_plugin(tmp_path) -> tuple[Path, dict]:
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     return prefix, dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in [str(site), os.environ.get("PYTHONPATH")] if p),
                         PATH=os.pathsep.join([str(prefix / "bin"), os.environ["PATH"]]),
-                        AMENT_PREFIX_PATH=os.pathsep.join(p for p in [str(prefix), os.environ.get("AMENT_PREFIX_PATH")] if p))
+                        AMENT_PREFIX_PATH=os.pathsep.join([str(prefix), os.environ.get("AMENT_PREFIX_PATH") or sys.prefix]))
 
 
 LAUNCH_LOOKUP = """
@@ -149,7 +115,7 @@ def plugin_env(tmp_path, entry_points_txt):
     site = tmp_path / "site"
     info = site / "hold_controller-0.1.dist-info"
     info.mkdir(parents=True)
-    (site / "hold_controller.py").write_text(PLUGIN)
+    (site / "hold_controller.py").write_text(recipe("hold_controller.py"))
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hold_controller\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text(textwrap.dedent(entry_points_txt))
     return dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]))
