@@ -24,33 +24,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from finger_common.launcher import Launcher, LaunchError
 from finger_common.paths import child_env
 from finger_common.run_spec import RunSpecError, absolute_namespace
 
+from .bag_commands import cmd_bag
 from .controllers import RegistryError, registry
 from .metrics import markdown_table, tracking_metrics
+from .run_report import write_run_report
 from .runs import describe_run, free_bag_dir, with_recorder
-
-def report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
-    from .plots import ANGLE, PRESSURE, Curve, tracking_plot
-
-    m = tracking_metrics(t, theta, ref, u)
-    table = markdown_table({spec.name: m})
-    out.mkdir(parents=True, exist_ok=True)
-    head = (f"Run `{spec.name}`: {int(m['samples'])} steps ({m['duration_s']:.2f} s simulated) in {wall:.1f} s wall, "
-            f"nodes {', '.join(spec.node_names)}; computed from {source}.")
-    (out / "tracking.md").write_text(f"# Tracking\n\n{head}\n\n{table}\n")
-    np.savetxt(out / "tracking.csv", np.column_stack([t, theta, ref, u]), delimiter=",",
-               header="time_s,theta_rad,theta_ref_rad,pressure_pa", comments="")
-    tracking_plot(out / "tracking.png", [Curve(spec.name, t, theta, ref, u)], (ANGLE, PRESSURE), height_per_row=2.45,
-                  title=f"{spec.name}: average |θ − θʳ| = {m['mean_abs_deg']:.4f}°, max {m['max_abs_deg']:.3f}°")
-    print(head)
-    print(table)
-    print(f"wrote {out / 'tracking.png'}, {out / 'tracking.md'}, {out / 'tracking.csv'}")
-    return m
 
 
 def cmd_run(args) -> int:
@@ -91,14 +73,14 @@ def cmd_run(args) -> int:
             t, theta, ref, u = monitor.series()
             if len(t) == 0:
                 raise LaunchError("the monitor received no state with its reference: nothing to evaluate")
-            report(spec, t, theta, ref, u, out, wall, "the live monitor (no bag: --no-record)")
+            write_run_report(spec, t, theta, ref, u, out, wall, "the live monitor (no bag: --no-record)")
         else:
             from .evaluate import EvaluationError, read_run
             try:
                 r = read_run(bag, spec.namespace)
             except EvaluationError as exc:
                 raise LaunchError(str(exc)) from None
-            report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag}")
+            write_run_report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag}")
         return 0
     except LaunchError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
@@ -249,91 +231,6 @@ def cmd_play(args) -> int:
         return 130
     finally:
         rclpy.try_shutdown()
-
-
-def bag_info(path: Path) -> tuple[str, bool]:
-    """What the bag's files hold (read to their end), beside what its metadata.yaml claims; and
-    whether the two agree and every file read whole."""
-    import yaml
-
-    from finger_common.bag import BagError, BagReader
-    from finger_common.bag.reader import read_metadata
-    from finger_common.files import InputFileError
-
-    reader = BagReader(path)
-    counts: dict[str, int] = {}
-    times, damage = [], None
-    try:
-        for m in reader.messages(log_time_order=False):
-            counts[m.topic] = counts.get(m.topic, 0) + 1
-            times.append(m.log_time_ns)
-    except BagError as exc:
-        damage = str(exc)
-    claimed, note, meta = {}, "", {}
-    try:
-        meta = read_metadata(Path(path))["rosbag2_bagfile_information"]
-        claimed = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
-        note = metadata_disagrees(meta, times, cut=damage is not None)
-    except FileNotFoundError:
-        note = "no metadata.yaml (the recording did not close: `finger bag repair`)"
-    except (OSError, yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        why = str(exc).split(": ", 1)[-1] if isinstance(exc, InputFileError) else type(exc).__name__
-        note = f"metadata.yaml unreadable ({why}): `finger bag repair` rewrites it"
-    span = f"{(max(times) - min(times)) * 1e-9:.2f} s" if times else "empty"
-    lines = [f"bag {path}: {len(reader.files)} file(s) ({', '.join(f.name for f in reader.files)}), {sum(counts.values())} "
-             f"messages over {span}"]
-    ok = damage is None and not note
-    for topic in sorted(set(counts) | set(claimed)):
-        mark = "" if claimed.get(topic) == counts.get(topic) or not claimed else f"  (metadata.yaml says {claimed.get(topic, 0)})"
-        ok = ok and not mark
-        lines.append(f"  {topic}: {counts.get(topic, 0)}{mark}")
-    if damage:
-        lines.append(f"  damaged: {damage}; the counts above are what reads before it (`finger bag repair`)")
-    if note:
-        lines.append(f"  {note}")
-    kept = reader.kept()
-    if kept is not None:
-        ok = ok and not kept.partial
-        lines.append(f"  {'PARTIAL: ' if kept.partial else ''}{kept.describe()}"
-                     + ("; readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
-    return "\n".join(lines), ok
-
-
-def metadata_disagrees(meta: dict, times: list[int], cut: bool = False) -> str:
-    """Why metadata.yaml cannot describe these MCAP files (another storage, a wrong span; the span
-    unless a file is ``cut``), or ""."""
-    from finger_common.bag import STORAGE_IDENTIFIER
-
-    storage = meta.get("storage_identifier")
-    if storage != STORAGE_IDENTIFIER:
-        return (f"metadata.yaml says storage_identifier {storage!r}, but the files are MCAP: it is not this bag's "
-                "metadata (`finger bag repair` rewrites it)")
-    duration = (meta.get("duration") or {}).get("nanoseconds") if isinstance(meta.get("duration"), dict) else None
-    span = max(times) - min(times) if times else 0
-    if not isinstance(duration, int) or (duration != span and not cut):
-        return (f"metadata.yaml says duration {duration!r} ns, but the files' messages span {span} ns: it is not "
-                "this bag's metadata (`finger bag repair` rewrites it)")
-    return ""
-
-
-def cmd_bag(args) -> int:
-    from finger_common.bag import BagError, repair
-
-    try:
-        if args.action == "repair":
-            summary = repair(args.path)
-            files = ", ".join(f"{f['file']} ({'rewritten, the original kept as ' + f['damaged_copy'] if f['repaired'] else 'intact'})"
-                              for f in summary["files"])
-            kept = summary["kept"]
-            print(f"repaired {args.path}: {kept.describe()}; {files}"
-                  + ("; PARTIAL: readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
-            return 0
-        text, ok = bag_info(args.path)
-        print(text)
-        return 0 if ok else 1
-    except (BagError, OSError) as exc:
-        print(f"finger bag {args.action}: {exc}", file=sys.stderr)
-        return 2
 
 
 def cmd_sign(args) -> int:
