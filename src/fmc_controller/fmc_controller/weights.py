@@ -34,7 +34,7 @@ from finger_common.checksum import MANIFEST, manifest_problem, signed
 from finger_common.files import InputFileError, read_text
 from finger_common.lockstep import ANGLE_LIMIT
 
-from .fmc import ACTIVATIONS, DiscreteFiniteMemoryController, FiniteMemoryController
+from .fmc import ACTIVATIONS, DiscreteFiniteMemoryController, FiniteMemoryController, is_finite_number
 
 SCHEMA = "fmc_weights/1"
 REQUIRED = ("schema", "memory_units", "weights", "activation", "dt", "p_max", "provenance")
@@ -131,15 +131,11 @@ def _parse(path: Path) -> tuple[FiniteMemoryController, dict]:
     numbers.update({key: data.get(key, default) for key, default in OPTIONAL.items()})
     numbers.update(dt=data["dt"], p_max=data["p_max"])
     for name, v in numbers.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise WeightsFileError(f"{where}: {name} must be a finite number, got {v!r}")
+        _finite(where, name, v)
     if data["activation"] not in ACTIVATIONS:
         raise WeightsFileError(f"{where}: activation must be one of {', '.join(sorted(ACTIVATIONS) + ['argmax'])}, "
                                f"got {data['activation']!r}")
-    if not data["dt"] > 0 or not data["p_max"] > 0:
-        raise WeightsFileError(f"{where}: dt and p_max must be > 0")
-    if not isinstance(data["provenance"], dict):
-        raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
+    _check_plant_and_provenance(where, data)
     c = FiniteMemoryController(tuple(float(x) for x in w), float(data.get("bias", 0.0)), data["activation"],
                                float(data.get("scale", 1.0)), float(data["p_max"]),
                                provenance=data["provenance"], offset=float(data.get("offset", 0.0)))
@@ -147,9 +143,17 @@ def _parse(path: Path) -> tuple[FiniteMemoryController, dict]:
 
 
 def _finite(where: str, name: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if not is_finite_number(v):
         raise WeightsFileError(f"{where}: {name} must be a finite number, got {v!r}")
     return float(v)
+
+
+def _check_plant_and_provenance(where: str, data: dict) -> None:
+    """What both kinds of weights file carry: the dt and p_max they were made for, and how."""
+    if not data["dt"] > 0 or not data["p_max"] > 0:
+        raise WeightsFileError(f"{where}: dt and p_max must be > 0")
+    if not isinstance(data["provenance"], dict):
+        raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
 
 
 def _load_discrete(where: str, data: dict, k: int) -> DiscreteFiniteMemoryController:
@@ -177,10 +181,7 @@ def _load_discrete(where: str, data: dict, k: int) -> DiscreteFiniteMemoryContro
     bias = tuple(_finite(where, f"bias[{j}]", v) for j, v in enumerate(bias))
     _finite(where, "dt", data["dt"])
     p_max = _finite(where, "p_max", data["p_max"])
-    if not data["dt"] > 0 or not p_max > 0:
-        raise WeightsFileError(f"{where}: dt and p_max must be > 0")
-    if not isinstance(data["provenance"], dict):
-        raise WeightsFileError(f"{where}: provenance must be a mapping (how the weights were made)")
+    _check_plant_and_provenance(where, data)
     return DiscreteFiniteMemoryController(tuple(weights), bias, increments, p_max, provenance=data["provenance"],
                                           hidden_weights=hidden, hidden_bias=hidden_bias)
 
