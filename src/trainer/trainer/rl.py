@@ -247,31 +247,6 @@ class Interrupted(Exception):
     pass
 
 
-def _keeper_class():
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class KeepBest(BaseCallback):
-        """After every episode: log its mean reward per step, validate, keep and write the best."""
-
-        def __init__(self, run: "TrainingRun"):
-            super().__init__()
-            self.run = run
-            self._sums: dict[int, float] = {}
-            self._counts: dict[int, int] = {}
-
-        def _on_step(self) -> bool:
-            rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
-            for i in range(len(rewards)):  # the paper's reward, not the clipped one the agent sees
-                self._sums[i] = self._sums.get(i, 0.0) + float(infos[i].get("paper_reward", rewards[i]))
-                self._counts[i] = self._counts.get(i, 0) + 1
-                if dones[i]:
-                    self.run.episode_done(self.model, self._sums[i] / self._counts[i], self.num_timesteps)
-                    self._sums[i], self._counts[i] = 0.0, 0
-            return not self.run.stop_requested
-
-    return KeepBest
-
-
 @dataclass
 class TrainingRun:
     """One training in its folder ``<out>/<name>/``: the exported controller, curve.csv,
@@ -401,13 +376,15 @@ class TrainingRun:
         """Runs the whole budget (or until interrupted); returns the summary (also summary.json)."""
         import torch
 
+        from .keep_best import KeepBest
+
         torch.set_num_threads(1)  # small networks: threads cost more than they give (measured)
         model = make_model(self.settings, self.train_env, tensorboard_log=str(self.folder / "tb"))
         interrupted = False
         previous = self._install_stop_handlers()
         try:
             model.learn(total_timesteps=self.settings.episodes * self.env.episode_steps,
-                        callback=_keeper_class()(self), tb_log_name="sb3", progress_bar=self.progress)
+                        callback=KeepBest(self), tb_log_name="sb3", progress_bar=self.progress)
         except (KeyboardInterrupt, Interrupted):
             interrupted = True
         except SystemError as e:  # an exception raised inside a numba kernel comes out wrapped
