@@ -250,13 +250,21 @@ class Interrupted(Exception):
 @dataclass
 class TrainingRun:
     """One training in its folder ``<out>/<name>/``: the exported controller, curve.csv,
-    summary.json and TensorBoard logs (tb/). Everything a report needs is in there."""
+    summary.json and TensorBoard logs (tb/). Everything a report needs is in there. Made by
+    `open_run`, which creates the folder and the environments."""
 
     settings: Settings
-    out: Path
     name: str
-    train_env: object = None
-    """What SB3 steps (e.g. a vectorised topic environment); default: one in-process environment."""
+    folder: Path
+    env: object
+    """The in-process environment: also the definition of observations and actions for the export."""
+    train_env: object
+    """What SB3 steps (e.g. a vectorised topic environment); `env` by default."""
+    objective: ValidationObjective
+    artifact: Path
+    """The exported controller: <kind>_<algorithm>.yaml (an FMC) or a policy folder."""
+    t0: float
+    """perf_counter() when the run was opened: its wall times count from there."""
     progress: bool = True
     episode_rewards: list = field(default_factory=list)
     history: list = field(default_factory=list)
@@ -265,28 +273,16 @@ class TrainingRun:
     stop_requested: bool = False
     validation_seconds: float = 0.0
     checkpoints: dict = field(default_factory=dict)
-    floors: tuple | None = None
-    """The oracle's errors on the validation references, if the caller has them (else computed or cached)."""
-
-    def __post_init__(self):
-        self.t0 = time.perf_counter()
-        self._last_steps = 0
-        self.folder = Path(self.out) / self.name
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.env = make_env(self.settings)  # also the definition of observations and actions for the export
-        self.train_env = self.train_env if self.train_env is not None else self.env
-        self.objective = ValidationObjective(self.env.backend.sim.model.config, self.settings.validation_seeds,
-                                             self.env.episode_steps, cache=Path(self.out), floors=self.floors)
-        suffix = ".yaml" if self.settings.kind == "fmc" else ""
-        self.artifact = self.folder / (f"{self.settings.kind}_{self.settings.algorithm}{suffix}")
+    last_env_steps: int = 0
+    """The environment steps at the previous episode's end (which checkpoints it passed)."""
 
     # the callback's hook
     def episode_done(self, model, mean_reward: float, env_steps: int):
         t_val = time.perf_counter()
         self.episode_rewards.append(mean_reward)
         n = len(self.episode_rewards)
-        checkpoints = [c for c in CHECKPOINT_SAMPLES if self._last_steps < c <= env_steps]
-        self._last_steps = env_steps
+        checkpoints = [c for c in CHECKPOINT_SAMPLES if self.last_env_steps < c <= env_steps]
+        self.last_env_steps = env_steps
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
                     or n == 1 or n == self.settings.episodes)
         val = excess = math.nan
@@ -417,6 +413,20 @@ class TrainingRun:
         return summary
 
 
+def open_run(settings: Settings, out: Path, name: str, train_env=None, progress: bool = True,
+             floors: tuple | None = None) -> TrainingRun:
+    """A training's folder ``<out>/<name>/`` made and its environments and validation objective
+    built; ``floors``: the oracle's errors on the validation references, if the caller has them
+    (else computed or cached under ``out``)."""
+    t0 = time.perf_counter()
+    folder = Path(out) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    env = make_env(settings)
+    objective = ValidationObjective(env.backend.sim.model.config, settings.validation_seeds, env.episode_steps,
+                                    cache=Path(out), floors=floors)
+    artifact = folder / f"{settings.kind}_{settings.algorithm}{'.yaml' if settings.kind == 'fmc' else ''}"
+    return TrainingRun(settings, name, folder, env, train_env if train_env is not None else env, objective,
+                       artifact, t0, progress)
 
 
 def export_best_provenance(artifact: Path, settings: Settings, provenance: dict) -> None:
@@ -439,5 +449,5 @@ def train(settings: Settings, out: Path = Path("runs"), name: str | None = None,
           progress: bool = True, floors=None) -> dict:
     """``env``: what SB3 steps (a gymnasium env or an SB3 VecEnv, e.g. over topics); default in process."""
     name = name or f"{settings.kind}_{settings.algorithm}_s{settings.seed}"
-    return TrainingRun(replace(settings), Path(out), name, train_env=env, progress=progress,
-                       floors=None if floors is None else tuple(floors)).train()
+    return open_run(replace(settings), Path(out), name, train_env=env, progress=progress,
+                    floors=None if floors is None else tuple(floors)).train()
