@@ -101,8 +101,8 @@ def cmd_run(args) -> int:
 
 def bag_outcome(launcher: Launcher | None, bag: Path) -> str:
     """What became of the run's bag, verified: "bag closed" only when the recorder said it closed
-    the bag, ended with code 0 and ``metadata.yaml`` is there (after two quick Ctrl-Cs the launcher
-    used to print it over a recorder killed before its close, issue 28); else what is left of it."""
+    the bag, ended with code 0 and ``metadata.yaml`` is there (a recorder killed before its close
+    may have written neither); else what is left of it."""
     code = None if launcher is None else launcher.returncodes.get("recorder")
     said = launcher is not None and "recorder" in launcher.processes and any(
         line.startswith("bag closed:") for line in launcher.tail("recorder"))

@@ -127,8 +127,8 @@ class ControllerNode(Node):
 
     def _publish(self, answer: tuple[int, float] | None):
         """Publish a new answer at once; the same answer again (its state republished) at most once
-        a REANSWER_S: a flood of copies of an answered state (a stranger's, stamped 50 000 s ahead,
-        answered before the loop began) had made the node publish 1 627 commands in 3 s."""
+        a REANSWER_S, so that a flood of copies of an answered state is not answered by a flood of
+        commands (docs/ros-graph.md, "Under a flood")."""
         if answer is None:
             return
         now = time.monotonic()

@@ -154,8 +154,8 @@ def is_recorder(node: NodeSpec) -> bool:
 
 class _SignalsDuringStop:
     """While a stop runs in the main thread, SIGINT and SIGTERM are only counted (`received`):
-    raised as KeyboardInterrupt in the middle of the stop, a second Ctrl-C used to SIGKILL the
-    recorder before it had closed its bag (issue 28). The handlers in force before come back after."""
+    raised as KeyboardInterrupt in the middle of the stop, a second Ctrl-C would SIGKILL the
+    recorder before it had closed its bag. The handlers in force before come back after."""
 
     def __init__(self):
         self.received: list[int] = []

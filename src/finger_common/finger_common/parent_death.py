@@ -6,8 +6,8 @@ hook, so the launch file starts each node through this module as its ``prefix``:
     python -m finger_common.parent_death PARENT_PID SIGNAL -- NODE_COMMAND...
 
 which sets the signal and then execs the node (same pid, so launch's own signals reach the node).
-Without it, nodes started before a launch failed kept running with parent PID 1 and held the
-namespace ("/finger is in use"). Linux only; elsewhere the node just runs.
+Without it, a node started before a launch failed would keep running, orphaned, and hold the
+namespace. Linux only; elsewhere the node just runs.
 """
 from __future__ import annotations
 
@@ -26,9 +26,9 @@ except (OSError, AttributeError):
 def preexec(parent_pid: int, death_signal: int = signal.SIGKILL):
     """In the child, before exec: SIGINT back to its default (a launcher started from a background
     shell inherits it ignored, and the nodes' clean stop is on SIGINT), and `death_signal` when the
-    parent dies (Linux). SIGKILL for a node: with SIGTERM a simulator still ran 1.5 s after its
-    launcher's SIGKILL (its clean stop and Fast DDS's teardown), and a node has nothing to save
-    that the recorder does not hold. A recorder gets SIGTERM: it closes its bag on it.
+    parent dies (Linux). SIGKILL for a node: on SIGTERM a simulator's clean stop and Fast DDS's
+    teardown take over a second (docs/ros-graph.md, "The launcher"), and a node has nothing to
+    save that the recorder does not hold. A recorder gets SIGTERM: it closes its bag on it.
 
     The death signal follows the *thread* that forked: start a graph from a thread that outlives it.
     """

@@ -32,8 +32,8 @@ from .reference import preview, trajectory_from_spec
 
 RESEND_S = 0.1
 """[wall s] a reference goes out again only this long after it last did: below the simulator's
-republish period (0.2 s), above a loop step. A flood of one repeated tick (issue 15: 3 000 fake
-ticks a second) had made the node publish two references for each, and every controller read them."""
+republish period (0.2 s), above a loop step, so that a flood of one repeated tick is not answered
+by a reference for each, which every controller would read (docs/ros-graph.md, "Under a flood")."""
 SENT_KEPT = 16
 
 
