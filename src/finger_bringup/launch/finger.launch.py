@@ -57,6 +57,7 @@ def _nodes(context):
     for n in spec.nodes:
         death = signal.SIGTERM if is_recorder(n) else signal.SIGKILL  # the recorder closes its bag on SIGTERM
         node = Node(package=n.package, executable=n.executable, name=n.name, namespace=spec.namespace,
+                    exec_name=n.name,  # its output's label: the prefix's python would name them all 'python'
                     prefix=" ".join(shlex.quote(word) for word in prefix(death)),
                     parameters=[str(p) if isinstance(p, Path) else p for p in n.parameters],
                     remappings=list(n.remappings.items()), arguments=list(n.arguments), output="screen")
