@@ -11,7 +11,7 @@ if ! "$python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev
 fi
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
-echo "bootstrap: installing pinned dependencies into .venv (first run: about a minute)"
+echo "bootstrap: installing pinned dependencies into .venv (the first run takes minutes: README, \"Two commands\")"
 "${pip[@]}" install -c constraints.txt -r requirements.txt
 packages=()
 for pkg in src/*/; do
