@@ -295,6 +295,9 @@ def main(argv=None) -> int:
     try:
         return _main(argv)
     except KeyboardInterrupt:
+        # interrupted and stopped: another Ctrl-C (two 1 ms apart) must not land in the interpreter's
+        # exit, where it prints a traceback from an atexit callback
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         print("finger: interrupted", file=sys.stderr)
         return 130
 
