@@ -11,15 +11,16 @@ if ! "$python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev
 fi
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
-echo "bootstrap: installing pinned dependencies into .venv (first run: about a minute)"
+echo "bootstrap: installing pinned dependencies into .venv (the first run takes minutes: README, \"Two commands\")"
 "${pip[@]}" install -c constraints.txt -r requirements.txt
 packages=()
 for pkg in src/*/; do
-  [ -f "$pkg/setup.py" ] && packages+=("$pkg")
+  [ -f "$pkg/setup.py" ] && packages+=(-e "$pkg")
 done
-# A regular (not editable) install: editable installs skip data_files, and `ros2 run` needs the
-# lib/<package>/<executable> shims and the share/ files. Run the bootstrap again after editing src/.
-"${pip[@]}" install -c constraints.txt --no-deps --force-reinstall "${packages[@]}"
+# Editable: the Python modules are the source tree's, so an edit is live at once. The data_files
+# (lib/<package>/<executable> shims, the ament index markers, share/<package>/) are copies in .venv:
+# a new console script, launch file or shipped artefact needs the bootstrap again (README "Packages").
+"${pip[@]}" install -c constraints.txt --no-deps --no-build-isolation "${packages[@]}"
 # `source .venv/bin/activate` then is all `ros2 run` / `ros2 launch` need to find these packages
 if ! grep -q 'finger: AMENT_PREFIX_PATH' .venv/bin/activate; then
   cat >> .venv/bin/activate <<'EOF'

@@ -4,12 +4,17 @@ The nodes come from the run description `finger run` starts (finger_bringup.runs
 the two cannot drift apart. Arguments (`--show-args` lists them): controller, controller_file,
 trajectory, max_steps, record, bag, namespace, mode, plant, open (no run key: see docs/ros-graph.md). The launch ends when the simulator
 finishes the run (every node stopped, the bag closed); it exits non-zero when a node dies.
+Every node's executable is found before any starts, and each starts through
+finger_common.parent_death, so a launch that fails or is killed leaves no node behind.
 """
 import atexit
+import shlex
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -19,6 +24,8 @@ from launch_ros.actions import Node
 
 from finger_bringup.controllers import registry
 from finger_bringup.runs import MODES, PLANTS, describe_run, free_bag_dir, with_recorder, with_run_key
+from finger_common.launcher import is_recorder
+from finger_common.parent_death import prefix
 
 ARGUMENTS = (
     ("controller", "pi", "the controller node", sorted(registry())),
@@ -55,13 +62,30 @@ def _nodes(context):
         spec = with_run_key(spec, Path(folder))
     else:
         print("[finger.launch.py] open run: no run key; the nodes neither sign nor check what they read")
+    for n in spec.nodes:  # all before any starts: a missing one must not leave the others running
+        _find(n.package, n.executable)
     actions = []
     for n in spec.nodes:
+        death = signal.SIGTERM if is_recorder(n) else signal.SIGKILL  # the recorder closes its bag on SIGTERM
         node = Node(package=n.package, executable=n.executable, name=n.name, namespace=spec.namespace,
+                    exec_name=n.name,  # its output's label: the prefix's python would name them all 'python'
+                    prefix=" ".join(shlex.quote(word) for word in prefix(death)),
                     parameters=[str(p) if isinstance(p, Path) else p for p in n.parameters],
                     remappings=list(n.remappings.items()), arguments=list(n.arguments), output="screen")
         actions += [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_exit(n.name, spec.ends_with)))]
     return actions
+
+
+def _find(package: str, executable: str) -> None:
+    """What launch_ros looks up (the ament index, then lib/<package>/<executable>), as one line."""
+    try:
+        found = Path(get_package_prefix(package)) / "lib" / package / executable
+    except PackageNotFoundError:
+        raise RuntimeError(f"package {package!r} not found in the ament index (AMENT_PREFIX_PATH); a pip-installed "
+                           f"package gets its marker and lib/ shims from finger_common.packaging "
+                           f"(docs/controllers.md)") from None
+    if not found.is_file():
+        raise RuntimeError(f"{found} not found: declare {executable!r} in the console scripts of {package}'s setup.py")
 
 
 def _on_exit(name: str, ends_with: str):

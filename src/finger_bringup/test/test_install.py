@@ -51,6 +51,8 @@ def load_launch_file(monkeypatch):
                "launch_ros.actions": dict(Node=Recorded)}
     for name, attrs in modules.items():
         monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+    if not os.environ.get("AMENT_PREFIX_PATH"):  # as `source .venv/bin/activate` sets it for ros2 launch
+        monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
     spec = importlib.util.spec_from_file_location("finger_launch", LAUNCH)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -124,3 +126,32 @@ def test_ci_runs_the_test_command_of_the_readme():
     commands = re.findall(r"^\./scripts/bootstrap\.sh && .+$", section, flags=re.M)
     assert len(commands) == 1, commands
     assert commands[0] in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+PACKAGES = sorted(p.parent.name for p in (ROOT / "src").glob("*/setup.py"))
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_the_packages_are_installed_editable_so_an_edit_is_live(package):
+    """The bootstrap installs each package editable: its modules are the source tree's; the shims
+    and share/ files, which pip copies (README "Packages"), are still installed."""
+    import importlib
+    import importlib.metadata
+    import json
+
+    module = importlib.import_module(package)
+    assert Path(module.__file__).resolve().is_relative_to(ROOT / "src" / package), \
+        f"{package} imports from {module.__file__}, a copy: run scripts/bootstrap.sh"
+    direct = json.loads(importlib.metadata.distribution(package).read_text("direct_url.json") or "{}")
+    assert direct.get("dir_info", {}).get("editable") is True, f"{package} is not an editable install"
+    assert (Path(sys.prefix) / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
+
+
+def test_the_readme_swap_recipe_points_the_simulator_at_the_second_controllers_own_output():
+    from finger_common.run_spec import load_run_spec
+
+    spec = load_run_spec(ROOT / "src" / "finger_bringup" / "config" / "run_swap.yaml")
+    heard = spec.node("finger_sim").remappings["pressure_cmd"]
+    assert spec.node("lstm_controller").remappings["pressure_cmd"] == heard == "lstm/pressure_cmd"
+    assert "pressure_cmd" not in spec.node("pi_controller").remappings, "the first one answers on its own topic"
+    assert "run_swap.yaml" in (ROOT / "README.md").read_text()

@@ -90,11 +90,12 @@ class Settings:
     20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart, 0.54 / 0.51."""
     reward_floor: float | None = field(default=-1.0, metadata=dict(range=(-1e9, 0.0)))
     """The agent's per-step reward is clipped here (|e| > 1.8 deg); curves keep the paper's reward.
-    Measured on FMC-DDPG (test trajectory, in process): no clip 1.3-1.4 deg and erratic, -10: 1.0-1.4,
-    -3: 1.18, -1: 0.82-0.84, -0.3: 0.83; the tuned PI 0.70."""
+    Measured on FMC-DDPG on the earlier 25 kPa linear plant (test trajectory, in process): no clip
+    1.3-1.4 deg and erratic, -10: 1.0-1.4, -3: 1.18, -1: 0.82-0.84, -0.3: 0.83; that plant's tuned
+    PI 0.70 (docs/training.md)."""
     reward: str = field(default="squared", metadata=dict(choices=("squared", "absolute")))
-    """What the agent learns from: the paper's squared error, or "absolute" (envs.py; measured worse
-    for FMC-DDPG: 1.33-1.37 deg on the test trajectory)."""
+    """What the agent learns from: the paper's squared error, or "absolute" (envs.py). Measured worse
+    for FMC-DDPG on the earlier linear plant: 1.33-1.37 deg on the test trajectory."""
     selection: str = field(default="validation", metadata=dict(choices=SELECTIONS))
     """keep the best validation error (objective.py), or the paper's best mean episode reward."""
     validation_seeds: tuple[int, ...] = field(default=VALIDATION_SEEDS, metadata=dict(range=(0, 2**32 - 1)))
@@ -365,41 +366,24 @@ class Interrupted(Exception):
     pass
 
 
-def _keeper_class():
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class KeepBest(BaseCallback):
-        """After every episode: log its mean reward per step, validate, keep and write the best."""
-
-        def __init__(self, run: "TrainingRun"):
-            super().__init__()
-            self.run = run
-            self._sums: dict[int, float] = {}
-            self._counts: dict[int, int] = {}
-
-        def _on_step(self) -> bool:
-            rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
-            for i in range(len(rewards)):  # the paper's reward, not the clipped one the agent sees
-                self._sums[i] = self._sums.get(i, 0.0) + float(infos[i].get("paper_reward", rewards[i]))
-                self._counts[i] = self._counts.get(i, 0) + 1
-                if dones[i]:
-                    self.run.episode_done(self.model, self._sums[i] / self._counts[i], self.num_timesteps)
-                    self._sums[i], self._counts[i] = 0.0, 0
-            return not self.run.stop_requested
-
-    return KeepBest
-
-
 @dataclass
 class TrainingRun:
     """One training in its folder ``<out>/<name>/``: the exported controller, curve.csv,
-    summary.json and TensorBoard logs (tb/). Everything a report needs is in there."""
+    summary.json and TensorBoard logs (tb/). Everything a report needs is in there. Made by
+    `open_run`, which creates the folder and the environments."""
 
     settings: Settings
-    out: Path
     name: str
-    train_env: object = None
-    """What SB3 steps (e.g. a vectorised topic environment); default: one in-process environment."""
+    folder: Path
+    env: object
+    """The in-process environment: also the definition of observations and actions for the export."""
+    train_env: object
+    """What SB3 steps (e.g. a vectorised topic environment); `env` by default."""
+    objective: ValidationObjective
+    artifact: Path
+    """The exported controller: <kind>_<algorithm>.yaml (an FMC) or a policy folder."""
+    t0: float
+    """perf_counter() when the run was opened: its wall times count from there."""
     progress: bool = True
     episode_rewards: list = field(default_factory=list)
     history: list = field(default_factory=list)
@@ -408,28 +392,16 @@ class TrainingRun:
     stop_requested: bool = False
     validation_seconds: float = 0.0
     checkpoints: dict = field(default_factory=dict)
-    floors: tuple | None = None
-    """The oracle's errors on the validation references, if the caller has them (else computed or cached)."""
-
-    def __post_init__(self):
-        self.t0 = time.perf_counter()
-        self._last_steps = 0
-        self.folder = Path(self.out) / self.name
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.env = make_env(self.settings)  # also the definition of observations and actions for the export
-        self.train_env = self.train_env if self.train_env is not None else self.env
-        self.objective = ValidationObjective(self.env.backend.sim.model.config, self.settings.validation_seeds,
-                                             self.env.episode_steps, cache=Path(self.out), floors=self.floors)
-        suffix = ".yaml" if self.settings.kind == "fmc" else ""
-        self.artifact = self.folder / (f"{self.settings.kind}_{self.settings.algorithm}{suffix}")
+    last_env_steps: int = 0
+    """The environment steps at the previous episode's end (which checkpoints it passed)."""
 
     # the callback's hook
     def episode_done(self, model, mean_reward: float, env_steps: int):
         t_val = time.perf_counter()
         self.episode_rewards.append(mean_reward)
         n = len(self.episode_rewards)
-        checkpoints = [c for c in CHECKPOINT_SAMPLES if self._last_steps < c <= env_steps]
-        self._last_steps = env_steps
+        checkpoints = [c for c in CHECKPOINT_SAMPLES if self.last_env_steps < c <= env_steps]
+        self.last_env_steps = env_steps
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
                     or n == 1 or n == self.settings.episodes)
         val = excess = chatter = math.nan
@@ -524,13 +496,15 @@ class TrainingRun:
         """Runs the whole budget (or until interrupted); returns the summary (also summary.json)."""
         import torch
 
+        from .keep_best import KeepBest
+
         torch.set_num_threads(1)  # small networks: threads cost more than they give (measured)
         model = make_model(self.settings, self.train_env, tensorboard_log=str(self.folder / "tb"))
         interrupted = False
         previous = self._install_stop_handlers()
         try:
             model.learn(total_timesteps=self.settings.episodes * self.env.episode_steps,
-                        callback=_keeper_class()(self), tb_log_name="sb3", progress_bar=self.progress)
+                        callback=KeepBest(self), tb_log_name="sb3", progress_bar=self.progress)
         except (KeyboardInterrupt, Interrupted):
             interrupted = True
         except SystemError as e:  # an exception raised inside a numba kernel comes out wrapped
@@ -564,6 +538,20 @@ class TrainingRun:
         return summary
 
 
+def open_run(settings: Settings, out: Path, name: str, train_env=None, progress: bool = True,
+             floors: tuple | None = None) -> TrainingRun:
+    """A training's folder ``<out>/<name>/`` made and its environments and validation objective
+    built; ``floors``: the oracle's errors on the validation references, if the caller has them
+    (else computed or cached under ``out``)."""
+    t0 = time.perf_counter()
+    folder = Path(out) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    env = make_env(settings)
+    objective = ValidationObjective(env.backend.sim.model.config, settings.validation_seeds, env.episode_steps,
+                                    cache=Path(out), floors=floors)
+    artifact = folder / f"{settings.kind}_{settings.algorithm}{'.yaml' if settings.kind == 'fmc' else ''}"
+    return TrainingRun(settings, name, folder, env, train_env if train_env is not None else env, objective,
+                       artifact, t0, progress)
 
 
 def export_best_provenance(artifact: Path, settings: Settings, provenance: dict) -> None:
@@ -586,5 +574,5 @@ def train(settings: Settings, out: Path = Path("runs"), name: str | None = None,
           progress: bool = True, floors=None) -> dict:
     """``env``: what SB3 steps (a gymnasium env or an SB3 VecEnv, e.g. over topics); default in process."""
     name = name or f"{settings.kind}_{settings.algorithm}_s{settings.seed}"
-    return TrainingRun(replace(settings), Path(out), name, train_env=env, progress=progress,
-                       floors=None if floors is None else tuple(floors)).train()
+    return open_run(replace(settings), Path(out), name, train_env=env, progress=progress,
+                    floors=None if floors is None else tuple(floors)).train()
