@@ -17,6 +17,13 @@ packages=()
 for pkg in src/*/; do
   [ -f "$pkg/setup.py" ] && packages+=(-e "$pkg")
 done
+# an earlier copy install leaves numba's caches (site-packages/<package>/__pycache__, which pip does not
+# record): that folder would shadow the editable package as an empty namespace package
+site=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+for pkg in src/*/; do
+  stale="$site/$(basename "$pkg")"
+  if [ -d "$stale" ] && [ ! -f "$stale/__init__.py" ]; then rm -rf "$stale"; fi
+done
 # Editable: the Python modules are the source tree's, so an edit is live at once. The data_files
 # (lib/<package>/<executable> shims, the ament index markers, share/<package>/) are copies in .venv:
 # a new console script, launch file or shipped artefact needs the bootstrap again (README "Packages").
