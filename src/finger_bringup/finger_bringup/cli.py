@@ -332,7 +332,11 @@ def main(argv=None) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         return _main(argv)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ImportError) as exc:
+        # a Ctrl-C inside a C extension's initialisation (scipy's, while finger_sim imports) comes out
+        # as "ImportError: initialization failed" caused by the KeyboardInterrupt
+        if isinstance(exc, ImportError) and not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            raise
         # interrupted and stopped: another Ctrl-C (two 1 ms apart) must not land in the interpreter's
         # exit, where it prints a traceback from an atexit callback
         signal.signal(signal.SIGINT, signal.SIG_IGN)
