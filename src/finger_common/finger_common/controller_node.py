@@ -14,7 +14,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from typing import Callable
+from typing import Any, Callable, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -28,6 +28,17 @@ from . import auth, cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
 from .run_key import RunKey
+
+
+class Reader(NamedTuple):
+    """How one input topic is read: its message type, the fast reader of its serialized bytes
+    (finger_common.cdr), the reader of a deserialized message (for other encapsulations), and the
+    answerer's hook that takes the values."""
+
+    kind: type
+    read_bytes: Callable[[bytes], Any]
+    read_message: Callable[[Any], Any]
+    answer: Callable[..., Any]
 
 
 class NonFiniteAnswer(ValueError):
@@ -55,11 +66,11 @@ class ControllerNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         # raw: a message's size is checked, and its stamp and angles read (finger_common.cdr), before
         # any work is spent turning it into Python objects
-        self.readers = {"state": (JointState, cdr.read_state, ri.read_state, self.answerer.on_state),
-                        "reference": (JointTrajectory, cdr.read_reference, ri.read_reference,
-                                      self.answerer.on_reference)}
+        self.readers = {"state": Reader(JointState, cdr.read_state, ri.read_state, self.answerer.on_state),
+                        "reference": Reader(JointTrajectory, cdr.read_reference, ri.read_reference,
+                                            self.answerer.on_reference)}
         loop = ri.LoopGroup()  # served by one reused wait set (ri.loop_spin): a flood's wake-ups cost a few us
-        self.subs = {what: self.create_subscription(self.readers[what][0], getattr(ri, what.upper()),
+        self.subs = {what: self.create_subscription(self.readers[what].kind, getattr(ri, what.upper()),
                                                     functools.partial(self._drain, what), ri.CONTROL_QOS, raw=True,
                                                     callback_group=loop)
                      for what in self.readers}
@@ -104,7 +115,8 @@ class ControllerNode(Node):
             if time.monotonic() - self.reported_at >= 1.0:  # the first at once, then at most once a second
                 self._report_refusals()
             return
-        kind, read_bytes, read_message, answer = self.readers[what]
+        reader = self.readers[what]
+        kind, read_bytes, read_message, answer = reader.kind, reader.read_bytes, reader.read_message, reader.answer
         try:
             values = ri.read_serialized(data, read_bytes, kind, read_message)
         except ValueError as exc:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any, Callable, Mapping
 
 REFUSED = "refused"
@@ -22,9 +23,34 @@ STEP_FAILED_MESSAGE = "step failed, state kept: "
 REFERENCES_KEPT = 200
 """References an answerer keeps while it waits for their states (older ones are dropped)."""
 
-# what `SimulatorSide` asks its node to do
-WAIT, CLOCK, PUBLISH, REPUBLISH, HOLD, FAIL = "wait", "clock", "publish", "republish", "hold", "fail"
-STEP, REFUSE, STALE, LATEST = "step", "refuse", "stale", "latest"
+class Do(StrEnum):
+    """What `SimulatorSide` asks its node to do (an Action's ``kind``); a StrEnum, so logs and
+    comparisons with the plain words still read as before."""
+
+    WAIT = "wait"
+    """nothing yet"""
+    CLOCK = "clock"
+    """publish /clock (references flow meanwhile)"""
+    PUBLISH = "publish"
+    """publish the new state"""
+    REPUBLISH = "republish"
+    """publish the last state again (its command may have been lost)"""
+    HOLD = "hold"
+    """step with the last pressure: no command within the lockstep timeout (timeout_policy hold)"""
+    FAIL = "fail"
+    """stop the run, with the message"""
+    STEP = "step"
+    """step with the command taken"""
+    REFUSE = "refuse"
+    """a command refused (not finite, or below 0): the state unchanged, the message says why"""
+    STALE = "stale"
+    """a command not stamped for the current state (or after the run's end): dropped"""
+    LATEST = "latest"
+    """realtime mode: the latest command is what the next step applies"""
+
+
+WAIT, CLOCK, PUBLISH, REPUBLISH, HOLD, FAIL = Do.WAIT, Do.CLOCK, Do.PUBLISH, Do.REPUBLISH, Do.HOLD, Do.FAIL
+STEP, REFUSE, STALE, LATEST = Do.STEP, Do.REFUSE, Do.STALE, Do.LATEST
 
 
 def limit_pressure(command: float, previous: float, p_max: float, max_rate: float = 0.0,
@@ -55,7 +81,7 @@ def step_failure(values: Mapping[str, str]) -> str | None:
 class Action:
     """One thing the simulator's node must do now (``kind``), with what it needs for it."""
 
-    kind: str
+    kind: Do
     pressure: float = math.nan
     message: str = ""
     latency: float = math.nan  # wall s from the state's publication to its command (STEP)
