@@ -125,7 +125,7 @@ def main():
     pi = pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max)
     objective = ValidationObjective(cfg, VALIDATION_SEEDS, cache=ROOT / "runs")
     env = make_env(base, sim=sim)
-    tanh_pi = FiniteMemoryController(tuple(t / env.error_unit for t in pi_taps(kp, ki, env)), 0.0, "tanh",
+    tanh_pi = FiniteMemoryController(tuple(t / env.error_unit for t in pi_taps(kp, ki, base)), 0.0, "tanh",
                                      env.action_bound, cfg.limits.p_max)
     for label, controller in (("PI (linear)", pi), ("PI as the tanh FMC the actor starts as", tanh_pi)):
         e, c = test_figures(controller, sim)

@@ -34,21 +34,22 @@ PAPER = {  # Table 5.1, average tracking error [deg]; the oracle, the direct FMC
     "pi": ("PI controller", 0.05369), "lstm_open": ("Open-loop LSTM-based", 2.02744),
     "lstm_closed": ("Closed-loop LSTM-based", 0.02454), "fmc_sac": ("FMC, SAC algorithm", 0.75345),
     "fmc_dqn": ("FMC, DQN algorithm", 0.25283), "fmc_ddpg": ("FMC, DDPG algorithm", 0.00154),
-    "fmc_direct": ("FMC, direct optimisation (exact gradient)", None),
+    "fmc_direct": ("FMC, direct optimisation (no RL)", None),
     "rl_ddpg": ("DDPG (plain RL)", None), "rl_dqn": ("DQN (plain RL)", None), "rl_sac": ("SAC (plain RL)", None),
 }
 ORDER = list(PAPER)
 BUDGETS = {
     "full": dict(pi_grid=None, lstm_samples=20000, lstm_epochs=1000, lstm_efficiency=(2000, 5000),
                  fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
-                 direct_evaluations=64, direct_iterations=20, validation_seeds=None),
+                 direct_method="adjoint", direct_evaluations=64, direct_iterations=20, validation_seeds=None),
     "quick": dict(pi_grid=((2e3, 4e3, 8e3), (6.4e5, 1.28e6, 2.56e6)), lstm_samples=1200, lstm_epochs=15,
                   lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
-                  direct_evaluations=4, direct_iterations=1, validation_seeds=(1000, 1003)),
+                  direct_method="cma", direct_evaluations=4, direct_iterations=1, validation_seeds=(1000, 1003)),
 }
 """validation_seeds None: trainer.objective.VALIDATION_SEEDS. The direct FMC is found by the exact
-gradient (direct_iterations of L-BFGS-B); direct_evaluations is CMA-ES's budget where a
-run asks for the check without gradients (job_direct's method)."""
+gradient (direct_method "adjoint": direct_iterations of L-BFGS-B) or by CMA-ES ("cma":
+direct_evaluations); --quick takes CMA-ES's 4 evaluations, a smoke run of the study (the gradient's
+own tests are trainer's)."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
 EVALUATION_DOMAINS_VARIABLE = "FINGER_EVALUATION_DOMAINS"
@@ -161,7 +162,7 @@ def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_se
         if "fmc_direct" in keys:
             jobs.append(Job("fmc_direct", seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=seed: dict(
                 evaluations=budget["direct_evaluations"], iterations=budget["direct_iterations"], seed=seed,
-                gains=done["pi/s0"]["gains"],
+                method=budget["direct_method"], gains=done["pi/s0"]["gains"],
                 seeds=validation_seeds, floors=floors, plant=plant)))
         for key in ("fmc_sac", "rl_sac", "fmc_ddpg", "rl_ddpg", "fmc_dqn", "rl_dqn"):
             if key in keys:

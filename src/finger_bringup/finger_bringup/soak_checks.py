@@ -182,8 +182,8 @@ def read_bag(path: Path, namespace: str, dt_ns: int, killed: bool = False) -> Ba
     except Exception as exc:  # any failure of the reader is the finding
         check.errors.append(f"rosbags: {type(exc).__name__}: {exc}")
     check.states = tracker
-    try:
-        check.read_run_samples = len(read_run(path, namespace, allow_partial=True).t)
+    try:  # the soak's own stranger writes into the loop's topics on purpose (an open run: contaminated)
+        check.read_run_samples = len(read_run(path, namespace, allow_partial=True, allow_contaminated=True).t)
     except EvaluationError as exc:
         check.errors.append(f"read_run: {exc}")
     return check

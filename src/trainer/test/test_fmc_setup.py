@@ -121,8 +121,9 @@ def test_the_normalised_reward_keeps_returns_in_the_unit_interval(sim):
 
 
 def test_pi_taps_are_the_pi_in_the_actors_units(sim):
-    env = make_env(_settings(), sim=sim)
-    taps = pi_taps(1000.0, 2e5, env)
+    settings = _settings()
+    env = make_env(settings, sim=sim)
+    taps = pi_taps(1000.0, 2e5, settings)
     assert taps[0] == pytest.approx(-(1000.0 + 2e5 * env.dt) * env.error_unit / env.action_bound)
     assert taps[1] == pytest.approx(1000.0 * env.error_unit / env.action_bound) and taps[2:] == [0.0] * 3
 
@@ -185,3 +186,10 @@ def test_a_weights_file_with_a_bias_is_refused_until_converted(tmp_path):
                                                                              offset=-200.0), 0.05, {"algorithm": "t"})
     assert load_weights(centred)[0].offset == -200.0
     assert math.isfinite(load_weights(centred)[0].weights[0])
+
+
+def test_an_environment_built_for_other_settings_is_one_line(sim):
+    env = make_env(_settings(critic_inputs="errors"), sim=sim)
+    with pytest.raises(ValueError, match=r"observations have shape \(5,\), these settings \(4 memory units, "
+                                         r"critic_inputs 'context'\) need \(9,\): build it with env_arguments"):
+        make_model(_settings(), env)

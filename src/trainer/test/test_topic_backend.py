@@ -184,11 +184,10 @@ def test_a_simulator_stepping_on_its_own_is_detected(sims):
 @pytest.mark.slow
 def test_an_fmc_trains_over_topics_on_two_simulators_at_once(sims, tmp_path):
     from fmc_controller import load_weights
-    from trainer.rl import Settings, train
+    from trainer.rl import Settings, env_arguments, train
 
     settings = Settings(episodes=2, mesh_nodes=150, plant="linear", validation_seeds=(1000,), hyperparameters=dict(learning_starts=100))
-    env = make_topic_vec_env(sims["plain"].namespaces, observation="errors", action="continuous",
-                             action_bound=settings.action_bound, reward_floor=settings.reward_floor)
+    env = make_topic_vec_env(sims["plain"].namespaces, **env_arguments(settings))  # as `trainer fmc --backend topics`
     summary = train(settings, tmp_path, "over_topics", env=env, progress=False)
     assert summary["env_steps"] == 800 and summary["episodes_run"] == 2  # one 400-step episode on each
     controller, data = load_weights(summary["artifact"])

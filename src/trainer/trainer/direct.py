@@ -180,8 +180,8 @@ def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[s
     import cma
 
     folder.mkdir(parents=True, exist_ok=True)
-    method = (f"L-BFGS-B (scipy) on the closed loop's exact gradient through the plant (mean e^2 + chatter), "
-              f"scored by the validation objective, from the tuned PI" if result.get("method") == "adjoint" else
+    method = ("L-BFGS-B (scipy) on the closed loop's exact gradient through the plant (mean e^2 + chatter), "
+              "scored by the validation objective, from the tuned PI" if result.get("method") == "adjoint" else
               f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI")
     provenance = dict(algorithm=method,
                       validation_excess_deg=result["validation_excess_deg"], start_validation_excess_deg=result["start_validation_excess_deg"],

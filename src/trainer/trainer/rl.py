@@ -48,7 +48,7 @@ import numpy as np
 from finger_common.settings import check_ranges
 from finger_sim import FingerConfig
 from finger_sim.config import PLANTS, plant_config
-from .envs import FingerTrackingEnv
+from .envs import CONTEXT, ONE_DEGREE, FingerTrackingEnv
 from .objective import VALIDATION_SEEDS, ValidationObjective, geometric_mean
 
 KINDS = ("fmc", "rl")
@@ -257,11 +257,13 @@ def make_env(settings: Settings, backend=None, sim=None, episode_steps: int = 40
                              config=None if sim else settings.config(), sim=sim, backend=backend)
 
 
-def pi_taps(kp: float, ki: float, env: FingerTrackingEnv) -> list[float]:
-    """The incremental PI as the FMC actor's taps, in its units (errors per error_unit, increments per
-    action_bound, tanh(z) ~ z where the PI's increments are small against the bound); 0 on the older taps."""
-    w = [-(kp + ki * env.dt), kp] + [0.0] * env.k
-    return [wi * env.error_unit / env.action_bound for wi in w[:env.k + 1]]
+def pi_taps(kp: float, ki: float, settings: Settings) -> list[float]:
+    """The incremental PI as the FMC actor's taps, in its units (errors per degree, the environment's
+    error_unit; increments per action_bound; tanh(z) ~ z where the PI's increments are small against
+    the bound); 0 on the older taps."""
+    dt, unit = settings.config().solver.dt, ONE_DEGREE
+    w = [-(kp + ki * dt), kp] + [0.0] * settings.memory_units
+    return [wi * unit / settings.action_bound for wi in w[:settings.memory_units + 1]]
 
 
 def make_model(settings: Settings, env, tensorboard_log: str | None = None):
@@ -283,12 +285,19 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
     actor_rate = hp.pop("actor_learning_rate", None)
     policy, algorithm = "MlpPolicy", {"ddpg": DDPG, "dqn": DQN, "sac": SAC}[settings.algorithm]
     fmc = settings.kind == "fmc"
+    context = env_arguments(settings)["observation"] == "context"  # env may be a VecEnv: ask the settings
+    if fmc:
+        expected = settings.memory_units + 1 + (CONTEXT if context else 0)
+        if env.observation_space.shape != (expected,):
+            raise ValueError(f"the environment's observations have shape {env.observation_space.shape}, these "
+                             f"settings ({settings.memory_units} memory units, critic_inputs {settings.critic_inputs!r}) "
+                             f"need ({expected},): build it with env_arguments(settings)")
     if fmc and settings.algorithm == "ddpg":
         algorithm = fmc_policies.FmcDDPG
-        policy = fmc_policies.FmcTD3Policy if env.obs_kind == "context" else policy
+        policy = fmc_policies.FmcTD3Policy if context else policy
     elif fmc and settings.algorithm == "sac":
         algorithm = fmc_policies.FmcSAC
-        policy = fmc_policies.FmcSACPolicy if env.obs_kind == "context" else policy
+        policy = fmc_policies.FmcSACPolicy if context else policy
     elif fmc and not settings.dqn_hidden_units and not policy_kwargs.get("net_arch"):
         policy = fmc_policies.SigmoidScoresPolicy
     model = algorithm(policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
@@ -298,7 +307,8 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
         model.warmup_with_actor = settings.warmup == "actor"
         fmc_policies.freeze_actor_bias(model)
         if settings.actor_init != "random":
-            taps = pi_taps(*settings.initial_gains(), env) if settings.actor_init == "pi" else [0.0] * (env.k + 1)
+            taps = (pi_taps(*settings.initial_gains(), settings) if settings.actor_init == "pi"
+                    else [0.0] * (settings.memory_units + 1))
             fmc_policies.set_actor_taps(model, taps)
     return model
 
