@@ -32,17 +32,29 @@ from fmc_controller.fmc import pi_controller  # noqa: E402
 REFERENCE = {"solver.tolerance": 0.0, "solver.substeps": 64}
 VARIANTS = (
     ("error control, tol 1e-3 rad (default)", {}),
+    ("the same, a fresh tangent at every Newton iterate", {"reuse_tangent": False}),
     ("SDIRK2 × 2 fixed", {"solver.tolerance": 0.0}),
     ("SDIRK2 × 8 fixed", {"solver.tolerance": 0.0, "solver.substeps": 8}),
+    ("error control, tol 2e-3 rad", {"solver.tolerance": 2e-3}),
     ("error control, tol 3e-4 rad", {"solver.tolerance": 3e-4}),
     ("error control, tol 1e-4 rad", {"solver.tolerance": 1e-4}),
 )
+"""Each variant's settings; ``reuse_tangent`` is the reduced model's (ReducedFinger.reuse_tangent)."""
+
+
+def plant(changes) -> FingerSim:
+    """The default plant with a variant's changes."""
+    settings = dict(changes)
+    reuse = settings.pop("reuse_tangent", True)
+    sim = FingerSim(FingerConfig().replace(**settings))
+    sim.model.reuse_tangent = reuse
+    return sim
 PI_GAINS = (4000.0, 640000.0)  # kp [Pa/rad], ki [Pa/(rad s)]: the shipped pi_controller.yaml
 
 
 def replay(changes, commands):
     """(tip angles [deg], steps/s, Newton iterations/step, substeps/step) along a command history."""
-    sim = FingerSim(FingerConfig().replace(**changes))
+    sim = plant(changes)
     sim.step(0.0)  # compile and warm up, then start from rest
     sim.reset()
     theta, iterations, substeps = [], 0, 0
@@ -114,7 +126,7 @@ def main():
     for p in (c.limits.p_max / 2, c.limits.p_max):
         ref = None
         for label, changes in (("SDIRK2 × 64", REFERENCE),) + VARIANTS:
-            s = FingerSim(FingerConfig().replace(**changes))
+            s = plant(changes)
             theta = np.array([s.step(p).observation.tip_angle for _ in range(40)])
             row = np.array([theta[4], theta[9], theta[19], rise_time(theta, c.solver.dt)])
             ref = row if ref is None else ref

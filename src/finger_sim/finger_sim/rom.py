@@ -103,6 +103,11 @@ class ReducedState(FingerState):
 class ReducedFinger:
     """The reduced model: the full model's interface (step, observe, initial_state, limit, ...)."""
 
+    reuse_tangent = True
+    """Newton's stages iterate on the tangent at their start, taken afresh only where that
+    converges slowly (rom_kernels.newton_stage); False takes it at every iterate. Both stop at
+    the same residual; benchmarks/bench_default.py --tangent compares them."""
+
     def __init__(self, full: FingerModel, phi_free, G, w, mu, lam, report: RomReport | None = None):
         if full.config.solver.mode != "newton":
             raise RomError(f"solver.mode = {full.config.solver.mode!r}: the reduced model iterates Newton; use 'newton'")
@@ -354,13 +359,14 @@ class ReducedFinger:
         K_n = K_n if K_n is not None else np.zeros((self.modes, self.modes))
         f, K = f.copy(), K.copy()
         min_J = np.array([mj])
-        status, x, its, rnorm, self._near = newton_stage(
+        status, x, its, rnorm, self._near, fresh = newton_stage(
             self.law, self.G, self._GT, self.w, self.mu, self.lam, self._X_c, self._phi_c, self._pair_local,
             self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
             q_n, x, f, K, min_J, W, diag, rhs + self._grav, p * depth, K_n, bcv,
-            s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution, self._anchor, self._near)
+            s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution, self._anchor, self._near,
+            self.reuse_tangent)
         if status == NEWTON_OK:
-            self._converged = (x, K, float(min_J[0]))
+            self._converged = (x, K if fresh else None, float(min_J[0]))
             return x, its, damping_point
         why = {NEWTON_NONFINITE: "non-finite residual",
                NEWTON_NO_DESCENT: "no Newton step reduces the energy",

@@ -210,13 +210,16 @@ def _inertial_terms(q, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv
     return E
 
 
+CHORD_CONTRACTION = 0.25
+"""newton_stage's chord iterations go on while each cuts the residual at least fourfold."""
+
 NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TOUCH = 0, 1, 2, 3, 4
 
 
 @nb.njit(cache=True)
 def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
                  area0, area_grad, area_hess, q_n, x0, f, K, min_J, W0, diag, rhs, pA, K_n, bcv,
-                 atol, rtol, max_iterations, energy_resolution, anchor, near):
+                 atol, rtol, max_iterations, energy_resolution, anchor, near, reuse_tangent):
     """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
     iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
     where the step does not descend, a continuous collision test before an Armijo line search.
@@ -228,7 +231,13 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
     min_J are overwritten with those at the result. anchor and near: the wall positions at which
     the list of near pairs was made, and that list; both carry over from stage to stage (anchor
     is updated in place, the list returned).
-    Returns (status, x, iterations, residual norm, near pairs); status is one of NEWTON_*."""
+
+    reuse_tangent: iterate with the strain tangent K given at x0 (a chord method; the barrier's
+    Hessian stays exact), each trial then costing the force without the tangent. Where the
+    residual falls by less than CHORD_CONTRACTION in an iteration, or a step does not descend,
+    the tangent is taken afresh at the iterate and Newton goes on in full.
+    Returns (status, x, iterations, residual norm, near pairs, whether K is the tangent at x);
+    status is one of NEWTON_*."""
     r = q_n.shape[0]
     n_pairs = pairs.shape[0]
     x = x0.copy()
@@ -251,9 +260,11 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
             near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
         Ec = reduced_contact(xc, phi_c, near, dhat, kappa, gc, Hc, True)
         if not np.isfinite(Ec):
-            return NEWTON_TOUCH, x, 0, rnorm, near
+            return NEWTON_TOUCH, x, 0, rnorm, near, not reuse_tangent
         E_x = Ec
     E_x += W0 + _inertial_terms(x, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
+    fresh = not reuse_tangent  # K is the tangent at x
+    previous = np.inf
     for it in range(1, max_iterations + 1):
         dq = x - q_n
         load = pA * (area_grad + area_hess @ x)
@@ -264,13 +275,22 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
             ref = max(np.linalg.norm(load), np.linalg.norm(rhs), atol)
         rnorm = np.linalg.norm(res)
         if not np.isfinite(rnorm):
-            return NEWTON_NONFINITE, x, it - 1, rnorm, near
+            return NEWTON_NONFINITE, x, it - 1, rnorm, near, fresh
         if rnorm <= atol or rnorm <= rtol * ref:
-            return NEWTON_OK, x, it - 1, rnorm, near
+            return NEWTON_OK, x, it - 1, rnorm, near, fresh
+        if not fresh and rnorm > CHORD_CONTRACTION * previous:  # the chord is too slow here
+            fresh = _retangent(law, x, G, GT, w, mu, lam, K, f_t)
+        previous = rnorm
         A = K + Hc + diag * eye - pA * area_hess
         if bcv != 0.0:
             A += bcv * K_n
         step = np.linalg.solve(A, -res)
+        if not fresh and not res @ step < 0.0:
+            fresh = _retangent(law, x, G, GT, w, mu, lam, K, f_t)
+            A = K + Hc + diag * eye - pA * area_hess
+            if bcv != 0.0:
+                A += bcv * K_n
+            step = np.linalg.solve(A, -res)
         if not res @ step < 0.0:  # indefinite: shift the diagonal until the step descends
             big = np.abs(np.diag(A)).max()
             for shift in (1e-2, 1e-1, 1.0, 10.0, 100.0):
@@ -293,7 +313,7 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
             trial = x + t * step
             f_t[:] = 0.0
             K_t[:, :] = 0.0
-            mj, W = reduced_energy_force_tangent(law, trial, G, GT, w, mu, lam, f_t, K_t, True)
+            mj, W = reduced_energy_force_tangent(law, trial, G, GT, w, mu, lam, f_t, K_t, fresh)
             E1 = W
             if np.isfinite(W) and n_pairs:
                 g_t[:] = 0.0
@@ -307,13 +327,24 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
                 break
             t *= 0.5
         if not accepted:
-            return NEWTON_NO_DESCENT, x, it - 1, rnorm, near
+            return NEWTON_NO_DESCENT, x, it - 1, rnorm, near, fresh
         # the true energy either way: pairs off the near list add 0 where it covers
         x, E_x = trial, E1
-        f[:], K[:, :], min_J[0] = f_t, K_t, mj
+        f[:], min_J[0] = f_t, mj
+        if fresh:
+            K[:, :] = K_t
         if n_pairs:
             gc[:], Hc[:, :], xc[:, :] = g_t, H_t, xt
             if _moved(xc, anchor, zero_c) > half:
                 anchor[:, :] = xc
                 near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
-    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near
+    return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near, fresh
+
+
+@nb.njit(cache=True)
+def _retangent(law, x, G, GT, w, mu, lam, K, scratch):
+    """K = the cubature's tangent at x (its force, which the caller has, goes to scratch); True."""
+    scratch[:] = 0.0
+    K[:, :] = 0.0
+    reduced_energy_force_tangent(law, x, G, GT, w, mu, lam, scratch, K, True)
+    return True

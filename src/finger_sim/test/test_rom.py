@@ -126,3 +126,22 @@ def test_the_default_finger_is_the_shipped_reduced_model_and_auto_falls_back_to_
     assert type(FingerSim(stiffer).model) is FingerModel
     with pytest.raises(RomError, match="another full model"):
         FingerSim(stiffer.replace(rom_file=str(shipped_rom(default.full))))
+
+
+@pytest.mark.parametrize("scheme", ["sdirk2", "euler"])
+def test_the_reused_tangent_converges_to_the_fresh_tangent_s_answer(scheme):
+    """Newton on the tangent at a stage's start (the default) stops at the same residual as Newton
+    with a fresh tangent at every iterate: along steps to p_max and back, with error control, the
+    two agree to well within the Newton tolerance's effect, and each stage still converges."""
+    thetas = {}
+    for reuse in (True, False):
+        sim = FingerSim(FingerConfig().replace(**{"solver.scheme": scheme}))
+        sim.model.reuse_tangent = reuse
+        theta = []
+        for p in [P_MAX] * 6 + [0.3 * P_MAX] * 4 + [0.7 * P_MAX] * 4:
+            r = sim.step(p)
+            assert r.newton_iterations > 0
+            theta.append(r.observation.tip_angle)
+        thetas[reuse] = np.degrees(theta)
+    assert np.abs(thetas[True] - thetas[False]).max() < 1e-3  # [deg]; the fresh tangent's own answer moves this much with rtol
+    assert np.ptp(thetas[True]) > 30.0  # the history really bends the finger
