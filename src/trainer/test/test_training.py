@@ -111,19 +111,19 @@ def test_bad_policy_folders_get_one_line_naming_them(tmp_path):
         load_policy(tmp_path / "p")
 
 
-@pytest.mark.slow  # 64-99 s: a real DDPG training interrupted by a signal once it has a best candidate to keep
+@pytest.mark.slow  # a real DDPG training (one validation reference) interrupted by a signal once its first episode gave a best candidate to keep
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     """The signal may land anywhere, also inside a numba kernel of the simulator: the stop is cooperative."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "trainer.cli", "fmc", "--episodes", "100", "--plant", "linear", "--mesh-nodes",
                              str(COARSE), "--out", str(tmp_path), "--name", "cut", "--no-progress",
-                             "--set", "learning_starts=50"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             "--set", "learning_starts=50", "--validation-seeds", "1003"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     curve = tmp_path / "cut" / "curve.csv"
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not (curve.is_file() and len(curve.read_text().splitlines()) >= 3):
+        while time.monotonic() < deadline and not (curve.is_file() and len(curve.read_text().splitlines()) >= 2):
             time.sleep(0.2)
         assert curve.is_file(), "no episode finished"
         proc.send_signal(signum)
