@@ -557,7 +557,7 @@ def main(argv=None) -> int:
                                       "default: Ray on this machine")
     ap.add_argument("--workers", type=int, help="trainings at a time on this machine (default: its cores)")
     ap.add_argument("--plant", choices=("physical", "linear"), default="physical",
-                    help="the plant of every training and run: the physical finger (default) or the 8x faster "
+                    help="the plant of every training and run: the physical finger (default) or the faster "
                          "linear model (not the finger's physics: for smoke tests)")
     ap.add_argument("--out", type=Path, default=Path("runs"))
     ap.add_argument("--bags", type=Path, help="folder of the bags (default bags/; with --report-only, the folder "

@@ -74,7 +74,7 @@ class LstmSettings:
     evaluate: bool = True
     """track the test trajectory in process after training, for the provenance (never for selection)."""
     plant: str = field(default="physical", metadata=dict(choices=PLANTS))
-    """the simulator core the samples come from (linear: 8x faster, not the finger's physics)."""
+    """the simulator core the samples come from (linear: faster, not the finger's physics)."""
 
     def __post_init__(self):
         check_ranges(self)

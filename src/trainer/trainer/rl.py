@@ -108,8 +108,9 @@ class Settings:
     actor_init: str = field(default="pi", metadata=dict(choices=ACTOR_INITS))
     """FMC actors (DDPG, SAC): the taps they start from. 'pi': the plant's tuned PI (REFERENCE_PI, or
     --initial-pi) written in the actor's units, so training starts from a stable loop; 'zero': no
-    taps; 'random': PyTorch's uniform draw (the paper's "randomly initialize", about +-0.45 per
-    degree: 3 times the PI's gain with random signs)."""
+    taps; 'random': PyTorch's uniform draw (the paper's "randomly initialize": taps of random signs,
+    several times the PI's). Measured here: about +-0.45 per degree, 3 times the linear toy's PI gain
+    (docs/training.md)."""
     initial_pi: str = ""
     """A PI params or weights file (pi_controller.yaml or pi.yaml from `trainer pi`) for actor_init 'pi',
     instead of REFERENCE_PI; its dt and p_max must be the plant's."""
@@ -122,7 +123,8 @@ class Settings:
     """Updates per sample (every algorithm's train_freq is 1 step)."""
     actor_learning_rate: float = field(default=1e-4, metadata=dict(range=(1e-8, 1.0)))
     """Adam's rate for the FMC actor (DDPG, SAC); each step moves the taps by about this much (per
-    degree, in units of action_bound), so it must be small against the PI's taps (about 0.08)."""
+    degree, in units of action_bound), so it must be small against the PI's taps. Measured here: the
+    physical finger's PI taps are about 0.08 in these units."""
     actor_delay: int = field(default=2000, metadata=dict(range=(0, 10**7), unit="samples"))
     """FMC actors (DDPG, SAC): samples before the actor learns at all (the critic learns from the first
     batch): until the critic knows the initial actor's values its gradient undoes the PI the actor
@@ -145,8 +147,9 @@ class Settings:
     mesh_nodes: int = field(default=0, metadata=dict(range=(0, 200_000)))
     """0: the plant's own mesh."""
     plant: str = field(default="physical", metadata=dict(choices=PLANTS))
-    """'physical' (the default finger) or 'linear' (finger_sim.linear_finger(): 8 times faster, not
-    the finger's physics; for quick experiments and tests)."""
+    """'physical' (the default finger) or 'linear' (finger_sim.linear_finger(): faster, not the
+    finger's physics; for quick experiments and tests). Measured: 5 to 8 times faster (README,
+    docs/simulator.md)."""
 
     def __post_init__(self):
         check_ranges(self)
