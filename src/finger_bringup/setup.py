@@ -28,7 +28,7 @@ setup(
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",
-    description="Topics, QoS, launcher, evaluation, launch files and configs of the soft-finger graph.",
+    description="The top of the soft-finger stack: the finger CLI, recorder, evaluation, reproduction, launch files and configs.",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={"console_scripts": SCRIPTS},

@@ -3,7 +3,7 @@
 <package format="3">
   <name>finger_sim</name>
   <version>0.1.0</version>
-  <description>FEM simulation of a pneumatic soft finger (plane-strain linear triangles, corotational and Neo-Hookean laws, follower pressure, implicit Euler) whose output is the tip angle.</description>
+  <description>FEM simulation of a pneumatic soft finger (plane strain; quadratic triangles, Neo-Hookean and corotational laws, follower pressure, wall contact, SDIRK2 stepping, and its reduced-order model) whose output is the tip angle.</description>
   <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>lstm_controller</name>
   <version>0.1.0</version>
-  <description>LSTM inverse-model controllers for the soft finger (the paper's section 3): an LSTM maps (theta_t, theta_t+1) to the pressure u_t; open loop feeds the reference pair, closed loop the measured angle and the next reference. Includes the data collection and training on the simulator core, and a shipped default model.</description>
+  <description>LSTM inverse-model controllers for the soft finger (the paper's section 3): an LSTM maps (theta_t, theta_t+1) to the pressure u_t; open loop feeds the reference pair, closed loop the measured angle and the next reference. Includes the model files and a shipped default model; the data collection and training are the trainer package's (trainer lstm).</description>
   <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
   <license>Apache-2.0</license>
 

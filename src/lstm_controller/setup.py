@@ -24,7 +24,7 @@ setup(
     zip_safe=True,
     maintainer="Soft-finger control stack maintainers",
     maintainer_email="maintainers@soft-finger.invalid",
-    description="LSTM inverse-model controllers (open and closed loop), their trainer and a default model.",
+    description="LSTM inverse-model controllers (open and closed loop) and a default model; their training is in trainer.",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={"console_scripts": SCRIPTS},

@@ -3,7 +3,7 @@
 <package format="3">
   <name>trainer</name>
   <version>0.1.0</version>
-  <description>Gymnasium environments of the finger's tracking task and the training of its controllers (FMC with DDPG, DQN, SAC; LSTM; PI tuning).</description>
+  <description>Gymnasium environments of the finger's tracking task and the training of its controllers (FMC with DDPG, DQN, SAC; the plain RL baselines; LSTM; PI tuning; the direct FMC).</description>
   <maintainer email="maintainers@soft-finger.invalid">Soft-finger control stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
