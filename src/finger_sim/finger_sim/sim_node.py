@@ -313,13 +313,20 @@ class FingerSimNode(Node):
         self.side.done = True
 
     def flush(self, timeout: float = 1.0):
-        """Wait until the subscribers hold the last messages (they are lost if the process ends first)."""
+        """Wait until the subscribers hold the last messages (they are lost if the process ends first),
+        at most ``timeout`` s for all publishers together. A reader acknowledges only on the writer's
+        next heartbeat, so the publishers are polled side by side: waited for one after another,
+        each of two or three unacknowledged ones took the whole second."""
         from rclpy.duration import Duration
 
-        for pub in (self.pub_state, self.pub_clock, self.pub_diag, self.pub_tip, self.pub_tick):
-            if pub is None:
-                continue
-            pub.wait_for_all_acked(Duration(seconds=timeout))
+        now = Duration(seconds=0)
+        waiting = [p for p in (self.pub_state, self.pub_clock, self.pub_diag, self.pub_tip, self.pub_tick)
+                   if p is not None]
+        end = time.monotonic() + timeout
+        while waiting and time.monotonic() < end:
+            waiting = [p for p in waiting if not p.wait_for_all_acked(now)]
+            if waiting:
+                time.sleep(0.01)
 
     def _on_reset(self, _request, response):
         self.sim.reset()
