@@ -44,7 +44,7 @@ BUDGETS = {
                  direct_method="adjoint", direct_evaluations=64, direct_iterations=20, validation_seeds=None),
     "quick": dict(pi_grid=((2e3, 4e3, 8e3), (6.4e5, 1.28e6, 2.56e6)), lstm_samples=1200, lstm_epochs=15,
                   lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
-                  direct_method="cma", direct_evaluations=4, direct_iterations=1, validation_seeds=(1000, 1003)),
+                  direct_method="cma", direct_evaluations=4, direct_iterations=1, validation_seeds=(1003,)),
 }
 """validation_seeds None: trainer.objective.VALIDATION_SEEDS. The direct FMC is found by the exact
 gradient (direct_method "adjoint": direct_iterations of L-BFGS-B) or by CMA-ES ("cma":
