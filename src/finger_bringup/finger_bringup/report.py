@@ -45,7 +45,8 @@ COLOURS = {"pi": "tab:gray", "lstm_open": "tab:brown", "lstm_closed": "tab:purpl
 CSV_COLUMNS = ["key", "controller", "paper_avg_error_deg", "avg_error_deg", "max_error_deg", "rms_error_deg",
                "avg_error_after_1s_deg", "samples_n_plus_1", "duration_s", "trajectory", "training_samples",
                "episodes", "training_wall_time_s", "algorithm", "bag", "mcap_sha256", "stress_avg_error_deg",
-               "stress_max_error_deg", "stress_avg_error_after_1s_deg", "stress_bag", "stress_mcap_sha256"]
+               "stress_max_error_deg", "stress_avg_error_after_1s_deg", "stress_bag", "stress_mcap_sha256",
+               "pressure_step_rms_kpa"]
 
 
 class ReportError(ValueError):
@@ -202,6 +203,10 @@ def _deg(value: float | None) -> str:
     return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.5f}"
 
 
+def _kpa(value: float | None) -> str:
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3f}"
+
+
 def _count(value) -> str:
     if value is None or value == "":
         return "—"
@@ -253,7 +258,8 @@ def _table_section(evaluated: list[Evaluated]) -> str:
         sentence += (" The stress columns are the same controllers on the `stress` reference, whose two fast "
                      "steps and start no pressure can follow (the oracle's row shows what is left there).")
     lines = ["## Table 5.1", "", sentence, "",
-             head + "training samples | episodes | training wall time [s] |", rule + "---:|---:|---:|"]
+             head + "training samples | episodes | training wall time [s] | ours RMS pressure step [kPa] |",
+             rule + "---:|---:|---:|---:|"]
     for e in evaluated:
         t = e.training
         row = f"| {_cell(e.label)} | {_deg(e.paper)} | {_deg(e.metrics['mean_abs_deg'])} | {_deg(e.metrics['max_abs_deg'])} | "
@@ -261,10 +267,13 @@ def _table_section(evaluated: list[Evaluated]) -> str:
             m = e.stress.metrics if e.stress is not None else {}
             row += (f"{_deg(e.metrics['mean_abs_after_1s_deg'])} | {_deg(m.get('mean_abs_deg'))} | "
                     f"{_deg(m.get('mean_abs_after_1s_deg'))} | {_deg(m.get('max_abs_deg'))} | ")
-        lines.append(row + f"{_count(t.get('samples'))} | {_count(t.get('episodes'))} | {_seconds(t.get('wall_time_s'))} |")
+        lines.append(row + f"{_count(t.get('samples'))} | {_count(t.get('episodes'))} | {_seconds(t.get('wall_time_s'))} | "
+                     f"{_kpa(e.metrics.get('pressure_step_rms_kpa'))} |")
     if not evaluated:
         lines.append("| (no controllers) | | | | | | |")
     lines += ["", "“—”: the paper does not list the row (plain RL controllers) or nothing was trained. "
+              "The RMS pressure step (the RMS change of the command per step, on `test`) shows a loop that "
+              "rings: the paper reports error only. "
               "All columns, with the RMS error and the error after the first second, are in "
               "[table_5_1.csv](table_5_1.csv).", ""]
     return "\n".join(lines)
@@ -338,7 +347,7 @@ def _write_csv(path: Path, evaluated: list[Evaluated]) -> None:
                         repr(m["max_abs_deg"]), repr(m["rms_deg"]), repr(m["mean_abs_after_1s_deg"]),
                         int(m["samples"]), repr(m["duration_s"]), e.trajectory, _blank(t.get("samples")),
                         _blank(t.get("episodes")), _blank(t.get("wall_time_s")), _blank(t.get("algorithm")),
-                        str(e.bag), e.sha256, *_stress_cells(e.stress)])
+                        str(e.bag), e.sha256, *_stress_cells(e.stress), _blank(m.get("pressure_step_rms_kpa"))])
 
 
 def _stress_cells(stress: "Evaluated | None") -> list[str]:

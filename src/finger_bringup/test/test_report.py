@@ -109,14 +109,15 @@ def _metrics(bag: Path) -> dict:
 def test_table_numbers_come_from_each_bag(full_report, synthetic_bag):
     _out, _path, text = full_report
     assert "| Controller | paper avg error [deg] | ours avg error [deg] | ours max error [deg] | training samples " \
-           "| episodes | training wall time [s] |" in text
+           "| episodes | training wall time [s] | ours RMS pressure step [kPa] |" in text
     rows = _table_rows(text)
     assert list(rows) == [label for _, label, _ in PAPER]  # the paper's order, then the plain RL rows
     reference, synthetic = _metrics(PI_BAG), _metrics(synthetic_bag)
     assert synthetic["mean_abs_deg"] == pytest.approx(np.degrees(SYNTHETIC_ERROR_RAD))
     for key, label, paper in PAPER:
         m = synthetic if key == "fmc_ddpg" else reference
-        paper_cell, avg, worst, samples, episodes, wall = rows[label]
+        paper_cell, avg, worst, samples, episodes, wall, step = rows[label]
+        assert step == f"{m['pressure_step_rms_kpa']:.3f}"  # the command's RMS change per step, from the bag
         assert paper_cell == ("—" if paper is None else f"{paper:.5f}")
         assert avg == f"{m['mean_abs_deg']:.5f}" and worst == f"{m['max_abs_deg']:.5f}"
         if key == "pi":
