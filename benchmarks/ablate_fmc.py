@@ -17,20 +17,16 @@ to the earlier (or the paper's plain) choice, trains, and is scored on what matt
 """
 import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import platform  # noqa: E402
-import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-for _pkg in ("finger_sim", "finger_common", "fmc_controller", "trainer", "rl_controller"):
-    sys.path.insert(0, str(ROOT / "src" / _pkg))
 
 from finger_sim import FingerSim  # noqa: E402
 from finger_sim.reference import random_training, trajectory_from_spec  # noqa: E402

@@ -7,21 +7,15 @@ PI tracking `test` (a closed-loop history the reduced model was not built on), a
     PYTHONPATH=src/finger_sim:src/finger_common:src/fmc_controller python benchmarks/bench_default.py \
         [--steps 200] [--no-transient]
 """
-import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import platform  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-for _pkg in ("finger_sim", "finger_common", "fmc_controller"):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / _pkg))
 
 from finger_sim import FingerConfig, FingerSim, linear_finger  # noqa: E402
 from finger_sim.characterize import rise_time  # noqa: E402

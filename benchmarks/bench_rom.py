@@ -7,20 +7,16 @@ Prints the tip-angle difference on a validation history unlike the training ones
 angles at p_max/4, p_max/2 and p_max (the reduced model run to rest, the full model's
 equilibrium), and the steps per second of both.
 """
-import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
-import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import yaml  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "finger_sim"))
 
 from finger_sim import FingerConfig, FingerModel, FingerSim  # noqa: E402
 from finger_sim.rom import compare, load_rom, validation_history  # noqa: E402

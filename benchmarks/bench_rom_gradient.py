@@ -6,20 +6,14 @@ cost also sees them move with the command. This prints how far the two are apart
 
     PYTHONPATH=src/finger_sim:src/finger_common python benchmarks/bench_rom_gradient.py
 """
-import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-for _pkg in ("finger_sim", "finger_common"):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / _pkg))
 
 from finger_sim import FingerConfig, FingerSim  # noqa: E402
 from finger_sim.sensitivity import tracking_cost_and_gradient  # noqa: E402

@@ -4,23 +4,18 @@ one Newton iteration timed alone at a state in wall contact, and a cProfile of a
 
     PYTHONPATH=src/finger_sim:src/finger_common python benchmarks/bench_rom_profile.py [--steps 100]
 """
-import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import cProfile  # noqa: E402
 import io  # noqa: E402
 import pstats  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-for _pkg in ("finger_sim", "finger_common"):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / _pkg))
 
 from finger_sim import FingerConfig, FingerSim, contact  # noqa: E402
 from finger_sim import rom_kernels as rk  # noqa: E402

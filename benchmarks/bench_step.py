@@ -9,10 +9,8 @@ the time to the same static error.
 ``--models`` times the physical models instead (quadratic triangles, wall contact, SDIRK2) on the
 same trajectory, so their cost can be set beside their accuracy (finger_characterize --fidelity).
 """
-import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import platform  # noqa: E402
@@ -24,7 +22,6 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "finger_sim"))
 
 import numba  # noqa: E402
 import scipy  # noqa: E402

@@ -7,19 +7,15 @@ judged by (issue 26: within 1.25x). In process, 400 steps from rest, no ramp (as
 """
 import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import _setup  # noqa: F401  (one thread; the checkout's packages first: benchmarks/_setup.py)
 
 import argparse  # noqa: E402
 import itertools  # noqa: E402
 import platform  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-for _pkg in ("finger_sim", "finger_common", "fmc_controller", "trainer", "rl_controller"):
-    sys.path.insert(0, str(ROOT / "src" / _pkg))
 
 from finger_sim import FingerSim  # noqa: E402
 from finger_sim.config import plant_config  # noqa: E402
