@@ -139,6 +139,20 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     assert controller.memory_units == 4
 
 
+@pytest.mark.slow  # spawns two processes that each build a plant
+def test_pi_tuning_in_two_processes_gives_the_same_table(tmp_path):
+    from trainer.pi_tuning import tune_pi
+
+    config = linear_finger().replace(mesh_nodes=COARSE)
+    kwargs = dict(kp_grid=(5e3, 1e4), ki_grid=(1.6e6, 3.2e6), seeds=(1003,), config=config, cache=tmp_path)
+    one, two = tune_pi(**kwargs), tune_pi(**kwargs, workers=2)
+    assert two["table"] == one["table"] and two["best"] == one["best"] and two["workers"] == 2
+    with pytest.raises(ValueError, match="workers must be a whole number >= 1, got 0"):
+        tune_pi(**kwargs, workers=0)
+    done = subprocess.run([sys.executable, "-m", "trainer.cli", "pi", "--workers", "0"], capture_output=True, text=True)
+    assert done.returncode == 2 and "'0' is not a whole number >= 1" in done.stderr
+
+
 @pytest.mark.slow
 def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
     from trainer.pi_tuning import tune_pi, write_pi

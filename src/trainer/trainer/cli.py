@@ -33,6 +33,17 @@ def run_name(text: str) -> str:
     return text
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return value
+
+
 def _hyperparameters(pairs) -> dict:
     out = {}
     for pair in pairs or []:
@@ -79,7 +90,8 @@ def cmd_rl(args, kind: str) -> int:
 def cmd_pi(args) -> int:
     from .pi_tuning import tune_pi, write_pi
 
-    result = tune_pi(progress=lambda i, n: print(f"\rPI grid {i}/{n}", end="", flush=True), cache=args.out)
+    result = tune_pi(progress=lambda i, n: print(f"\rPI grid {i}/{n}", end="", flush=True), cache=args.out,
+                     workers=args.workers)
     print()
     files = write_pi(result, args.out / (args.name or "pi"))
     b = result["best"]
@@ -155,6 +167,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("pi", help="tune the PI gains on the training family")
     p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="processes scoring the grid's pairs side by side (the same table as one; default 1)")
     p.set_defaults(func=cmd_pi)
     p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class: by the exact gradient through the "
                                       "plant, or CMA-ES")

@@ -28,24 +28,65 @@ KI = (3.2e5, 6.4e5, 1.28e6, 2.56e6, 5.12e6, 1.024e7)
 
 
 def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig | None = None, progress=None,
-            cache: Path | None = None, floors=None) -> dict:
-    """Every (kp, ki) of the grid scored; returns the best and the whole table."""
+            cache: Path | None = None, floors=None, workers: int = 1) -> dict:
+    """Every (kp, ki) of the grid scored; returns the best and the whole table. ``workers`` > 1 scores
+    the pairs in that many processes (the table, and so the choice, is the same as with one: the
+    plant is deterministic and the oracle's floors are computed once, here)."""
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
     objective = ValidationObjective(config or FingerConfig(), seeds, cache=cache, floors=floors)
     cfg = objective.config
     t0 = time.perf_counter()
-    table = []
     pairs = list(itertools.product(kp_grid, ki_grid))
-    for i, (kp, ki) in enumerate(pairs):
-        errors = objective.errors(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
-        chatter = objective.last_chatter
-        table.append(dict(kp=kp, ki=ki, validation_excess_deg=geometric_mean(objective.excess(errors, chatter)),
-                          validation_error_deg=geometric_mean(errors), rms_step_kpa=geometric_mean(chatter)))
-        if progress:
-            progress(i + 1, len(pairs))
+    if workers == 1:
+        table = []
+        for i, (kp, ki) in enumerate(pairs):
+            table.append(_score(objective, kp, ki))
+            if progress:
+                progress(i + 1, len(pairs))
+    else:
+        table = _score_in_processes(cfg, list(seeds), objective.floors, pairs, workers, progress)
     best = min(table, key=lambda row: row["validation_excess_deg"])
     return dict(best=best, table=table, seeds=list(seeds), wall_time_s=round(time.perf_counter() - t0, 2),
                 evaluations=len(pairs), samples=len(pairs) * len(seeds) * objective.steps, dt=cfg.solver.dt,
-                p_max=cfg.limits.p_max, objective=objective.describe())
+                p_max=cfg.limits.p_max, objective=objective.describe(), workers=workers)
+
+
+def _score(objective: ValidationObjective, kp: float, ki: float) -> dict:
+    """One pair's row of the table."""
+    cfg = objective.config
+    errors = objective.errors(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
+    chatter = objective.last_chatter
+    return dict(kp=kp, ki=ki, validation_excess_deg=geometric_mean(objective.excess(errors, chatter)),
+                validation_error_deg=geometric_mean(errors), rms_step_kpa=geometric_mean(chatter))
+
+
+_worker_objective: ValidationObjective | None = None
+
+
+def _start_worker(config, seeds, floors) -> None:
+    global _worker_objective
+    _worker_objective = ValidationObjective(config, seeds, floors=floors)
+
+
+def _score_in_worker(pair) -> dict:
+    return _score(_worker_objective, *pair)
+
+
+def _score_in_processes(config, seeds, floors, pairs, workers, progress) -> list[dict]:
+    """The pairs scored by ``workers`` spawned processes, each with its own plant; rows in grid order."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    rows: list = [None] * len(pairs)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_start_worker, initargs=(config, seeds, floors)) as pool:
+        futures = {pool.submit(_score_in_worker, pair): i for i, pair in enumerate(pairs)}
+        for done, future in enumerate(as_completed(futures), 1):
+            rows[futures[future]] = future.result()
+            if progress:
+                progress(done, len(pairs))
+    return rows
 
 
 def write_pi(result: dict, folder: Path) -> dict[str, Path]:
