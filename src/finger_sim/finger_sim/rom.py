@@ -185,8 +185,13 @@ class ReducedFinger:
     def initial_state(self) -> FingerState:
         return self.full.initial_state()
 
+    def _keeps_q(self, state) -> bool:
+        """Whether ``state`` is this model's own and still holds its q (not a full state, nor one
+        whose x was assigned since)."""
+        return isinstance(state, ReducedState) and state._rom is self and state.q is not None
+
     def check_state(self, state: FingerState) -> None:
-        if isinstance(state, ReducedState) and state._rom is self and state.q is not None:
+        if self._keeps_q(state):
             if state.model_id != self.id:
                 raise FingerSimError(f"state belongs to another model (model id {state.model_id!r}, this one {self.id!r})")
             return
@@ -195,7 +200,7 @@ class ReducedFinger:
     def observe(self, state):
         """The full model's observation, computed from q where the state keeps it: the tip's two
         nodes, the exact chamber area and the wall nodes, without the whole mesh."""
-        if not (isinstance(state, ReducedState) and state._rom is self and state.q is not None and state.qd is not None):
+        if not (self._keeps_q(state) and state.qd is not None):
             return self.full.observe(state)
         full, q = self.full, state.q
         top, bottom = self._tip_nodes
@@ -248,7 +253,7 @@ class ReducedFinger:
     def _coordinates(self, state: FingerState):
         """(q, qd) of a state: kept by this model's own states, projected otherwise."""
         mine = isinstance(state, ReducedState) and state._rom is self
-        q = state.q if mine and state.q is not None else self.to_q(state.x)
+        q = state.q if self._keeps_q(state) else self.to_q(state.x)
         qd = state.qd if mine and state.qd is not None else self._Mphi.T @ state.v.ravel()[self.full.pattern.dof_of_free]
         return q, qd
 
