@@ -18,9 +18,10 @@ CONFIG = linear_finger().replace(mesh_nodes=150)
 def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path):
     obj = ValidationObjective(CONFIG, (1000, 1003), cache=tmp_path)
     pi = pi_controller(1e4, 3.2e6, CONFIG.solver.dt)
-    errors = obj.errors(pi)
+    evaluation = obj.evaluate(pi)
+    errors, chatter = evaluation.errors, evaluation.chatter
     assert all(e > f > 0 for e, f in zip(errors, obj.floors))  # a PI is never better than the floor here
-    chatter = obj.last_chatter
+    assert evaluation.excess == obj.excess(errors, chatter)
     assert len(chatter) == 2 and all(c > 0 for c in chatter)  # [kPa] the RMS pressure step after the first second
     assert obj.score(pi) == pytest.approx(geometric_mean([e - f + CHATTER_DEG_PER_KPA * c
                                                           for e, f, c in zip(errors, obj.floors, chatter)]))

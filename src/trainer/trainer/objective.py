@@ -28,7 +28,7 @@ import math
 import os
 from dataclasses import asdict
 from pathlib import Path
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -133,6 +133,22 @@ def oracle_floors(config: FingerConfig, seeds: Sequence[int], steps: int = STEPS
     return [float(entry[str(s)]) for s in seeds]
 
 
+class Evaluation(NamedTuple):
+    """One controller on the validation references, per reference."""
+
+    errors: list[float]
+    """[deg] the paper's average error."""
+    chatter: list[float]
+    """[kPa] the RMS pressure step after the first second."""
+    excess: list[float]
+    """[deg] the error in excess of the oracle's, plus the chatter charge."""
+
+    @property
+    def score(self) -> float:
+        """[deg] the objective: the geometric mean of the excess."""
+        return geometric_mean(self.excess)
+
+
 class ValidationObjective:
     """``score(controller)``: the geometric mean over the references of (its error - the oracle's +
     the chatter charge). ``samples`` counts the plant steps it has run (every sample counts)."""
@@ -149,14 +165,12 @@ class ValidationObjective:
             raise ValueError(f"{len(self.floors)} oracle floors for {len(self.seeds)} references")
         self.sim = FingerSim(self.config)
         self.samples = 0
-        self.last_chatter: list[float] = []
-        """[kPa] the RMS pressure steps of the last controller evaluated, per reference."""
 
-    def errors(self, controller) -> list[float]:
-        """The paper's average error [deg] on each reference (and ``last_chatter``)."""
-        errors, self.last_chatter = closed_loop(controller, self.references, self.config, self.sim, self.steps)
+    def evaluate(self, controller) -> Evaluation:
+        """The controller's closed loop on every reference, and what the objective makes of it."""
+        errors, chatter = closed_loop(controller, self.references, self.config, self.sim, self.steps)
         self.samples += len(self.references) * self.steps
-        return errors
+        return Evaluation(errors, chatter, self.excess(errors, chatter))
 
     def excess(self, errors: Sequence[float], chatter: Sequence[float] | None = None) -> list[float]:
         """Per reference: the error in excess of the oracle's, plus the chatter charge where given."""
@@ -164,8 +178,7 @@ class ValidationObjective:
         return [max(e - f, EXCESS_FLOOR_DEG) + CHATTER_DEG_PER_KPA * c for e, f, c in zip(errors, self.floors, chatter)]
 
     def score(self, controller) -> float:
-        errors = self.errors(controller)
-        return geometric_mean(self.excess(errors, self.last_chatter))
+        return self.evaluate(controller).score
 
     def describe(self) -> dict:
         return dict(objective="geometric mean over the references of (average |e| - the oracle's + "

@@ -55,10 +55,9 @@ def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig
 def _score(objective: ValidationObjective, kp: float, ki: float) -> dict:
     """One pair's row of the table."""
     cfg = objective.config
-    errors = objective.errors(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
-    chatter = objective.last_chatter
-    return dict(kp=kp, ki=ki, validation_excess_deg=geometric_mean(objective.excess(errors, chatter)),
-                validation_error_deg=geometric_mean(errors), rms_step_kpa=geometric_mean(chatter))
+    e = objective.evaluate(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
+    return dict(kp=kp, ki=ki, validation_excess_deg=e.score, validation_error_deg=geometric_mean(e.errors),
+                rms_step_kpa=geometric_mean(e.chatter))
 
 
 _worker_objective: ValidationObjective | None = None

@@ -419,9 +419,8 @@ class TrainingRun:
                     or n == 1 or n == self.settings.episodes)
         val = excess = chatter = math.nan
         if validate:
-            errors = self.objective.errors(controller_of(model, self.env, self.settings))
-            val, chatter = geometric_mean(errors), geometric_mean(self.objective.last_chatter)
-            excess = geometric_mean(self.objective.excess(errors, self.objective.last_chatter))
+            e = self.objective.evaluate(controller_of(model, self.env, self.settings))
+            val, chatter, excess = geometric_mean(e.errors), geometric_mean(e.chatter), e.score
         wall = time.perf_counter() - self.t0
         score = -mean_reward if self.settings.selection == "episode" else excess
         improved = validate and score < self.best_score
