@@ -43,7 +43,7 @@ def plant(changes) -> FingerSim:
     sim = FingerSim(FingerConfig().replace(**settings))
     sim.model.reuse_tangent = reuse
     return sim
-PI_GAINS = (4000.0, 640000.0)  # kp [Pa/rad], ki [Pa/(rad s)]: the shipped pi_controller.yaml
+PI_GAINS = (2000.0, 640000.0)  # kp [Pa/rad], ki [Pa/(rad s)]: the shipped pi_controller.yaml (2026-12-24)
 
 
 def replay(changes, commands):

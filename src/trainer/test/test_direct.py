@@ -44,7 +44,7 @@ def test_bad_budgets_are_refused():
 def test_the_shipped_pi_is_the_default_start():
     from trainer.direct import shipped_pi_gains
 
-    assert shipped_pi_gains() == (4e3, 6.4e5)  # config/pi_controller.yaml, from the physical finger's PI grid
+    assert shipped_pi_gains() == (2e3, 6.4e5)  # config/pi_controller.yaml, from the physical finger's PI grid
 
 
 def test_the_closed_loop_gradient_is_the_finite_difference_of_its_cost():

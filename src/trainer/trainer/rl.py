@@ -54,9 +54,10 @@ from .objective import VALIDATION_SEEDS, ValidationObjective, geometric_mean
 KINDS = ("fmc", "rl")
 ACTOR_INITS = ("pi", "zero", "random")
 CRITIC_INPUTS = ("context", "errors")
-REFERENCE_PI = {"physical": (4000.0, 640000.0), "linear": (2e4, 3.2e6)}
+REFERENCE_PI = {"physical": (2000.0, 640000.0), "linear": (2e4, 3.2e6)}
 """(kp [Pa/rad], ki [Pa/(rad s)]) the FMC actors start from on each plant: the physical finger's is the
-shipped pi_controller.yaml (`trainer pi`, 2026-12-18; a test keeps the two equal), the linear toy's
+shipped pi_controller.yaml (`trainer pi --workers 2`, 2026-12-24, the objective with ramp-in and the
+chatter charge; kp 4 000 by the earlier objective before; a test keeps the two equal), the linear toy's
 the grid's choice on the training family in the committed linear-toy report (docs/reproduction.md)."""
 CHECKPOINT_SAMPLES = (400, 800, 2000, 4000, 8000, 20000)
 """Sample counts at which the best controller so far is kept (the paper's 400-sample claim)."""
@@ -162,13 +163,18 @@ class Settings:
             self.initial_gains()  # a PI file for another plant is one line now, not after the simulator is built
 
     def initial_gains(self) -> tuple[float, float]:
-        """(kp, ki) of the PI the FMC actor starts from (ValueError naming the file for a wrong one)."""
+        """(kp, ki) of the PI the FMC actor starts from (ValueError naming the file for a wrong one).
+        A file is read once: the actor's taps and the provenance then name the same gains."""
         if not self.initial_pi:
             return REFERENCE_PI[self.plant]
-        from .pi_tuning import read_pi_gains
+        read = self.__dict__.get("_initial_gains")
+        if read is None or read[0] != self.initial_pi:
+            from .pi_tuning import read_pi_gains
 
-        cfg = self.config()
-        return read_pi_gains(self.initial_pi, cfg.solver.dt, cfg.limits.p_max, self.plant)
+            cfg = self.config()
+            read = (self.initial_pi, read_pi_gains(self.initial_pi, cfg.solver.dt, cfg.limits.p_max, self.plant))
+            object.__setattr__(self, "_initial_gains", read)
+        return read[1]
 
     @property
     def gamma(self) -> float:
