@@ -1,6 +1,7 @@
 """Hostile messages into a live lockstep loop: the run ends as it would have without them, to the bit."""
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -20,6 +21,7 @@ from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.paths import child_env, config_dir  # noqa: E402
 from finger_common.run_spec import parse_run_spec  # noqa: E402
 from finger_sim.config import LINEAR  # noqa: E402
+from late_writers import LateWriters, nodes_up  # noqa: E402
 
 DT = 50_000_000
 STEPS = 80
@@ -55,24 +57,36 @@ class Attacker:
 
     def __init__(self, namespace, hostile):
         self.listener = rclpy.create_node("listener", namespace=namespace)
-        self.node = rclpy.create_node("attacker", namespace=namespace)
         # its own executor: rclpy.spin_once's global one, left behind by earlier tests of the suite
         # in a context since shut down, served nothing (the calm run's listener heard no command)
         self.executor = SingleThreadedExecutor(context=self.listener.context)
         self.executor.add_node(self.listener)
         self.failure = None
         self.hostile, self.sent, self.latest = hostile, 0, -1
+        self.attacker = None  # LateWriters, once the loop's nodes are up: see arm
         self.writers = {}
-        self.commands, self.diagnostics = {}, []
-        self.ref = self.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-        self.state = self.node.create_publisher(JointState, ri.STATE, ri.CONTROL_QOS)
-        self.clock = self.node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_QOS)
-        self.cmd = self.node.create_publisher(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+        self.states, self.commands, self.diagnostics = {}, {}, []
         self.listener.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
                                           ri.LATEST_QOS)
         # raw, read as the nodes read them: the attacker's bytes that do not parse are skipped here too
-        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
         self.listener.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_command, ri.CONTROL_QOS, raw=True)
+        self.armed = False
+
+    def arm(self) -> None:
+        """The attacker's writers once the loop's nodes are up, then, once the nodes' readers have
+        matched them (late_writers.py), this listener's state reader, which the simulator waits
+        for: no volley is sent before the loop's readers can hear it. The listener's own readers
+        may still match the controller's writer late (it is the earlier participant): the first
+        commands can be missed here, the states cannot (the simulator waits for this reader)."""
+        if self.attacker is None and nodes_up(self.listener, ("finger_sim", "pi_controller", "reference_publisher")):
+            self.attacker = LateWriters("attacker", self.listener.get_namespace())
+            self.ref = self.attacker.create(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+            self.state = self.attacker.create(JointState, ri.STATE, ri.CONTROL_QOS)
+            self.clock = self.attacker.create(Clock, ri.CLOCK, ri.CONTROL_QOS)
+            self.cmd = self.attacker.create(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+        elif self.attacker is not None and not self.armed and self.attacker.matched(self.listener):
+            self.armed = True
+            self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
 
     @staticmethod
     def _read(read, data):
@@ -85,6 +99,8 @@ class Attacker:
         read = self._read(cdr.read_state, data)
         if read is not None and read[0] < FUTURE:
             self.latest = max(self.latest, read[0])
+            if math.isfinite(read[1]):  # the attacker's own are NaN, inf or 50 000 s ahead
+                self.states.setdefault(*read)
 
     def _on_command(self, data):
         read = self._read(cdr.read_pressure, data)
@@ -94,6 +110,7 @@ class Attacker:
     def listen(self, stop):
         try:
             while not stop.is_set():
+                self.arm()
                 self.executor.spin_once(timeout_sec=0.005)
         except Exception as exc:  # said by the test, not lost in a thread
             self.failure = repr(exc)
@@ -104,16 +121,16 @@ class Attacker:
             time.sleep(0.002)
             k = self.latest // DT
             if k >= 20 and not self.writers:
-                self.writers = self._loop_writers()
+                self.writers = self._loop_writers(ri.STATE, ri.PRESSURE_CMD, ri.REFERENCE, ri.CLOCK)
             if self.hostile and 20 <= k <= STEPS - 10 and k != attacked:  # one volley per step of the loop
                 self._send((k + 1) * DT)
                 attacked = k
 
-    def _loop_writers(self) -> dict[str, list[tuple[str, float]]]:
+    def _loop_writers(self, *topics: str) -> dict[str, list[tuple[str, float]]]:
         """{topic: [(writer's node, liveliness lease [s])]} of the loop's topics, the attacker's left out."""
         writers = {}
-        for topic in (ri.STATE, ri.PRESSURE_CMD, ri.REFERENCE, ri.CLOCK):
-            infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
+        for topic in topics:
+            infos = self.listener.get_publishers_info_by_topic(self.listener.resolve_topic_name(topic))
             writers[topic] = [(i.node_name, i.qos_profile.liveliness_lease_duration.nanoseconds * 1e-9)
                               for i in infos if i.node_name != "attacker"]
         return writers
@@ -136,7 +153,8 @@ class Attacker:
 
     def close(self):
         self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        if self.attacker is not None:
+            self.attacker.close()
         self.listener.destroy_node()
 
 
@@ -161,8 +179,8 @@ def run(namespace, hostile):
 
 @pytest.mark.slow
 def test_nan_absurd_future_and_oversized_messages_change_nothing():
-    """The commands are the whole of what the controller does: equal at every stamp, the run is
-    the same run (the simulator is deterministic in lockstep)."""
+    """The simulator is deterministic in lockstep: the same tip angle at every stamp, to the bit, is
+    the same commands; and the commands heard are the same at every stamp heard in both runs."""
     calm, calm_wall = run("/calm", hostile=False)
     hostile, wall = run("/hostile", hostile=True)
     assert calm.failure is None and hostile.failure is None, (calm.failure, hostile.failure)
@@ -172,9 +190,13 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
     assert calm.writers == {ri.STATE: [("finger_sim", lease)], ri.PRESSURE_CMD: [("pi_controller", lease)],
                             ri.REFERENCE: [("reference_publisher", lease)], ri.CLOCK: [("finger_sim", lease)]}, calm.writers
     assert hostile.sent >= 10, f"the attack ran {hostile.sent} times"
-    assert sorted(calm.commands) == [k * DT for k in range(STEPS + 1)]  # the last state is answered too
-    real = {s: u for s, u in hostile.commands.items() if s < FUTURE}
-    assert real == calm.commands, "the attack changed the controller's answers"
+    assert sorted(calm.states) == [k * DT for k in range(STEPS + 1)]
+    assert hostile.states == calm.states, "the attack changed the run"
+    for run_ in (calm, hostile):  # every command from the first heard, the last state's answer too
+        heard = sorted(s for s in run_.commands if s < FUTURE)
+        assert len(heard) > STEPS // 2 and heard == list(range(heard[0], (STEPS + 1) * DT, DT)), heard
+    both = set(calm.commands) & set(hostile.commands)
+    assert {s: calm.commands[s] for s in both} == {s: hostile.commands[s] for s in both}, "the answers changed"
     refusals = [s for s in hostile.diagnostics if any(kv.key.startswith("refused_") for kv in s.values)]
     assert refusals and refusals[-1].name.endswith("pi_controller")
     # the simulator counted the commands that did not parse (two a volley; none reached it in the calm run)
