@@ -1,16 +1,19 @@
 """A stranger's writers that every reader of a live run has matched before its loop starts.
 
-DDS matches the two ends of a writer-reader pair apart, and a participant learns of the endpoints
-of one started before it late: 0.3 to 10 s here, against at once the other way round (a writer in
-one process, a reader in the next, eight tries each way, 2026-12-24). A test's participant, made
-before the run's nodes, is the early one: the nodes' readers dropped its first messages, and the
-test counted attacks that nobody heard (CI, 2026-12-24). These writers live in a participant made
-after the run's nodes, so that their own matched counts are the slow end: once each has matched
-every reader that an earlier participant sees on its topic, both ends have.
+DDS matches the two ends of a writer-reader pair apart, each in its own participant, and here
+often late: in half the pairs only after about 2 s, in either order of start
+(`benchmarks/bench_discovery.py`, docs/testing.md). A writer sends nothing to a reader it has not
+matched: a test's attacker that sent before its writers had matched the nodes' readers counted
+attacks that nobody heard (CI on cbb757e, 2026-12-24). So the attacker's writers, in a
+participant of their own made once the run's nodes are up (as a stranger's process would be),
+are waited for until each has matched every reader that the test's listener sees on its topic;
+the tests then send many times over a run, so a reader that matches a writer back a little
+later still hears the attack.
 """
 from __future__ import annotations
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 
 
 def nodes_up(observer, names) -> bool:
@@ -35,8 +38,8 @@ class LateWriters:
         return publisher
 
     def matched(self, observer) -> bool:
-        """Whether each writer has matched every reader that `observer`, an earlier participant
-        that has seen the run's nodes, sees on its topic (a topic nobody reads has nothing to match)."""
+        """Whether each writer has matched every reader that `observer`, which has seen the run's
+        nodes, sees on its topic (a topic nobody reads has nothing to match)."""
         for publisher in self.publishers:
             readers = observer.get_subscriptions_info_by_topic(publisher.topic_name)
             if publisher.get_subscription_count() < len(readers):
@@ -46,3 +49,50 @@ class LateWriters:
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class ArmedListener:
+    """A test's listener on a live run (its own node in the test's participant, its own executor,
+    served by `listen` in a thread) and an attacker's LateWriters, made once the run's nodes
+    (`loop_nodes`) are up. A subclass makes its writers in `make_writers` and, in `on_armed`, the
+    reader the simulator waits for: the loop starts only once every reader hears the attacker."""
+
+    loop_nodes: tuple[str, ...] = ()
+
+    def __init__(self, namespace: str):
+        self.listener = rclpy.create_node("listener", namespace=namespace)
+        # its own executor: rclpy.spin_once's global one, left behind by earlier tests of the suite
+        # in a context since shut down, served nothing (a calm run's listener heard no command)
+        self.executor = SingleThreadedExecutor(context=self.listener.context)
+        self.executor.add_node(self.listener)
+        self.attacker: LateWriters | None = None
+        self.armed = False
+        self.failure: str | None = None
+
+    def make_writers(self, writers: LateWriters) -> None:
+        raise NotImplementedError
+
+    def on_armed(self) -> None:
+        raise NotImplementedError
+
+    def arm(self) -> None:
+        if self.attacker is None and nodes_up(self.listener, self.loop_nodes):
+            self.attacker = LateWriters("attacker", self.listener.get_namespace())
+            self.make_writers(self.attacker)
+        elif self.attacker is not None and not self.armed and self.attacker.matched(self.listener):
+            self.armed = True
+            self.on_armed()
+
+    def listen(self, stop) -> None:
+        try:
+            while not stop.is_set():
+                self.arm()
+                self.executor.spin_once(timeout_sec=0.005)
+        except Exception as exc:  # said by the test, not lost in a thread
+            self.failure = repr(exc)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        if self.attacker is not None:
+            self.attacker.close()
+        self.listener.destroy_node()

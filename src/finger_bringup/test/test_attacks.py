@@ -24,7 +24,6 @@ import yaml
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
@@ -39,7 +38,7 @@ from finger_common.bag import BagReader  # noqa: E402
 from finger_common.bag.marks import SIDE_PREFIX  # noqa: E402
 from finger_common.launcher import Launcher, LaunchError  # noqa: E402
 from finger_common.paths import child_env  # noqa: E402
-from late_writers import LateWriters, nodes_up  # noqa: E402
+from late_writers import ArmedListener  # noqa: E402
 
 DT = 50_000_000
 STEPS = 150
@@ -47,7 +46,6 @@ FAR = 50_000 * 1_000_000_000
 SEED = os.environ.get("ATTACK_SEED", "s1")
 ATTACKS = ("nan_state", "nan_reference", "seven_rad_reference", "huge_preview", "command_flood", "future_commands",
            "second_simulator", "stray_far_state", "bad_tags", "fake_diagnostics")
-LOOP_NODES = ("finger_sim", "pi_controller", "reference_publisher", "recorder")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -66,43 +64,38 @@ def spec(namespace: str, bag: Path, key_folder: Path | None, **sim):
     return with_run_key(s, key_folder) if key_folder is not None else s
 
 
-class Attacker:
+class Attacker(ArmedListener):
     """Listens to the loop (its own thread) and, at seeded steps, sends each attack at the stamps
     where it would hurt most: the loop's next state's."""
 
+    loop_nodes = ("finger_sim", "pi_controller", "reference_publisher", "recorder")
+
     def __init__(self, namespace: str, hostile: bool):
-        self.listener = rclpy.create_node("listener", namespace=namespace)
-        self.executor = SingleThreadedExecutor(context=self.listener.context)
-        self.executor.add_node(self.listener)
+        super().__init__(namespace)
         rng = random.Random(f"{SEED}-{namespace}")
         self.moments = {name: rng.randrange(4, STEPS // 2) for name in ATTACKS} if hostile else {}
         self.done: set[str] = set()
-        self.latest, self.copied, self.failure = -1, 0, None
+        self.latest, self.copied = -1, 0
         self.diagnostics: list = []
-        self.attacker = None  # LateWriters, once the loop's nodes are up: see arm
-        self.armed = False
         self.listener.create_subscription(JointTrajectory, ri.REFERENCE, self._on_reference, ri.CONTROL_QOS, raw=True)
         self.listener.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
                                           ri.LATEST_QOS)
         self.hostile = hostile
         self.huge = ri.reference_msg(0, 0.05, [0.2] * 100_000) if hostile else None  # built ahead: it takes 0.5 s
 
-    def arm(self) -> None:
-        """The attacker's writers once the loop's nodes are up; once every reader of the run has
-        matched them (late_writers.py), this listener's state reader, which the simulator waits for:
-        no attack is sent before the loop's nodes and the recorder can hear it."""
-        if self.attacker is None and nodes_up(self.listener, LOOP_NODES):
-            self.attacker = LateWriters("attacker", self.listener.get_namespace())
-            q = ri.CONTROL_QOS
-            self.state = self.attacker.create(JointState, ri.STATE, q)
-            self.ref = self.attacker.create(JointTrajectory, ri.REFERENCE, q)
-            self.cmd = self.attacker.create(FluidPressure, ri.PRESSURE_CMD, q)
-            self.clock = self.attacker.create(Clock, ri.CLOCK, q)
-            self.tick = self.attacker.create(Header, auth.CLOCK_TAG, q)
-            self.diag = self.attacker.create(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
-        elif self.attacker is not None and not self.armed and self.attacker.matched(self.listener):
-            self.armed = True
-            self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
+    def make_writers(self, writers):
+        q = ri.CONTROL_QOS
+        self.state = writers.create(JointState, ri.STATE, q)
+        self.ref = writers.create(JointTrajectory, ri.REFERENCE, q)
+        self.cmd = writers.create(FluidPressure, ri.PRESSURE_CMD, q)
+        self.clock = writers.create(Clock, ri.CLOCK, q)
+        self.tick = writers.create(Header, auth.CLOCK_TAG, q)
+        self.diag = writers.create(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
+
+    def on_armed(self):
+        """The state reader the simulator waits for: no attack before the loop's nodes and the
+        recorder hear it."""
+        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
 
     def _on_state(self, data: bytes):
         try:
@@ -121,14 +114,6 @@ class Attacker:
         if self.hostile and self.armed and read is not None and self.copied < 20 and not math.isnan(read[1][0]):
             self.copied += 1
             self.ref.publish(ri.reference_msg(read[0], 0.05, [math.nan] * len(read[1])))
-
-    def listen(self, stop):
-        try:
-            while not stop.is_set():
-                self.arm()
-                self.executor.spin_once(timeout_sec=0.005)
-        except Exception as exc:  # said by the test, not lost in a thread
-            self.failure = repr(exc)
 
     def attack(self, stop):
         try:
@@ -197,12 +182,6 @@ class Attacker:
         ns = self.listener.get_namespace()
         self.diag.publish(ri.diagnostics_msg(t + FAR, f"{ns}/finger_sim", 0, "done after 1000000 steps",
                                              {"step": 1_000_000, "sim_time": "50000.000"}))
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        if self.attacker is not None:
-            self.attacker.close()
-        self.listener.destroy_node()
 
 
 def run(tmp: Path, namespace: str, keyed: bool, hostile: bool):

@@ -21,7 +21,7 @@ from finger_common.launcher import Launcher  # noqa: E402
 from finger_common.paths import child_env, config_dir  # noqa: E402
 from finger_common.run_spec import parse_run_spec  # noqa: E402
 from finger_sim.config import LINEAR  # noqa: E402
-from late_writers import LateWriters, nodes_up  # noqa: E402
+from late_writers import ArmedListener  # noqa: E402
 
 DT = 50_000_000
 STEPS = 80
@@ -49,44 +49,35 @@ def spec(namespace):
                           config_dir())
 
 
-class Attacker:
+class Attacker(ArmedListener):
     """Listens to the loop (states, commands, diagnostics; its own node and thread, so a slow
     publication cannot make it miss a command) and, if hostile, at each step from the 20th sends
     NaN, inf and absurd references and states, a 10^5-point preview, and a /clock and a state
     50 000 s ahead, at the stamp of the loop's next state, where they would hurt most."""
 
+    loop_nodes = ("finger_sim", "pi_controller", "reference_publisher")
+
     def __init__(self, namespace, hostile):
-        self.listener = rclpy.create_node("listener", namespace=namespace)
-        # its own executor: rclpy.spin_once's global one, left behind by earlier tests of the suite
-        # in a context since shut down, served nothing (the calm run's listener heard no command)
-        self.executor = SingleThreadedExecutor(context=self.listener.context)
-        self.executor.add_node(self.listener)
-        self.failure = None
+        super().__init__(namespace)
         self.hostile, self.sent, self.latest = hostile, 0, -1
-        self.attacker = None  # LateWriters, once the loop's nodes are up: see arm
         self.writers = {}
         self.states, self.commands, self.diagnostics = {}, {}, []
         self.listener.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, lambda m: self.diagnostics.extend(m.status),
                                           ri.LATEST_QOS)
         # raw, read as the nodes read them: the attacker's bytes that do not parse are skipped here too
         self.listener.create_subscription(FluidPressure, ri.PRESSURE_CMD, self._on_command, ri.CONTROL_QOS, raw=True)
-        self.armed = False
 
-    def arm(self) -> None:
-        """The attacker's writers once the loop's nodes are up, then, once the nodes' readers have
-        matched them (late_writers.py), this listener's state reader, which the simulator waits
-        for: no volley is sent before the loop's readers can hear it. The listener's own readers
-        may still match the controller's writer late (it is the earlier participant): the first
-        commands can be missed here, the states cannot (the simulator waits for this reader)."""
-        if self.attacker is None and nodes_up(self.listener, ("finger_sim", "pi_controller", "reference_publisher")):
-            self.attacker = LateWriters("attacker", self.listener.get_namespace())
-            self.ref = self.attacker.create(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
-            self.state = self.attacker.create(JointState, ri.STATE, ri.CONTROL_QOS)
-            self.clock = self.attacker.create(Clock, ri.CLOCK, ri.CONTROL_QOS)
-            self.cmd = self.attacker.create(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
-        elif self.attacker is not None and not self.armed and self.attacker.matched(self.listener):
-            self.armed = True
-            self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
+    def make_writers(self, writers):
+        self.ref = writers.create(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
+        self.state = writers.create(JointState, ri.STATE, ri.CONTROL_QOS)
+        self.clock = writers.create(Clock, ri.CLOCK, ri.CONTROL_QOS)
+        self.cmd = writers.create(FluidPressure, ri.PRESSURE_CMD, ri.CONTROL_QOS)
+
+    def on_armed(self):
+        """The state reader the simulator waits for: no volley before the loop's readers hear it.
+        This listener's own command reader may still match the controller's writer late: the
+        first commands can be missed here, the states cannot (the simulator waits for it)."""
+        self.listener.create_subscription(JointState, ri.STATE, self._on_state, ri.CONTROL_QOS, raw=True)
 
     @staticmethod
     def _read(read, data):
@@ -106,14 +97,6 @@ class Attacker:
         read = self._read(cdr.read_pressure, data)
         if read is not None:
             self.commands.setdefault(*read)
-
-    def listen(self, stop):
-        try:
-            while not stop.is_set():
-                self.arm()
-                self.executor.spin_once(timeout_sec=0.005)
-        except Exception as exc:  # said by the test, not lost in a thread
-            self.failure = repr(exc)
 
     def attack(self, stop):
         attacked = -1
@@ -150,12 +133,6 @@ class Attacker:
         self.clock.publish(Clock(clock=ri.time_msg(now + FUTURE)))
         self.state.publish(ri.state_msg(now + FUTURE, 0.5, 0.0, 0.0))
         self.sent += 1
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        if self.attacker is not None:
-            self.attacker.close()
-        self.listener.destroy_node()
 
 
 def run(namespace, hostile):
