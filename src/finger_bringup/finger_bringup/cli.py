@@ -259,7 +259,7 @@ def cmd_play(args) -> int:
     rclpy.init()
     try:
         n = play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or None, remaps=remaps, clock=args.clock,
-                 force=args.force)
+                 force=args.force, allow_partial=args.allow_partial)
         print(f"published {n} messages from {args.bag}")
         return 0
     except EvaluationError as exc:
@@ -393,6 +393,8 @@ def _main(argv=None) -> int:
     pl.add_argument("--remap", nargs="*", default=[], help="FROM:=TO topic prefixes")
     pl.add_argument("--clock", action="store_true", help="publish /clock (from the log times if the bag has none)")
     pl.add_argument("--force", action="store_true", help="publish even into a namespace where a live run publishes")
+    pl.add_argument("--allow-partial", action="store_true",
+                    help="replay a bag that a repair recorded as partial (what is left of its run)")
     bg = sub.add_parser("bag", help="bag tools")
     bg.add_argument("action", choices=["info", "repair"])
     bg.add_argument("path", type=Path)

@@ -8,6 +8,7 @@ bag has no /clock of its own, so nodes with use_sim_time follow the replay.
 """
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -33,10 +34,11 @@ def _remap(topic: str, remaps: dict[str, str]) -> str:
 
 def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | None = None,
          remaps: dict[str, str] | None = None, clock: bool = False, node: Node | None = None,
-         force: bool = False) -> int:
+         force: bool = False, allow_partial: bool = False) -> int:
     """Publish the bag's messages; returns how many were published. Refuses (unless ``force``) to
     publish a loop topic that a live node already publishes: replayed into a running graph, a
-    bag's states and commands become that run's."""
+    bag's states and commands become that run's. A bag that a repair recorded as partial is
+    refused unless ``allow_partial``: its replay is not the run's."""
     if not rate > 0:
         raise EvaluationError(f"--rate must be > 0, got {rate}")
     reader = open_bag(Path(bag))
@@ -44,6 +46,11 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
         available = reader.topics()
     except BagError as exc:
         raise EvaluationError(f"{bag}: truncated bag; repair it with `finger bag repair {bag}` ({exc})") from None
+    kept = reader.kept()
+    if kept is not None and kept.partial:
+        if not allow_partial:
+            raise EvaluationError(f"{bag}: a partial run ({kept.describe()}); replay what is left with --allow-partial")
+        print(f"finger play: {bag}: {kept.describe()}: replaying what is left", file=sys.stderr)
     chosen = {t: type_name for t, type_name in available.items() if topics is None or t in topics}
     if not chosen:
         raise EvaluationError(f"{bag}: none of the topics {topics} is in the bag ({', '.join(sorted(available))})")
@@ -61,8 +68,8 @@ def play(bag: Path, rate: float = 1.0, loop: bool = False, topics: list[str] | N
             pubs[t] = node.create_publisher(kind, _remap(t, remaps), ri.CONTROL_WRITER_QOS)
         clock_pub = node.create_publisher(Clock, ri.CLOCK, ri.CONTROL_WRITER_QOS) if clock and ri.CLOCK not in chosen else None
         owned = [_remap(t, remaps) for t in chosen if t.rsplit("/", 1)[-1] in ri.OWNED]
-        # also lets subscribers match; 5 s, not 2: a fresh-clone CI run's loaded machine showed a live
-        # run's writers to a new participant only after 2 s, and the replay went into the run
+        # also lets subscribers match; 5 s, not finger run's 2: on a loaded machine a new participant
+        # can see a live run's writers later than 2 s (docs/ros-graph.md, "One writer per topic")
         for prefix in [] if force else sorted({t.rsplit("/", 1)[0] for t in owned}):
             held = claims.holder(node.context.get_domain_id(), f"{prefix}/{ri.STATE}")  # this machine: certain
             if held:

@@ -63,6 +63,19 @@ def test_a_cut_bag_once_repaired_is_refused_as_partial_and_marked_when_allowed(t
     assert allowed.returncode == 0 and "PARTIAL" in allowed.stdout
     info = finger("bag", "info", bag)
     assert info.returncode == 1 and "PARTIAL: repaired bag: kept" in info.stdout
+    played = finger("play", bag)  # refused before anything is published
+    assert played.returncode == 2 and len(played.stderr.strip().splitlines()) == 1, played.stderr
+    assert "a partial run (repaired bag: kept" in played.stderr and "--allow-partial" in played.stderr
+
+
+def test_a_partial_bag_replays_what_is_left_when_allowed(tmp_path):
+    bag = cut_copy(tmp_path, 0.5)
+    repair(bag)
+    played = finger("play", bag, "--allow-partial", "--rate", "20", "--force", "--remap", "/finger:=/partial_replay")
+    assert played.returncode == 0, played.stderr
+    assert "replaying what is left" in played.stderr and "Traceback" not in played.stderr
+    published = int(played.stdout.split()[1])
+    assert 0 < published < 526, played.stdout
 
 
 def test_the_repair_record_survives_a_second_repair_and_a_lost_metadata_yaml(tmp_path):
