@@ -160,7 +160,8 @@ class Recorder(Node):
         """Whether the reference of a tick heard on /clock came. The reference publisher sends the
         references of t and t + dt at each tick, those of a repeated tick only RESEND_S apart: a
         recorder that matched between the two had heard a reference, and the loop's first one (t)
-        came only to the controller (a fresh-clone CI run: "400 of 401 samples, missing 0.00 s")."""
+        came only to the controller: the bag missed the run's first sample (docs/bags.md, "The bag
+        holds the run's first sample")."""
         reference, clock = self._resolve(ri.REFERENCE), ri.CLOCK
         if reference not in self.wanted or clock not in self.wanted:
             return True

@@ -134,7 +134,7 @@ PACKAGES = sorted(p.parent.name for p in (ROOT / "src").glob("*/setup.py"))
 @pytest.mark.parametrize("package", PACKAGES)
 def test_the_packages_are_installed_editable_so_an_edit_is_live(package):
     """The bootstrap installs each package editable: its modules are the source tree's; the shims
-    and share/ files, which pip copies (README "Packages"), are still installed."""
+    and share/ files, which pip copies (docs/layout.md, "Installed editable"), are still installed."""
     import importlib
     import importlib.metadata
     import json

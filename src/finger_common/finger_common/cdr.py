@@ -1,9 +1,9 @@
 """The state, the reference and the pressure command read straight from their serialized bytes
 (CDR), without rclpy.
 
-rclpy's ``deserialize_message`` builds a Python object per message, header and point: about 75 %
-of a controller's time under a flood of hostile inputs (benchmarks/bench_attack.py --kinds
-inputs, py-spy). The two fields a controller needs (the stamp, the angles) are at known places in
+rclpy's ``deserialize_message`` builds a Python object per message, header and point, which under
+a flood of hostile inputs was most of a controller's time (docs/ros-graph.md, "Under a flood").
+The two fields a controller needs (the stamp, the angles) are at known places in
 the CDR stream, so reading them with `struct` bounds the work per message: a refused message costs
 a few microseconds. Layout (ROS 2's plain CDR, little-endian, encapsulation 0x0001): after the
 4-byte encapsulation header, primitives aligned to their size from the start of the data; a

@@ -18,8 +18,8 @@ __all__ = ['StopSignal', 'init_ros', '_program', 'EXECUTOR_VARIABLE', 'EXECUTOR_
 
 class StopSignal:
     """SIGINT and SIGTERM, once or many times, only set this flag: raised as KeyboardInterrupt, a
-    signal landing inside a numba kernel or rclpy's take_message surfaced as a SystemError or a
-    RuntimeError instead (2 of 6 Ctrl-Cs of `ros2 launch`); the node stops between callbacks."""
+    signal landing inside a numba kernel or rclpy's take_message can surface as a SystemError or a
+    RuntimeError instead (docs/ros-graph.md, "Signals"); the node stops between callbacks."""
 
     def __init__(self):
         import signal
@@ -38,9 +38,9 @@ class StopSignal:
     def finished() -> None:
         """The node has cleaned up (bag closed, node destroyed, rclpy shut down): from now on
         SIGINT and SIGTERM are ignored. Python's finalization gives every signal it handles its
-        default disposition back, and Fast DDS then still takes tens of ms to tear down: a
-        second Ctrl-C landing there killed a finished node by SIGINT (exit -2, issue 28).
-        An ignored disposition is the one Python leaves alone. SIGKILL still ends it."""
+        default disposition back while Fast DDS still tears down, so a late Ctrl-C would kill a
+        finished node by the signal (docs/ros-graph.md, "Signals"). An ignored disposition is the
+        one Python leaves alone. SIGKILL still ends it."""
         import signal
 
         for signum in (signal.SIGINT, signal.SIGTERM):
@@ -170,10 +170,10 @@ def take_queued(sub, limit: int = DRAIN_LIMIT):
 
 def follow_loop_time(node):
     """For a ``use_sim_time`` node whose inputs carry the loop's time: drop rclpy's own /clock
-    subscription (its TimeSource wakes the node at every /clock message, a flood's too: 81 % of a
-    PI's time under 6 000 fake ticks a second, py-spy) and return ``follow(stamp_ns)``, which sets
-    the node's ROS clock to a stamp the node has accepted. So the node's clock still reads the
-    simulator's time, as DESIGN.md's ``use_sim_time`` asks, and no fake tick can move it. Without
+    subscription (its TimeSource wakes the node at every /clock message, a flood's fake ticks too:
+    docs/ros-graph.md, "Under a flood") and return ``follow(stamp_ns)``, which sets the node's ROS
+    clock to a stamp the node has accepted. So the node's clock still reads the simulator's time,
+    as docs/design.md's ``use_sim_time`` asks, and no fake tick can move it. Without
     ``use_sim_time``: the system clock, untouched, and ``follow`` does nothing."""
     from rclpy.time import Time
 
@@ -252,11 +252,10 @@ def run_node(name: str, make_node, args=None) -> int:
 #
 # The SingleThreadedExecutor rebuilds its wait set in Python at every wake-up: a new wait set, every
 # entity of the node entered and added (a Jazzy node has seven services of its own), a generator, a
-# task per callback. A stranger flooding a controller's state topic at 6 000 messages a second
-# took 57 % of a core from the loop that way (94 us a message; with loop_spin 46 us, 27 %:
-# benchmarks/bench_wake.py; issue 15). The loop's subscriptions (a controller's state and reference, the simulator's
-# commands, the reference publisher's /clock) are put in a `LoopGroup`; `loop_spin` waits on them and on
-# the node's timers in one wait set kept from wake-up to wake-up, takes a ready loop message and
+# task per callback: under a flood of the loop's topics that is much of what each message costs a
+# controller (docs/ros-graph.md, "What one message costs a controller"). The loop's subscriptions (a
+# controller's state and reference, the simulator's commands, the reference publisher's /clock) are
+# put in a `LoopGroup`; `loop_spin` waits on them and on the node's timers in one wait set kept from wake-up to wake-up, takes a ready loop message and
 # calls its callback itself, and leaves every other entity (timers when due; services, parameter
 # and QoS events, other subscriptions every HOUSEKEEPING_S) to the executor, from which the
 # LoopGroup keeps the loop's subscriptions away. One thread: callbacks never run at

@@ -10,8 +10,10 @@ k + 1 taps) and the last pressure u_{t-1}:
 An incremental PI is the linear FMC with one memory unit: with e' = -e (reference minus
 measurement), u_t = u_{t-1} + Kp (e'_t - e'_{t-1}) + Ki dt e'_t, so w = [-(Kp + Ki dt), Kp],
 b = 0. The clip of u is the anti-windup: the integrator is u itself and never leaves [0, p_max].
-The shipped FMC-DDPG, FMC-SAC and direct (CMA-ES) weights use tanh; the FMC-DQN is the discrete
-FMC below (argmax over increments, with a sigmoid hidden layer).
+The shipped FMC-DDPG, FMC-SAC and direct FMC weights use tanh (the direct FMC's default search is
+the exact gradient, trainer.adjoint, with CMA-ES kept as the gradient-free method; the shipped
+fmc_direct.yaml was found by CMA-ES, as its provenance says); the FMC-DQN is the discrete FMC
+below (argmax over increments, with a sigmoid hidden layer).
 """
 from __future__ import annotations
 

@@ -1,17 +1,17 @@
-"""The FMC found without RL: CMA-ES on the same objective and data that select the RL rows.
+"""The FMC found without RL: a search on the same objective and data that select the RL rows.
 
 The class is FMC-DDPG's: k = 4 memory units, u_t = clip(u_{t-1} + b tanh(w . [e_t .. e_{t-k}]),
 0, p_max) with the DDPG's increment bound b (no bias: the paper's FMC is a weighted sum of errors). The objective is the one the RL trainings are kept by
 (``objective.py``): the geometric mean of the average tracking error in excess of the feasibility
 oracle's on the validation references (training family, seeds 1000-1005, 400 steps from rest, in
-process). CMA-ES (``cma``) starts from the tuned PI
-written in this class and keeps the best candidate it evaluated, so what it returns is the
-ceiling the RL should approach: the best FMC of the class on the training family that a plain
-search finds.
+process). Both searches start from the tuned PI written in this class and keep the best
+candidate they evaluated, so what they return is the ceiling the RL should approach: the best
+FMC of the class on the training family.
 
-With ``method = "adjoint"`` (the default) the search is instead L-BFGS-B on the closed loop's exact
+With ``method = "adjoint"`` (the default) the search is L-BFGS-B on the closed loop's exact
 gradient through the plant (trainer.adjoint): the class's ceiling by gradients, scored by the same
-objective; CMA-ES (``method = "cma"``) stays as the check that needs no gradient.
+objective; CMA-ES (``method = "cma"``, the ``cma`` package) stays as the check that needs no
+gradient.
 
     trainer direct [--method adjoint|cma] [--iterations 20] [--evaluations 160] [--workers 2] [--seed 0]
         -> runs/fmc_direct/fmc_direct.yaml
