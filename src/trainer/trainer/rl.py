@@ -149,8 +149,8 @@ class Settings:
     """0: the plant's own mesh."""
     plant: str = field(default="physical", metadata=dict(choices=PLANTS))
     """'physical' (the default finger) or 'linear' (finger_sim.linear_finger(): faster, not the
-    finger's physics; for quick experiments and tests). How much faster, measured with its
-    command: docs/simulator.md."""
+    finger's physics; for quick experiments and tests). How much faster: docs/simulator.md,
+    with the command that says so."""
 
     def __post_init__(self):
         check_ranges(self)
