@@ -5,6 +5,23 @@ import sys
 from pathlib import Path
 
 
+def rebuild_unclosed(bag: Path) -> str:
+    """A bag folder whose recording did not close (its MCAP files, no metadata.yaml): its metadata
+    rebuilt from the files (``finger bag repair``'s code: every intact message kept, what was kept
+    recorded, so that every reader then treats the bag as partial). The one line that says so, or
+    "" when there was nothing to rebuild. A bag still being recorded is left alone (BagError)."""
+    from finger_common.bag import METADATA_FILENAME, mcap_files, repair
+
+    bag = Path(bag)
+    if not bag.is_dir() or (bag / METADATA_FILENAME).exists() or not mcap_files(bag):
+        return ""
+    summary = repair(bag)
+    rewritten = [f["file"] for f in summary["files"] if f["repaired"]]
+    return (f"{bag}: no {METADATA_FILENAME} (the recording did not close): rebuilt it from the MCAP files, "
+            f"{summary['kept'].describe()}" + (f"; rewritten: {', '.join(rewritten)} (the originals kept as "
+                                                 f"*.damaged)" if rewritten else ""))
+
+
 def bag_info(path: Path) -> tuple[str, bool]:
     """What the bag's files hold (read to their end), beside what its metadata.yaml claims; and
     whether the two agree and every file read whole."""
@@ -82,6 +99,9 @@ def cmd_bag(args) -> int:
             print(f"repaired {args.path}: {kept.describe()}; {files}"
                   + ("; PARTIAL: readers refuse it (finger evaluate --allow-partial marks it PARTIAL)" if kept.partial else ""))
             return 0
+        note = rebuild_unclosed(args.path)
+        if note:
+            print(f"finger bag info: {note}", file=sys.stderr)
         text, ok = bag_info(args.path)
         print(text)
         return 0 if ok else 1

@@ -191,6 +191,9 @@ def namespace_in_use(namespace: str) -> str:
 
 
 def cmd_evaluate(args) -> int:
+    from finger_common.bag import BagError
+
+    from .bag_commands import rebuild_unclosed
     from .evaluate import EvaluationError, evaluate
 
     if args.live:
@@ -203,8 +206,12 @@ def cmd_evaluate(args) -> int:
               file=sys.stderr)
         return 2
     try:
+        for bag in args.bags:
+            note = rebuild_unclosed(bag)
+            if note:
+                print(f"finger evaluate: {note}", file=sys.stderr)
         rows = evaluate(args.bags, args.out, args.namespace, args.allow_partial, args.allow_contaminated)
-    except EvaluationError as exc:
+    except (EvaluationError, BagError) as exc:
         print(f"finger evaluate: {exc}", file=sys.stderr)
         return 2
     bad = [name for name, m in rows.items() if not np.isfinite(m.get("mean_abs_deg", np.nan))]
@@ -246,6 +253,9 @@ def live_evaluate(args) -> int:
 
 
 def cmd_play(args) -> int:
+    from finger_common.bag import BagError
+
+    from .bag_commands import rebuild_unclosed
     from .evaluate import EvaluationError
     from .player_node import play
 
@@ -256,6 +266,13 @@ def cmd_play(args) -> int:
         print(f"finger play: --remap {bad[0]!r}: expected FROM:=TO, e.g. /finger:=/replay", file=sys.stderr)
         return 2
     remaps = dict(r.split(":=", 1) for r in args.remap)
+    try:
+        note = rebuild_unclosed(args.bag)
+    except BagError as exc:
+        print(f"finger play: {exc}", file=sys.stderr)
+        return 2
+    if note:
+        print(f"finger play: {note}", file=sys.stderr)
     rclpy.init()
     try:
         n = play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or None, remaps=remaps, clock=args.clock,

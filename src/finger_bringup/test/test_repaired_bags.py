@@ -78,6 +78,33 @@ def test_a_partial_bag_replays_what_is_left_when_allowed(tmp_path):
     assert 0 < published < 526, played.stdout
 
 
+def unclosed_copy(tmp_path: Path, name: str) -> Path:
+    """A copy of bags/pi_reference as a killed recorder leaves it: no metadata.yaml, its MCAP file
+    ending in the middle of a chunk."""
+    bag = cut_copy(tmp_path, 0.6)
+    bag = bag.rename(tmp_path / name)
+    (bag / "metadata.yaml").unlink()
+    return bag
+
+
+def test_a_read_of_an_unclosed_bag_rebuilds_its_metadata_and_keeps_it_partial(tmp_path):
+    """evaluate, bag info and play each rebuild the metadata of a bag whose recording did not
+    close, say so in one line, and then treat it as the partial run it is."""
+    for command in (["evaluate"], ["bag", "info"], ["play"]):
+        bag = unclosed_copy(tmp_path, "unclosed_" + command[-1])
+        done = finger(*command, bag)
+        lines = done.stderr.strip().splitlines()
+        assert done.returncode == (1 if command == ["bag", "info"] else 2), (command, done.stderr)
+        assert "Traceback" not in done.stderr and lines, (command, done.stderr)
+        assert "no metadata.yaml (the recording did not close): rebuilt it from the MCAP files, repaired bag: kept" \
+            in lines[0], (command, lines)
+        assert (bag / "metadata.yaml").is_file() and BagReader(bag).kept().partial
+        said = done.stdout if command == ["bag", "info"] else lines[-1]
+        assert ("PARTIAL: repaired bag" if command == ["bag", "info"] else "a partial run") in said, (command, said)
+    allowed = finger("evaluate", unclosed_copy(tmp_path, "allowed"), "--allow-partial")
+    assert allowed.returncode == 0 and "PARTIAL" in allowed.stdout, allowed.stderr
+
+
 def test_the_repair_record_survives_a_second_repair_and_a_lost_metadata_yaml(tmp_path):
     bag = cut_copy(tmp_path, 0.5)
     first = repair(bag)["kept"]
