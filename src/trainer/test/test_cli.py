@@ -7,6 +7,7 @@ import sys
 import pytest
 
 from finger_common.settings import add_arguments, from_arguments
+from trainer.arx import ArxSettings
 from trainer.direct import DirectSettings
 from trainer.lstm import LstmSettings
 from trainer.rl import Settings
@@ -40,6 +41,7 @@ def test_options_parse_to_the_settings_types():
     (["fmc", "--mesh-nodes", "3"], "trainer: setting 'mesh_nodes' = 3 is out of range: in [50, 200000]"),
     (["lstm", "--samples", "100"], "trainer lstm: samples must be in [800, 1e+08], got 100"),
     (["direct", "--evaluations", "1"], "trainer direct: evaluations must be in [2, 1e+06], got 1"),
+    (["arx", "--na", "0"], "trainer arx: na must be in [1, 20], got 0"),
 ])
 def test_a_bad_setting_is_one_line_and_exit_2(argv, message):
     done = subprocess.run([sys.executable, "-m", "trainer.cli", *argv], capture_output=True, text=True, timeout=120)
@@ -54,7 +56,7 @@ def test_help_lists_the_memory_units_with_their_docstring():
     assert "k, the FMC's past errors" in " ".join(done.stdout.split())
 
 
-@pytest.mark.parametrize("cls", [Settings, DirectSettings, LstmSettings], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("cls", [Settings, DirectSettings, LstmSettings, ArxSettings], ids=lambda c: c.__name__)
 def test_the_help_carries_no_measured_figures(cls):
     """What a default was measured to do, on which plant, is in the docstring and docs/training.md;
     in --help it would outlive the plant it was measured on (PI 0.70 deg was the earlier plant's)."""

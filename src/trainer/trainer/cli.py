@@ -133,6 +133,33 @@ def cmd_direct(args) -> int:
     return 0
 
 
+def cmd_arx(args) -> int:
+    from finger_sim.config import plant_config
+    from fmc_controller import pi_controller
+
+    from .arx import ArxSettings, model_based_fmc, on_test, write_arx
+    from .direct import shipped_pi_gains
+
+    try:
+        settings = from_arguments(ArxSettings, args)
+        result = model_based_fmc(settings)
+    except ValueError as exc:
+        print(f"trainer arx: {exc}", file=sys.stderr)
+        return 2
+    files = write_arx(result, args.out / (args.name or "fmc_arx"))
+    for f in result["fits"]:
+        print(f"ARX (na {f['na']}, nb {f['nb']}) on {settings.samples} samples: one-step RMS {f['one_step_rms_deg']:.3f} "
+              f"deg, free run {f['free_run_mean_abs_deg']:.3f} deg, {f['static_gain_deg_per_kpa']:.2f} deg/kPa")
+    print(f"FMC tuned on {'the worst of them' if settings.robust else 'it'}: model cost {result['model_cost_deg']:.4f} deg (the PI {result['start_model_cost_deg']:.4f}), "
+          f"{result['evaluations']} evaluations, {result['wall_time_s']:.0f} s -> {files['weights']}")
+    config = plant_config(settings.plant)
+    error, step = on_test(result["controller"], config)
+    pi_error, pi_step = on_test(pi_controller(*shipped_pi_gains(), config.solver.dt, config.limits.p_max), config)
+    print(f"on test ({settings.plant} plant): {error:.4f} deg, RMS pressure step {step:.3f} kPa; "
+          f"the shipped PI {pi_error:.4f} deg, {pi_step:.3f} kPa")
+    return 0
+
+
 def cmd_lstm(args, argv) -> int:
     from .lstm import LstmSettings, train
 
@@ -149,6 +176,7 @@ def cmd_lstm(args, argv) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="trainer", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
+    from .arx import ArxSettings
     from .direct import DirectSettings
     from .lstm import LstmSettings
     from .rl import Settings
@@ -176,6 +204,12 @@ def main(argv=None) -> int:
     p.add_argument("--name", type=run_name)
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.set_defaults(func=cmd_direct)
+    p = sub.add_parser("arx", help="the model-based baseline of the 400-sample claim: an ARX model fitted to a "
+                                   "training's first samples, the FMC tuned on it")
+    add_arguments(p, ArxSettings)
+    p.add_argument("--name", type=run_name)
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.set_defaults(func=cmd_arx)
     p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
     add_arguments(p, LstmSettings)
     p.add_argument("--name", type=run_name, help="run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
