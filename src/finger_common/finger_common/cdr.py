@@ -70,31 +70,32 @@ class _Reader:
 
 
 def _read(data: bytes, what: str, body):
-    """``body(reader)`` after the header (stamp, frame_id) and the joint names: (stamp, names,
-    what body read); None if not little-endian CDR; ValueError naming `what` if it does not parse."""
+    """``body(reader)`` after the header (stamp, frame_id): (stamp, what body read); None if not
+    little-endian CDR; ValueError naming `what` if it does not parse."""
     if data[:2] != CDR_LE:
         return None
     r = _Reader(data)
     try:
         stamp = r.stamp_ns()
         r.string()  # frame_id
-        names = r.strings()
         values = body(r)
         if r.at > len(data):
             raise ValueError
     except (struct.error, ValueError):
         raise ValueError(f"{what} message is truncated or malformed") from None
-    return stamp, names, values
+    return stamp, values
 
 
-def _state_body(r: _Reader) -> list[float]:
+def _state_body(r: _Reader) -> tuple[list[str], list[float]]:
+    names = r.strings()
     position = r.doubles()
     r.skip_doubles()  # velocity
     r.skip_doubles()  # effort
-    return position
+    return names, position
 
 
-def _reference_body(r: _Reader) -> list[float]:
+def _reference_body(r: _Reader) -> tuple[list[str], list[float]]:
+    names = r.strings()
     preview = []
     for _ in range(r.u32()):  # points: positions, velocities, accelerations, effort, time_from_start
         positions = r.doubles()
@@ -105,12 +106,19 @@ def _reference_body(r: _Reader) -> list[float]:
         if not positions:
             raise ValueError("a point without positions")
         preview.append(positions[0])
-    return preview
+    return names, preview
 
 
-# The one layout the nodes write (one joint, tip_angle), read in one function with no reader object:
-# 2.1 us a state and 3.4 us a two-point reference, against 6.9 and 11.8 us for the general reader
-# below, which every other message (and every one this path cannot read) still goes to, so the
+def _pressure_body(r: _Reader) -> float:
+    r._align(8)
+    (pressure,) = _F64.unpack_from(r.data, r.at)
+    r.at += 8
+    return pressure
+
+
+# The one layout the nodes write (one joint, tip_angle), read in one function with no reader object
+# (about a quarter of the general reader's time: docs/ros-graph.md, "Under a flood"). Every other
+# message, and every one this path cannot read, still goes to the general reader below, so the
 # results and the errors are the same (test_cdr.py checks both paths on every cut of the bytes).
 _HEAD = struct.Struct("<iII")  # stamp (sec, nanosec), frame_id's length
 _ONE_TIP = _U32.pack(1) + _U32.pack(len(JOINT) + 1) + JOINT.encode() + b"\0"  # names: [JOINT]
@@ -187,7 +195,7 @@ def read_state_general(data: bytes) -> tuple[int, float] | None:
     read = _read(data, "state", _state_body)
     if read is None:
         return None
-    stamp, names, position = read
+    stamp, (names, position) = read
     if names != [JOINT] or len(position) != 1:
         raise ValueError(f"state message must carry one joint '{JOINT}', got names {names}")
     return stamp, position[0]
@@ -206,7 +214,7 @@ def read_reference_general(data: bytes) -> tuple[int, list[float]] | None:
     read = _read(data, "reference", _reference_body)
     if read is None:
         return None
-    stamp, names, preview = read
+    stamp, (names, preview) = read
     if names != [JOINT] or not preview:
         raise ValueError(f"reference must carry joint '{JOINT}' and at least one point")
     return stamp, preview
@@ -222,15 +230,5 @@ def read_stamp(data: bytes) -> int | None:
 
 def read_pressure(data: bytes) -> tuple[int, float] | None:
     """(stamp [ns], pressure [Pa]) of a serialized FluidPressure, the simulator's command; ValueError
-    if it does not parse; None if not little-endian CDR. (rclpy's deserialization: 17.9 us a message here, this: 2.3 us; timeit, 20 000 calls.)"""
-    if data[:2] != CDR_LE:
-        return None
-    r = _Reader(data)
-    try:
-        stamp = r.stamp_ns()
-        r.string()  # frame_id
-        r._align(8)
-        (pressure,) = _F64.unpack_from(data, r.at)
-    except (struct.error, ValueError):
-        raise ValueError("pressure_cmd message is truncated or malformed") from None
-    return stamp, pressure
+    if it does not parse; None if not little-endian CDR."""
+    return _read(data, "pressure_cmd", _pressure_body)
