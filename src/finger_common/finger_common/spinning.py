@@ -91,11 +91,10 @@ def make_executor(context, events: bool = True):
     """The SingleThreadedExecutor (``single``: with the loop's subscriptions served apart by
     `loop_spin`, in `spin`; ``plain``: alone, as rclpy ships it), or, with
     ``FINGER_EXECUTOR=events`` (and ``events``), rclpy's EventsExecutor (rclpy.experimental,
-    Jazzy 7.1 and later): its wait loop is C++ (a flooded message costs a controller 56 us,
-    against 46 with ``single`` and 94 with ``plain``: benchmarks/bench_wake.py). Not the default: a signal landing
-    inside its wait can be lost (a SystemError in 8 of 36 signal tests of the recorder, an exit
-    by SIGINT in 1 of 45 of the loop's nodes), and every node must stop cleanly on every signal.
-    An rclpy without it gets the SingleThreadedExecutor."""
+    Jazzy 7.1 and later), whose wait loop is C++. What a message costs by each, and why
+    ``events`` is not the default (a signal landing inside its wait can be lost, and every node
+    must stop cleanly on every signal): docs/ros-graph.md. An rclpy without it gets the
+    SingleThreadedExecutor."""
     from rclpy.executors import SingleThreadedExecutor
 
     if executor_choice(events) == "events":
@@ -135,8 +134,9 @@ def spin(node, stop: StopSignal, done=lambda: False, period: float = 0.05, event
 
 class RareWarning:
     """A warning said at most once a `period` of wall time, counting what it did not say. rclpy's own
-    ``throttle_duration_sec`` still looks up the caller's frame and file on every call (about
-    0.2 ms): under a flood of fake /clock ticks that was the reference publisher's whole time."""
+    ``throttle_duration_sec`` still looks up the caller's frame and file on every call, which under
+    a flood of fake /clock ticks was the reference publisher's whole time (the costs of both:
+    docs/ros-graph.md, "Under a flood")."""
 
     def __init__(self, logger, period: float = 5.0):
         self.logger, self.period = logger, period
@@ -156,10 +156,10 @@ DRAIN_LIMIT = 10_000
 
 
 def take_queued(sub, limit: int = DRAIN_LIMIT):
-    """The messages already queued on `sub` (at most `limit`), taken in this callback: an executor
-    wake-up costs the SingleThreadedExecutor about 0.4 ms here, a take about 20 us, so a flood of
-    messages the node refuses (18 000/s) would otherwise outrun the node, evict the real ones from
-    the queue and stall the loop (benchmarks/bench_attack.py). Raw subscriptions give bytes."""
+    """The messages already queued on `sub` (at most `limit`), taken in this callback: a take costs
+    a small part of an executor wake-up (docs/ros-graph.md, "Under a flood"), so a flood of
+    messages the node refuses would otherwise outrun the node, evict the real ones from the queue
+    and stall the loop. Raw subscriptions give bytes."""
     for _ in range(limit):
         with sub.handle:
             taken = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -276,7 +276,7 @@ class LoopGroup(MutuallyExclusiveCallbackGroup):
 HOUSEKEEPING_S = 0.02
 """[wall s] how often the node's other entities (services, parameter and QoS events, other
 subscriptions) are looked at, by the executor: the most a service call waits for its answer.
-Each costs the executor's full wait (about 0.15 ms): 0.75 % of a core."""
+Each costs one idle look of the executor at all of them (docs/ros-graph.md, "Under a flood")."""
 
 
 class _LoopWaitSet:
