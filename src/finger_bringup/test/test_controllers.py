@@ -104,8 +104,12 @@ def test_a_controller_pip_installed_from_one_file_and_one_entry_point_runs_every
     assert done.returncode == 0, done.stderr[-3000:]
     run = read_run(tmp_path / "bags" / "hold_test")
     assert len(run.t) == 21 and np.all(run.pressure[1:] == 1000.0)
+    # the quick tests of the modules that list the registry (the docs' table, the launch file's
+    # choices, the run description, the CLI's one-line refusals): the others name the controller
+    # they run, which a plug-in installed beside it does not change
+    readers = [Path(__file__).with_name(f) for f in ("test_install.py", "test_one_line_errors.py")]
     suite = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-m", "not slow", "-p", "no:cacheprovider",
-                            str(Path(__file__)), str(Path(__file__).with_name("test_install.py")), "-k", "not benchmark"],
+                            str(Path(__file__)), *map(str, readers), "-k", "not benchmark"],
                            capture_output=True, text=True, timeout=600, env=env, cwd=DOCS.parents[1])
     assert suite.returncode == 0, suite.stdout[-3000:]
 
