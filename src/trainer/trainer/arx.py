@@ -195,9 +195,7 @@ def model_cost(controller, plant: ArxPlant, references) -> float:
 def tune(models, settings, evaluations: int, seed: int, p_max: float) -> dict:
     """CMA-ES from the PI on the models only (an ArxModel, or several: the worst cost counts); the
     best FMC and its model cost against the PI's."""
-    import cma
-
-    from .direct import SIGMA0, fmc_of, shipped_pi_gains, start_point
+    from .direct import cma_search, fmc_of, shipped_pi_gains, start_point
 
     models = [models] if isinstance(models, ArxModel) else list(models)
     dt = models[0].dt
@@ -209,18 +207,7 @@ def tune(models, settings, evaluations: int, seed: int, p_max: float) -> dict:
         return max(model_cost(controller, plant, references) for plant in plants)
 
     start = cost(x0)
-    best_x, best, done = x0, start, 1
-    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations})
-    while not es.stop() and done < evaluations:
-        xs = es.ask()[:evaluations - done]
-        costs = [cost(x) for x in xs]
-        costs = [c if math.isfinite(c) else 1e3 for c in costs]
-        if len(xs) == es.popsize:
-            es.tell(xs, costs)
-        done += len(xs)
-        i = int(np.argmin(costs))
-        if costs[i] < best:
-            best_x, best = np.asarray(xs[i]), costs[i]
+    best_x, best, done = cma_search(x0, start, lambda xs: [cost(x) for x in xs], evaluations, seed)
     return dict(controller=fmc_of(best_x, scale, settings, p_max), model_cost_deg=best, start_model_cost_deg=start,
                 evaluations=done)
 

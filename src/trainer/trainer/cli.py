@@ -181,39 +181,34 @@ def main(argv=None) -> int:
     from .lstm import LstmSettings
     from .rl import Settings
 
+    def command(name: str, help_: str, settings=None, name_help: str | None = None, skip=()):
+        """A subcommand: its settings' options (every field of the dataclass), --name and --out."""
+        p = sub.add_parser(name, help=help_)
+        if settings is not None:
+            add_arguments(p, settings, skip=skip)
+        p.add_argument("--name", type=run_name, help=name_help)
+        p.add_argument("--out", type=Path, default=Path("runs"))
+        return p
+
     for kind, help_ in (("fmc", "a finite memory controller (the paper's Algorithms 1-3)"),
                         ("baseline", "one of the paper's plain RL controllers (three-layer networks)")):
-        p = sub.add_parser(kind, help=help_)
-        add_arguments(p, Settings, skip=("kind", "hyperparameters"))  # every setting of a training
-        p.add_argument("--name", type=run_name, help="run name: runs/<name>/ (default <kind>_<algorithm>)")
-        p.add_argument("--out", type=Path, default=Path("runs"))
+        p = command(kind, help_, Settings, "run name: runs/<name>/ (default <kind>_<algorithm>)",
+                    skip=("kind", "hyperparameters"))  # every setting of a training
         p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="override an SB3 argument, e.g. gamma=0.95")
         p.add_argument("--backend", choices=["inprocess", "topics"], default="inprocess")
         p.add_argument("--namespaces", nargs="*", help="--backend topics: namespaces of running finger_sim nodes")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         p.set_defaults(func=lambda a, k=("fmc" if kind == "fmc" else "rl"): cmd_rl(a, k))
-    p = sub.add_parser("pi", help="tune the PI gains on the training family")
-    p.add_argument("--name", type=run_name)
-    p.add_argument("--out", type=Path, default=Path("runs"))
+    p = command("pi", "tune the PI gains on the training family")
     p.add_argument("--workers", type=positive_int, default=1,
                    help="processes scoring the grid's pairs side by side (the same table as one; default 1)")
     p.set_defaults(func=cmd_pi)
-    p = sub.add_parser("direct", help="the best FMC of the FMC-DDPG's class: by the exact gradient through the "
-                                      "plant, or CMA-ES")
-    add_arguments(p, DirectSettings)
-    p.add_argument("--name", type=run_name)
-    p.add_argument("--out", type=Path, default=Path("runs"))
-    p.set_defaults(func=cmd_direct)
-    p = sub.add_parser("arx", help="the model-based baseline of the 400-sample claim: an ARX model fitted to a "
-                                   "training's first samples, the FMC tuned on it")
-    add_arguments(p, ArxSettings)
-    p.add_argument("--name", type=run_name)
-    p.add_argument("--out", type=Path, default=Path("runs"))
-    p.set_defaults(func=cmd_arx)
-    p = sub.add_parser("lstm", help="collect samples and train the LSTM inverse model")
-    add_arguments(p, LstmSettings)
-    p.add_argument("--name", type=run_name, help="run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
-    p.add_argument("--out", type=Path, default=Path("runs"))
+    command("direct", "the best FMC of the FMC-DDPG's class: by the exact gradient through the plant, or CMA-ES",
+            DirectSettings).set_defaults(func=cmd_direct)
+    command("arx", "the model-based baseline of the 400-sample claim: an ARX model fitted to a training's first "
+                   "samples, the FMC tuned on it", ArxSettings).set_defaults(func=cmd_arx)
+    p = command("lstm", "collect samples and train the LSTM inverse model", LstmSettings,
+                "run name: runs/<name>/model and runs/<name>/samples_bag (default lstm)")
     argv = sys.argv[1:] if argv is None else list(argv)
     p.set_defaults(func=lambda a: cmd_lstm(a, argv))
     args = ap.parse_args(argv)

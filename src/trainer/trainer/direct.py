@@ -101,11 +101,32 @@ def start_point(kp: float, ki: float, settings: Settings, dt: float) -> tuple[np
     return np.array([v / scale for v in taps]), scale
 
 
+def cma_search(x0, start_score: float, score_all, evaluations: int, seed: int, on_generation=None):
+    """CMA-ES from ``x0`` (whose score, ``start_score``, counts as one evaluation) within
+    ``evaluations`` scorings: ``score_all(xs)`` scores a generation (a non-finite score counts as
+    1e3); the last generation is cut to the budget and, cut, not told. ``on_generation(done, best,
+    scores)`` after each. Returns (the best x, its score, the evaluations done)."""
+    import cma
+
+    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations})
+    best_x, best, done = x0, start_score, 1
+    while not es.stop() and done < evaluations:
+        xs = es.ask()[:evaluations - done]
+        scores = [s if math.isfinite(s) else 1e3 for s in score_all(xs)]
+        if len(xs) == es.popsize:
+            es.tell(xs, scores)
+        done += len(xs)
+        i = int(np.argmin(scores))
+        if scores[i] < best:
+            best_x, best = np.asarray(xs[i]), scores[i]
+        if on_generation:
+            on_generation(done, best, scores)
+    return best_x, best, done
+
+
 def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, seed: int = 0,
              settings: Settings | None = None, progress=None, floors=None, cache: Path | None = None) -> dict:
     """CMA-ES from the PI; returns the best controller, its score, the PI's, and the history."""
-    import cma
-
     if evaluations < 2:
         raise ValueError(f"evaluations must be >= 2, got {evaluations}")
     if workers < 1:
@@ -115,28 +136,20 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
     x0, scale = start_point(kp, ki, settings, config.solver.dt)
     if floors is None:
         floors = oracle_floors(config, settings.validation_seeds, STEPS, cache)
-    es = cma.CMAEvolutionStrategy(x0, SIGMA0, {"seed": seed + 1, "verbose": -9, "maxfevals": evaluations})
     t0 = time.perf_counter()
     history = []
+
+    def record(done: int, best: float, scores: list[float]) -> None:
+        history.append(dict(generation=len(history) + 1, evaluations=done, best_deg=best,
+                            generation_best_deg=min(scores), generation_median_deg=float(np.median(scores)),
+                            wall_time_s=round(time.perf_counter() - t0, 2)))
+        if progress:
+            progress(history[-1])
+
     with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(settings, list(floors))) as pool:
         start_score = pool.submit(_score, x0, scale).result()
-        best_x, best = x0, start_score
-        done = 1
-        while not es.stop() and done < evaluations:
-            xs = es.ask()[:evaluations - done]  # the last generation may be cut to the budget
-            scores = list(pool.map(_score, xs, [scale] * len(xs)))
-            scores = [s if math.isfinite(s) else 1e3 for s in scores]
-            if len(xs) == es.popsize:
-                es.tell(xs, scores)
-            done += len(xs)
-            i = int(np.argmin(scores))
-            if scores[i] < best:
-                best_x, best = np.asarray(xs[i]), scores[i]
-            history.append(dict(generation=len(history) + 1, evaluations=done, best_deg=best,
-                                generation_best_deg=min(scores), generation_median_deg=float(np.median(scores)),
-                                wall_time_s=round(time.perf_counter() - t0, 2)))
-            if progress:
-                progress(history[-1])
+        best_x, best, done = cma_search(x0, start_score, lambda xs: list(pool.map(_score, xs, [scale] * len(xs))),
+                                        evaluations, seed, record)
     controller = fmc_of(best_x, scale, settings, config.limits.p_max)
     return dict(controller=controller, validation_excess_deg=best, start_validation_excess_deg=start_score, history=history,
                 evaluations=done, samples=done * len(settings.validation_seeds) * STEPS,
