@@ -50,9 +50,10 @@ def test_a_parameter_set_at_run_time_is_refused_with_the_reason_not_ignored(pack
         client = AsyncParameterClient(node, f"{ns}/{executable}")
         assert client.wait_for_services(timeout_sec=30.0), "the node's parameter services never came up"
         # a server seen by the client may not see the client's response reader yet (DDS matches
-        # both ends apart), and rmw_fastrtps then drops the answer after its writer's blocking
-        # time ("client will not receive response": rmw_response.cpp, ros2/rmw_fastrtps#842): a
-        # client sends its request again, as any client of a service on this rmw must
+        # both ends apart, here up to about 3 s late: benchmarks/bench_discovery.py), and
+        # rmw_fastrtps then drops the answer after waiting its writer's max_blocking_time, 100 ms
+        # by default ("client will not receive response": ros2/rmw_fastrtps#390, #704): a client
+        # sends its request again, as any client of a service on this rmw must
         future = None
         for _ in range(3):
             future = client.set_parameters([Parameter(name, value=value)])
