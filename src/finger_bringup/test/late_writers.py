@@ -12,6 +12,9 @@ later still hears the attack.
 """
 from __future__ import annotations
 
+import contextlib
+import threading
+
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
@@ -90,6 +93,22 @@ class ArmedListener:
                 self.executor.spin_once(timeout_sec=0.005)
         except Exception as exc:  # said by the test, not lost in a thread
             self.failure = repr(exc)
+
+    @contextlib.contextmanager
+    def serving(self, *loops):
+        """`listen` and each of ``loops`` (a method taking the stop event, as `listen`) in a thread of
+        its own for as long as the body runs; then they are stopped and joined, and all closed."""
+        stop = threading.Event()
+        threads = [threading.Thread(target=loop, args=(stop,)) for loop in (self.listen, *loops)]
+        for t in threads:
+            t.start()
+        try:
+            yield self
+        finally:
+            stop.set()
+            for t in threads:
+                t.join()
+            self.close()
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)

@@ -188,20 +188,11 @@ def run(tmp: Path, namespace: str, keyed: bool, hostile: bool):
     bag = tmp / namespace.strip("/")
     folder = tmp / f"key-{namespace.strip('/')}"
     folder.mkdir(mode=0o700)
-    attacker, stop = Attacker(namespace, hostile), threading.Event()
-    threads = [threading.Thread(target=attacker.listen, args=(stop,)), threading.Thread(target=attacker.attack, args=(stop,))]
-    for t in threads:
-        t.start()
-    out = io.StringIO()
-    try:
+    attacker, out = Attacker(namespace, hostile), io.StringIO()
+    with attacker.serving(attacker.attack):
         with Launcher(spec(namespace, bag, folder if keyed else None), env=child_env(), output=out) as launcher:
             launcher.run(timeout=240)
         time.sleep(0.3)
-    finally:
-        stop.set()
-        for t in threads:
-            t.join()
-        attacker.close()
     assert attacker.failure is None, attacker.failure
     assert "Traceback" not in out.getvalue(), out.getvalue()[-3000:]
     return bag, attacker, out.getvalue()

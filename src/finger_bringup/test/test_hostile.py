@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import pytest
@@ -136,21 +135,13 @@ class Attacker(ArmedListener):
 
 
 def run(namespace, hostile):
-    attacker, stop = Attacker(namespace, hostile), threading.Event()
-    threads = [threading.Thread(target=attacker.listen, args=(stop,)), threading.Thread(target=attacker.attack, args=(stop,))]
-    for t in threads:
-        t.start()
-    try:
+    attacker = Attacker(namespace, hostile)
+    with attacker.serving(attacker.attack):
         with Launcher(spec(namespace), env=child_env()) as launcher:
             t0 = time.monotonic()
             launcher.run(timeout=120)
             wall = time.monotonic() - t0
         time.sleep(0.3)
-    finally:
-        stop.set()
-        for t in threads:
-            t.join()
-        attacker.close()
     return attacker, wall
 
 
