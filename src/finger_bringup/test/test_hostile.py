@@ -175,9 +175,10 @@ def test_nan_absurd_future_and_oversized_messages_change_nothing():
 
 def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float], list[float]]:
     """Publish /clock ``ticks`` (a list of (tick, copies, answered)) to a reference publisher of its
-    own, each tick's copies at once, then at least 0.5 s, and for an ``answered`` tick until the
-    reference of the next tick (sent ahead) came (at most 10 s: a loaded machine can delay a DDS
-    sample past 0.5 s, and a late answer is not what these tests check); returns the stamps of the
+    own, each tick's copies at once, then wait 0.5 s: from the sending, or for an ``answered`` tick
+    from when the reference of the next tick (sent ahead) came, so that the publisher itself sees
+    its ticks at least 0.5 s apart however late a loaded machine delivers them (a wait of 10 s at
+    most: a late answer is not what these tests check); returns the stamps of the
     references it published, when each came (monotonic s), its output, its exit code and how long
     each tick's copies took to send [s]."""
     import os
@@ -211,10 +212,11 @@ def play_clock(ns: str, ticks) -> tuple[list[int], str, int, list[float], list[f
             for _ in range(copies):
                 clock.publish(Clock(clock=ri.time_msg(tick)))
             sending.append(time.monotonic() - began)
-            settled, end = began + 0.5, began + 10
-            while time.monotonic() < end and (time.monotonic() < settled
-                                              or answered and tick + DT not in stamps[heard:]):
+            settled, end = (None if answered else began + 0.5), began + 10
+            while time.monotonic() < end and (settled is None or time.monotonic() < settled):
                 executor.spin_once(timeout_sec=0.02)
+                if settled is None and tick + DT in stamps[heard:]:
+                    settled = time.monotonic() + 0.5
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
@@ -249,7 +251,8 @@ def test_a_flood_of_one_repeated_tick_gets_each_reference_once_and_a_waiting_sim
     most = 2 + int(max(sending[1], came[-1] - came[0]) / RESEND_S) + 1
     assert fake.count(FUTURE) <= most and fake.count(FUTURE + DT) <= most, (len(fake), sending[1], came[-1] - came[0])
     real = [s for s in stamps if s < FUTURE]
-    # ticks 0.5 s apart here, so the one sent ahead (401) goes again at its own tick
+    # the publisher sees its ticks 0.5 s apart (play_clock), so the one sent ahead (401) goes again
+    # at its own tick
     assert real == [400 * DT, 401 * DT, 401 * DT, 402 * DT, 401 * DT, 402 * DT], (real, out)
     assert code == 0, out
 
