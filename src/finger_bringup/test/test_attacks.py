@@ -41,7 +41,12 @@ from finger_common.paths import child_env  # noqa: E402
 from late_writers import ArmedListener  # noqa: E402
 
 DT = 50_000_000
-STEPS = 150
+ATTACK_BY = 75
+"""Every attack begins at a seeded step before this one."""
+STEPS = 400
+"""The run's steps: after the last attack begins, 325 steps (about a second here) for it to be
+sent and heard whole. A loaded machine can starve the attacker's process: with 150 steps, the
+300-command flood begun at step 70 outlasted the 80 steps left (CI on 166bdf4)."""
 FAR = 50_000 * 1_000_000_000
 SEED = os.environ.get("ATTACK_SEED", "s1")
 ATTACKS = ("nan_state", "nan_reference", "seven_rad_reference", "huge_preview", "command_flood", "future_commands",
@@ -73,7 +78,7 @@ class Attacker(ArmedListener):
     def __init__(self, namespace: str, hostile: bool):
         super().__init__(namespace)
         rng = random.Random(f"{SEED}-{namespace}")
-        self.moments = {name: rng.randrange(4, STEPS // 2) for name in ATTACKS} if hostile else {}
+        self.moments = {name: rng.randrange(4, ATTACK_BY) for name in ATTACKS} if hostile else {}
         self.done: set[str] = set()
         self.latest, self.copied = -1, 0
         self.diagnostics: list = []

@@ -70,8 +70,10 @@ def test_the_adjoint_is_the_transpose_of_the_forward(moving):
     assert adjoint == pytest.approx(forward, rel=1e-7)  # T, the damping's third derivative, is a difference quotient
 
 
-@pytest.mark.parametrize("stepping", [{"solver.tolerance": 0.0}, {"solver.tolerance": 1e-3}],
-                         ids=["fixed substeps", "error-controlled"])
+@pytest.mark.parametrize("stepping", [pytest.param({"solver.tolerance": 0.0}, id="fixed substeps"),
+                                      # 22-57 s in CI, one of the 20 slowest: the quick tier keeps the other
+                                      pytest.param({"solver.tolerance": 1e-3}, id="error-controlled",
+                                                   marks=pytest.mark.slow)])
 def test_the_tracking_gradient_matches_finite_differences_on_the_default_plant(stepping):
     """Error control proposes substep lengths on a grid, so a change of 0.05 Pa leaves them as
     they were and the gradient (which holds them fixed) is the cost's derivative there too."""
