@@ -79,9 +79,9 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.LATEST_QOS)
         self.reported: dict[str, int] = {}
         self.reported_at = -math.inf
-        # at most one report a wall second, however many arrive: on the steady clock, as the node's
-        # own (sim time) fired the timer at every tick of a fake /clock jumping ahead and back (192
-        # reports in 4 s, each a log line and a diagnostics message)
+        # a refusal is reported at once (`_drain`), later ones at most once a wall second, however
+        # many arrive: this timer, on the steady clock, says what came since (the node's own clock,
+        # sim time, fired it at every tick of a fake /clock jumping ahead and back: docs/ros-graph.md)
         self.create_timer(1.0, self._report_refusals, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.key.announce()
 
@@ -105,6 +105,8 @@ class ControllerNode(Node):
         self._take(what, data)
         for queued in ri.take_queued(self.subs[what]):
             self._take(what, queued)
+        if time.monotonic() - self.reported_at >= 1.0:  # a new refusal at once, then at most once a second
+            self._report_refusals()
 
     def _take(self, what: str, data: bytes):
         if len(data) > MESSAGE_BYTES_LIMIT:
@@ -112,8 +114,6 @@ class ControllerNode(Node):
             return
         if not self.key.accepts(self.subs[what].topic_name, data):
             self.answerer.refuse("unauthenticated", f"{what}: {self.key.last_refusal}")
-            if time.monotonic() - self.reported_at >= 1.0:  # the first at once, then at most once a second
-                self._report_refusals()
             return
         reader = self.readers[what]
         kind, read_bytes, read_message, answer = reader.kind, reader.read_bytes, reader.read_message, reader.answer
