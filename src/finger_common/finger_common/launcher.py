@@ -183,6 +183,36 @@ class _SignalsDuringStop:
         return bool(self.received)
 
 
+HANDLER_GRACE_S = 1.0
+"""[s] the longest a stop waits for a node's interpreter to install its signal handlers before its SIGINT."""
+
+
+def _catches_sigterm(pid: int) -> bool | None:
+    """Whether ``pid`` has a handler for SIGTERM (/proc's SigCgt), None where that cannot be read."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except (OSError, ValueError):
+        return None
+    return None
+
+
+def _await_handlers(pgids: set[int], hurry=lambda: False) -> None:
+    """Until each group's leader catches SIGTERM, for at most HANDLER_GRACE_S: a node is SIGINTed
+    only once it can take the signal. A node's shim installs its handlers first thing
+    (finger_common.packaging) and a node its own after them; a SIGINT in the milliseconds before,
+    while the interpreter imports `site`, ended it with a Python traceback (a Ctrl-C during a run's
+    start-up: CI on 8c2b472). A program with no SIGTERM handler is signalled after the grace."""
+    end = time.monotonic() + HANDLER_GRACE_S
+    waiting = set(pgids)
+    while waiting and time.monotonic() < end and not hurry():
+        waiting = {g for g in waiting if _catches_sigterm(g) is False}
+        if waiting:
+            time.sleep(0.005)
+
+
 def _live_groups(pgids: Sequence[int]) -> set[int]:
     """Those of `pgids` that still hold a live (not zombie) process."""
     candidates = set()
@@ -362,17 +392,23 @@ class Launcher:
 
     def _spawn(self, node: NodeSpec, cmd: list[str], env: Mapping[str, str]) -> None:
         death = signal.SIGTERM if is_recorder(node) else signal.SIGKILL
-        try:
-            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
-                                    preexec_fn=preexec(os.getpid(), death))
-        except OSError as e:
-            raise LaunchError(f"node {node.name!r}: cannot start {cmd[0]}: {e}", node=node.name) from None
-        self.processes[node.name] = proc
+        # a Ctrl-C (or SIGTERM) during the fork waits until the child is known, so that the stop it
+        # starts stops the child too: raised inside the fork, it came out of Python's after-fork
+        # hooks as a traceback (CI on 44291cb)
+        with _SignalsDuringStop() as held:
+            try:
+                proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
+                                        preexec_fn=preexec(os.getpid(), death))
+            except OSError as e:
+                raise LaunchError(f"node {node.name!r}: cannot start {cmd[0]}: {e}", node=node.name) from None
+            self.processes[node.name] = proc
         reader = threading.Thread(target=self._pump, args=(node.name, proc.stdout),
                                   name=f"launcher-{node.name}", daemon=True)
         self._readers[node.name] = reader
         reader.start()
+        if held.received:
+            signal.raise_signal(held.received[0])  # to the handler in force again
 
     def _pump(self, name: str, stream) -> None:
         tail = self._tails[name]
@@ -461,6 +497,8 @@ class Launcher:
                 break
             if hurry():
                 sig, timeout = signal.SIGKILL, 5.0
+            if sig == signal.SIGINT:
+                _await_handlers(alive, hurry)
             self._signal_groups(alive, sig)
             alive = self._wait_groups(alive, timeout, hurry if sig != signal.SIGKILL else (lambda: False))
             if sig == signal.SIGKILL:
