@@ -7,8 +7,9 @@ are printed line by line, prefixed ``[name] ``, and the last lines are kept for 
 
 The run ends when the ``ends_with`` node exits with code 0; any other exit (a non-zero code, or any
 other node exiting at all) stops the graph and raises `LaunchError` naming the node, its code and its
-last output. Stopping sends SIGINT to every process group, then SIGTERM, then SIGKILL, and waits
-until no live process is left in any group (grandchildren included). A second Ctrl-C (or SIGTERM)
+last output. Stopping sends SIGINT to every process group (to a node just started, once it catches
+signals), then SIGTERM, then SIGKILL, and waits until no live process is left in any group
+(grandchildren included). A second Ctrl-C (or SIGTERM)
 during the stop kills the nodes at once, except the recorders: they still get their SIGINT and
 their time, so a bag is closed after any signal sequence. On Linux each child also gets a parent-death
 signal (``PR_SET_PDEATHSIG``): SIGKILL for a node, SIGTERM for a recorder (which closes its bag on
