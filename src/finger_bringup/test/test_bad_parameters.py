@@ -31,38 +31,47 @@ def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path, package, executable, p
     assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr[-2000:]
 
 
+# Fast DDS applies a data_writer profile named "service" to every service's response writer
+# (rmw_fastrtps_cpp's rmw_service.cpp), and rmw_fastrtps waits that writer's max_blocking_time for
+# the client's response reader to match before it answers (ros2/rmw_fastrtps#390, #704). The
+# default, 100 ms, is shorter than DDS's late matching here (up to about 3 s:
+# benchmarks/bench_discovery.py), so a client that asks at once may never hear the answer. The
+# node under test waits for it instead, so one request gets one answer: no resend.
+SERVICE_WAITS_FOR_ITS_CLIENT = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="service">
+    <qos><reliability><max_blocking_time><sec>20</sec></max_blocking_time></reliability></qos>
+  </data_writer>
+</profiles>
+"""
+
+
 @pytest.mark.parametrize("package, executable, name, value", [
     ("fmc_controller", "pi_controller", "kp", 123.0), ("finger_sim", "reference_publisher", "trajectory", "stress")])
-def test_a_parameter_set_at_run_time_is_refused_with_the_reason_not_ignored(package, executable, name, value):
+def test_a_parameter_set_at_run_time_is_refused_with_the_reason_not_ignored(tmp_path, package, executable, name,
+                                                                            value):
     import time
 
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
+    profiles = tmp_path / "service_waits.xml"
+    profiles.write_text(SERVICE_WAITS_FOR_ITS_CLIENT)
     ns = f"/runtime_{executable}"
     proc = subprocess.Popen([str(find_executable(package, executable)), "--ros-args", "-r", f"__ns:={ns}"],
-                            env={**os.environ, **child_env()}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, text=True)
+                            env={**os.environ, **child_env(), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profiles)},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
     rclpy.init()
     node = rclpy.create_node("setter")
     try:
         client = AsyncParameterClient(node, f"{ns}/{executable}")
         assert client.wait_for_services(timeout_sec=30.0), "the node's parameter services never came up"
-        # a server seen by the client may not see the client's response reader yet (DDS matches
-        # both ends apart, here up to about 3 s late: benchmarks/bench_discovery.py), and
-        # rmw_fastrtps then drops the answer after waiting its writer's max_blocking_time, 100 ms
-        # by default ("client will not receive response": ros2/rmw_fastrtps#390, #704): a client
-        # sends its request again, as any client of a service on this rmw must
-        future = None
-        for _ in range(3):
-            future = client.set_parameters([Parameter(name, value=value)])
-            end = time.monotonic() + 5
-            while not future.done() and time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.1)
-            if future.done():
-                break
-        assert future.done(), f"{executable} never answered set_parameters (3 tries of 5 s)"
+        future = client.set_parameters([Parameter(name, value=value)])
+        end = time.monotonic() + 30
+        while not future.done() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert future.done(), f"{executable} never answered set_parameters (one request, 30 s)"
         [result] = future.result().results
         assert not result.successful and f"{name}: read at start-up; restart {executable} to change it" in result.reason
     finally:
