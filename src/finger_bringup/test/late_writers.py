@@ -4,7 +4,7 @@ DDS matches the two ends of a writer-reader pair apart, each in its own particip
 often late: in half the pairs only after about 2 s, in either order of start
 (`benchmarks/bench_discovery.py`, docs/testing.md). A writer sends nothing to a reader it has not
 matched: a test's attacker that sent before its writers had matched the nodes' readers counted
-attacks that nobody heard (CI on cbb757e, 2026-12-24). So the attacker's writers, in a
+attacks that nobody heard (docs/testing.md, DDS discovery). So the attacker's writers, in a
 participant of their own made once the run's nodes are up (as a stranger's process would be),
 are waited for until each has matched every reader that the test's listener sees on its topic;
 the tests then send many times over a run, so a reader that matches a writer back a little

@@ -46,7 +46,7 @@ ATTACK_BY = 75
 STEPS = 400
 """The run's steps: after the last attack begins, 325 steps (about a second here) for it to be
 sent and heard whole. A loaded machine can starve the attacker's process: with 150 steps, the
-300-command flood begun at step 70 outlasted the 80 steps left (CI on 166bdf4)."""
+300-command flood begun at step 70 outlasted the 80 steps left (docs/testing.md)."""
 FAR = 50_000 * 1_000_000_000
 SEED = os.environ.get("ATTACK_SEED", "s1")
 ATTACKS = ("nan_state", "nan_reference", "seven_rad_reference", "huge_preview", "command_flood", "future_commands",

@@ -157,16 +157,17 @@ def is_recorder(node: NodeSpec) -> bool:
     return node.executable == "recorder"
 
 
-class _SignalsDuringStop:
-    """While a stop runs in the main thread, SIGINT and SIGTERM are only counted (`received`):
-    raised as KeyboardInterrupt in the middle of the stop, a second Ctrl-C would SIGKILL the
-    recorder before it had closed its bag. The handlers in force before come back after."""
+class _HeldSignals:
+    """While held (a stop, or a node's fork, in the main thread), SIGINT and SIGTERM are only
+    counted (`received`): raised as KeyboardInterrupt in the middle of a stop, a second Ctrl-C
+    would SIGKILL the recorder before it had closed its bag, and in a fork it came out of Python's
+    after-fork hooks. The handlers in force before come back after."""
 
     def __init__(self):
         self.received: list[int] = []
         self._old: dict[int, object] = {}
 
-    def __enter__(self) -> _SignalsDuringStop:
+    def __enter__(self) -> _HeldSignals:
         if threading.current_thread() is threading.main_thread():
             for signum in (signal.SIGINT, signal.SIGTERM):
                 self._old[signum] = signal.signal(signum, self._count)
@@ -205,7 +206,7 @@ def _await_handlers(pgids: set[int], hurry=lambda: False) -> None:
     only once it can take the signal. A node's shim installs its handlers first thing
     (finger_common.packaging) and a node its own after them; a SIGINT in the milliseconds before,
     while the interpreter imports `site`, ended it with a Python traceback (a Ctrl-C during a run's
-    start-up: CI on 8c2b472). A program with no SIGTERM handler is signalled after the grace."""
+    start-up: docs/ros-graph.md, the launcher). A program with no SIGTERM handler is signalled after the grace."""
     end = time.monotonic() + HANDLER_GRACE_S
     waiting = set(pgids)
     while waiting and time.monotonic() < end and not hurry():
@@ -351,7 +352,7 @@ class Launcher:
         any thread. A Ctrl-C or SIGTERM during the stop (in the main thread) kills the nodes other than
         the recorders at once; the recorders still close their bags. It is raised after the stop
         (KeyboardInterrupt, or `Terminated`) unless the stop already answers a KeyboardInterrupt."""
-        with _SignalsDuringStop() as signals:
+        with _HeldSignals() as signals:
             self._stop_requested.set()
             with self._lock:
                 try:
@@ -395,8 +396,8 @@ class Launcher:
         death = signal.SIGTERM if is_recorder(node) else signal.SIGKILL
         # a Ctrl-C (or SIGTERM) during the fork waits until the child is known, so that the stop it
         # starts stops the child too: raised inside the fork, it came out of Python's after-fork
-        # hooks as a traceback (CI on 44291cb)
-        with _SignalsDuringStop() as held:
+        # hooks as a traceback (docs/ros-graph.md, the launcher)
+        with _HeldSignals() as held:
             try:
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, env=dict(env), start_new_session=True,
@@ -473,7 +474,7 @@ class Launcher:
                 return alive
             time.sleep(0.02)
 
-    def _stop_groups(self, signals: _SignalsDuringStop) -> None:
+    def _stop_groups(self, signals: _HeldSignals) -> None:
         """In stages: the node the run ends with (its last state goes out as it stops), then the
         others, then the recorders, so that a bag closes holding everything the graph published.
         A signal during the stop (`signals`) hurries the first two stages to SIGKILL, never the last."""
