@@ -25,7 +25,8 @@ from fmc_controller.fmc import pi_controller  # noqa: E402
 
 REFERENCE = {"solver.tolerance": 0.0, "solver.substeps": 64}
 VARIANTS = (
-    ("error control, tol 1e-3 rad (default)", {}),
+    ("error control, tol 1e-3 rad, Newton to 1 % of it (default)", {}),
+    ("the same, Newton to its residual tolerance alone (newton_share 0)", {"solver.newton_share": 0.0}),
     ("the same, a fresh tangent at every Newton iterate", {"reuse_tangent": False}),
     ("SDIRK2 × 2 fixed", {"solver.tolerance": 0.0}),
     ("SDIRK2 × 8 fixed", {"solver.tolerance": 0.0, "solver.substeps": 8}),

@@ -223,7 +223,8 @@ def test_the_simulator_follows_whichever_controller_pressure_cmd_is_remapped_to(
 
 
 def test_solver_trouble_is_reported_and_the_node_keeps_serving():
-    s = spec("/trouble", sim={"solver.max_iterations": 1, "solver.newton_rtol": 1e-14, "startup_timeout": 60.0},
+    s = spec("/trouble", sim={"solver.max_iterations": 1, "solver.newton_rtol": 1e-14, "solver.newton_share": 0.0,
+                                "startup_timeout": 60.0},
              controllers=(), reference=False)
     probe = Probe("/trouble")
     try:

@@ -52,6 +52,12 @@ class SolverConfig:
     """Residual norm over external force norm at convergence."""
     newton_atol: float = 1e-9
     """Residual norm [N] that counts as converged whatever the load."""
+    newton_share: float = 0.01
+    """With error control (``tolerance`` > 0), a stage's Newton also stops once its estimated
+    distance to the solution, in the tip-angle measure of the error control, is below this share
+    of ``tolerance`` (Hairer and Wanner, Solving ODEs II, IV.8): iterating further refines what
+    the time step's own error dwarfs. 0: by the residual alone (``newton_rtol``, ``newton_atol``).
+    The reduced model's; the full model stops by the residual."""
     max_iterations: int = 25
     """Newton iterations per substep before NewtonDivergenceError."""
     rayleigh_mass: float = 0.1
@@ -245,6 +251,8 @@ def _check(c: FingerConfig):
          k.search_radius, f">= 2 * contact.activation_distance = {2 * k.activation_distance:g} m")
     need(0 < s.newton_rtol < 1, "solver.newton_rtol", s.newton_rtol, "in (0, 1)")
     need(s.newton_atol > 0, "solver.newton_atol", s.newton_atol, "> 0 N")
+    need(math.isfinite(s.newton_share) and 0 <= s.newton_share <= 0.5, "solver.newton_share", s.newton_share,
+         "in [0, 0.5] (0: by the residual alone)")
     need(1 <= s.max_iterations <= 1000, "solver.max_iterations", s.max_iterations, "in [1, 1000]")
     need(s.rayleigh_mass >= 0, "solver.rayleigh_mass", s.rayleigh_mass, ">= 0 1/s")
     need(s.rayleigh_stiffness >= 0, "solver.rayleigh_stiffness", s.rayleigh_stiffness, ">= 0 s")

@@ -118,7 +118,8 @@ STATIC_RTOL = 1e-10
 
 
 # solver settings that only choose how time is stepped, not what is simulated
-TIME_STEPPING = ("dt", "substeps", "tolerance", "scheme", "mode", "newton_rtol", "newton_atol", "max_iterations")
+TIME_STEPPING = ("dt", "substeps", "tolerance", "scheme", "mode", "newton_rtol", "newton_atol", "newton_share",
+                 "max_iterations")
 
 
 class FingerModel:

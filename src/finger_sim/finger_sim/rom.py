@@ -33,8 +33,9 @@ from .stepping import advance
 from .rom_build import (RomError, RomReport, collect_snapshots, fit_reduced_model, greedy_cubature, pod_basis,
                         point_gradients, training_pressures)
 from .rom_kernels import (NEAR_MARGIN, NEWTON_MAX_ITERATIONS, NEWTON_NO_DESCENT, NEWTON_NONFINITE, NEWTON_OK,
-                          NEWTON_TOUCH, contact_positions, near_step, newton_stage, point_force_columns, reduced_contact,
-                          reduced_energy, reduced_energy_force_tangent, reduced_force_and_tangent)
+                          NEWTON_TOUCH, angle_size, contact_positions, near_step, newton_stage,
+                          point_force_columns, reduced_contact, reduced_energy, reduced_energy_force_tangent,
+                          reduced_force_and_tangent)
 
 __all__ = [
     "NEAR_MARGIN", "NEWTON_MAX_ITERATIONS", "NEWTON_NO_DESCENT", "NEWTON_NONFINITE", "NEWTON_OK", "NEWTON_TOUCH",
@@ -163,6 +164,7 @@ class ReducedFinger:
         self._tip_nodes = tuple((X[n].copy(), np.ascontiguousarray(self._phi_nodes[n])) for n in (top, bottom))
         self._tributary = full._tributary[self._contact_nodes] if len(pairs) else np.zeros(0)
         self._sqrt_mass = math.sqrt(full._total_mass)
+        self._rms_scale = 1.0 / self._sqrt_mass / full.config.geometry.length
         self._min_J = np.inf
 
     @property
@@ -322,10 +324,7 @@ class ReducedFinger:
     def angle_error(self, q, dq) -> float:
         """[rad] the size of an error dq at q: the tip angle's change, or the rms displacement
         (|dq| over the square root of the mass: Phi is mass-orthonormal) over the finger's length."""
-        d = self._tip_rest + self._tip_phi @ q
-        dd = self._tip_phi @ dq
-        tip = abs(d[0] * dd[1] - d[1] * dd[0]) / (d @ d)
-        return max(tip, float(np.linalg.norm(dq)) / self._sqrt_mass / self.config.geometry.length)
+        return float(angle_size(q, dq, self._tip_rest, self._tip_phi, self._rms_scale))
 
     def _stage(self, state0, q_n, p, h, coef, start, fallback=None, damping_at_start=True):
         """Newton on the stage's incremental potential in q (see FingerModel._implicit_step); the
@@ -369,7 +368,7 @@ class ReducedFinger:
             self._dhat, self._kappa, self._area0, self._area_grad, self._area_hess,
             q_n, x, f, K, min_J, W, diag, rhs + self._grav, p * depth, K_n, bcv,
             s.newton_atol, s.newton_rtol, s.max_iterations, self._energy_resolution, self._anchor, self._near,
-            self.reuse_tangent)
+            self.reuse_tangent, self._tip_rest, self._tip_phi, self._rms_scale, s.newton_share * s.tolerance)
         if status == NEWTON_OK:
             self._converged = (x, K if fresh else None, float(min_J[0]))
             return x, its, damping_point

@@ -210,6 +210,23 @@ def _inertial_terms(q, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv
     return E
 
 
+@nb.njit(cache=True)
+def angle_size(q, dq, tip_rest, tip_phi, rms_scale):
+    """[rad] the size of a change dq at q, as error control measures it (finger_sim.stepping): the
+    tip angle's change, or the rms displacement (|dq| times rms_scale) over the finger's length."""
+    d0 = tip_rest[0]
+    d1 = tip_rest[1]
+    e0 = 0.0
+    e1 = 0.0
+    for j in range(q.shape[0]):
+        d0 += tip_phi[0, j] * q[j]
+        d1 += tip_phi[1, j] * q[j]
+        e0 += tip_phi[0, j] * dq[j]
+        e1 += tip_phi[1, j] * dq[j]
+    tip = abs(d0 * e1 - d1 * e0) / (d0 * d0 + d1 * d1)
+    return max(tip, math.sqrt(dq @ dq) * rms_scale)
+
+
 CHORD_CONTRACTION = 0.25
 """newton_stage's chord iterations go on while each cuts the residual at least fourfold."""
 
@@ -219,7 +236,8 @@ NEWTON_OK, NEWTON_NONFINITE, NEWTON_NO_DESCENT, NEWTON_MAX_ITERATIONS, NEWTON_TO
 @nb.njit(cache=True)
 def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
                  area0, area_grad, area_hess, q_n, x0, f, K, min_J, W0, diag, rhs, pA, K_n, bcv,
-                 atol, rtol, max_iterations, energy_resolution, anchor, near, reuse_tangent):
+                 atol, rtol, max_iterations, energy_resolution, anchor, near, reuse_tangent,
+                 tip_rest, tip_phi, rms_scale, step_tol):
     """Newton's method on one stage's incremental potential, all in q: a fresh tangent at every
     iterate (one BLAS product over the cubature), the barrier's exact Hessian, a diagonal shift
     where the step does not descend, a continuous collision test before an Armijo line search.
@@ -236,6 +254,12 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
     Hessian stays exact), each trial then costing the force without the tangent. Where the
     residual falls by less than CHORD_CONTRACTION in an iteration, or a step does not descend,
     the tangent is taken afresh at the iterate and Newton goes on in full.
+    step_tol > 0 [rad] (solver.newton_share times solver.tolerance): converged also once the
+    estimated distance to the solution, in angle_size's measure, is below it: theta / (1 - theta)
+    times the last increment, theta the ratio of the last two: it needs two full steps in a row,
+    since a line search's short step says nothing of the distance left, and a chord iteration's
+    one step nothing of its rate (one step's increment as the estimate was 3 times short with
+    backward Euler). 0: by the residual alone.
     Returns (status, x, iterations, residual norm, near pairs, whether K is the tangent at x);
     status is one of NEWTON_*."""
     r = q_n.shape[0]
@@ -265,6 +289,7 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
     E_x += W0 + _inertial_terms(x, q_n, diag, rhs, pA, area0, area_grad, area_hess, K_n, bcv)
     fresh = not reuse_tangent  # K is the tangent at x
     previous = np.inf
+    last_increment = np.inf
     for it in range(1, max_iterations + 1):
         dq = x - q_n
         load = pA * (area_grad + area_hess @ x)
@@ -329,6 +354,16 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
         if not accepted:
             return NEWTON_NO_DESCENT, x, it - 1, rnorm, near, fresh
         # the true energy either way: pairs off the near list add 0 where it covers
+        estimate = np.inf  # [rad] the distance to the solution left after this step
+        if step_tol > 0.0 and t == 1.0:
+            increment = angle_size(x, step, tip_rest, tip_phi, rms_scale)
+            if last_increment < np.inf:
+                theta = increment / last_increment
+                if theta < 1.0:
+                    estimate = theta / (1.0 - theta) * increment
+            last_increment = increment
+        else:  # a damped step says nothing of the distance left: the estimate starts again
+            last_increment = np.inf
         x, E_x = trial, E1
         f[:], min_J[0] = f_t, mj
         if fresh:
@@ -338,6 +373,8 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
             if _moved(xc, anchor, zero_c) > half:
                 anchor[:, :] = xc
                 near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
+        if estimate <= step_tol:
+            return NEWTON_OK, x, it, rnorm, near, fresh
     return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near, fresh
 
 

@@ -135,7 +135,7 @@ def test_the_reused_tangent_converges_to_the_fresh_tangent_s_answer(scheme):
     two agree to well within the Newton tolerance's effect, and each stage still converges."""
     thetas = {}
     for reuse in (True, False):
-        sim = FingerSim(FingerConfig().replace(**{"solver.scheme": scheme}))
+        sim = FingerSim(FingerConfig().replace(**{"solver.scheme": scheme, "solver.newton_share": 0.0}))
         sim.model.reuse_tangent = reuse
         theta = []
         for p in [P_MAX] * 6 + [0.3 * P_MAX] * 4 + [0.7 * P_MAX] * 4:

@@ -7,7 +7,7 @@ from finger_sim import FingerConfig, FingerSim, NewtonDivergenceError
 from finger_sim.rom import ReducedFinger
 from finger_sim.sensitivity import SensitivityError, StepSensitivity, tracking_cost_and_gradient
 
-TIGHT = {"solver.newton_rtol": 1e-12, "solver.newton_atol": 1e-12, "solver.max_iterations": 60}
+TIGHT = {"solver.newton_rtol": 1e-12, "solver.newton_atol": 1e-12, "solver.newton_share": 0.0, "solver.max_iterations": 60}
 
 
 def _plant(**changes):

@@ -32,6 +32,30 @@ def test_a_tolerance_out_of_range_is_refused_naming_the_setting_and_its_limits(v
         FingerConfig().replace(**{"solver.tolerance": value})
 
 
+@pytest.mark.parametrize("value", [-0.01, 0.6, math.nan])
+def test_a_newton_share_out_of_range_is_refused_naming_the_setting_and_its_limits(value):
+    with pytest.raises(ConfigError, match=r"solver\.newton_share.*in \[0, 0\.5\] \(0: by the residual alone\)"):
+        FingerConfig().replace(**{"solver.newton_share": value})
+
+
+def test_newton_stopped_at_a_share_of_the_tolerance_changes_the_default_plant_little_for_fewer_iterations():
+    """The default plant's Newton stops once its estimated distance to the solution is 1 % of the
+    error control's tolerance: along steps to p_max and back, θ stays within 0.01° of Newton run
+    to the residual tolerance (0.002° measured, 2026-12-24), in fewer iterations (747 against 913)."""
+    p_max = FingerConfig().limits.p_max
+    thetas, iterations = {}, {}
+    for share in (0.0, FingerConfig().solver.newton_share):
+        sim = FingerSim(FingerConfig().replace(**{"solver.newton_share": share}))
+        results = [sim.step(p) for p in [p_max] * 6 + [0.3 * p_max] * 4 + [0.7 * p_max] * 4]
+        thetas[share] = np.degrees([r.observation.tip_angle for r in results])
+        iterations[share] = sum(r.newton_iterations for r in results)
+    share = FingerConfig().solver.newton_share
+    assert share > 0.0
+    assert np.abs(thetas[share] - thetas[0.0]).max() < 0.01
+    assert iterations[share] < 0.9 * iterations[0.0]
+    assert np.ptp(thetas[0.0]) > 30.0  # the history really bends the finger
+
+
 def test_error_control_shortens_the_substeps_after_a_jump_and_lengthens_them_at_rest(toy_configs):
     _, adaptive = toy_configs
     results = run(FingerModel(adaptive), [20e3] * 100)  # the toy settles in about 3 s
