@@ -38,6 +38,10 @@ grid, the lengths of a period are piecewise constant in the command and the stat
 sensitivities (which hold them fixed) are the exact derivative wherever the choice stays."""
 TOLERANCE_RANGE = (1e-7, 0.1)  # [rad] solver.tolerance, when not 0
 SAFETY, GROWTH, SHRINK = 0.9, 4.0, 0.2
+KEEP_PROPOSAL_BELOW = 0.25
+"""A substep cut short by the period's end keeps the longer proposal made before it only if its
+own error is below this share of the tolerance (then, at its length's square, the longer one is
+within the tolerance too)."""
 
 
 def sdirk2_second_stage(x1_minus_xn, v_n, h):
@@ -187,6 +191,10 @@ def advance(plant, solver, state0, x, v, p: float, start_substep: float = 0.0, r
         accepted += 1
         worst = max(worst, err)
         grow = GROWTH if err == 0.0 else min(GROWTH, max(1.0, SAFETY * math.sqrt(tol / err)))
-        # a substep cut short by the period's end does not limit the next one
-        n = max(_on_grid(n_try * grow), n if n_try < n else 0)
+        # a substep cut short by the period's end does not limit the next one, unless its own
+        # error says the longer one would fail: on a tuned PI's plateaus a whole period came out
+        # just over the tolerance and its second half at 0.38 of it, period after period, so the
+        # first half's proposal had every period tried whole and rejected (docs/simulator.md)
+        keep = n_try < n and err <= KEEP_PROPOSAL_BELOW * tol
+        n = max(_on_grid(n_try * grow), n if keep else 0)
     return Period(x, v, iterations, accepted, rejected, dt * min(n, TICKS) / TICKS, worst)

@@ -121,3 +121,38 @@ def test_fixed_substeps_report_their_count(toy_configs):
     fixed, _ = toy_configs
     r = run(FingerModel(fixed.replace(**{"solver.substeps": 3})), [10e3])[0]
     assert (r.substeps, r.refinements, r.error, r.state.substep) == (3, 0, 0.0, 0.0)
+
+
+class _PlateauPlant:
+    """A plant whose substep error is known: (h / dt)^2 times 0.08 of the tolerance where the
+    substep ends in the period's first half, 1.5 times where it ends later. So a whole period
+    comes out at 1.5 times the tolerance, and its halves at 0.02 and 0.375 of it: what a tuned
+    PI's plateaus gave the default plant (1.06, 0.02 and 0.38, docs/simulator.md)."""
+
+    def __init__(self, dt, tol):
+        self.dt, self.tol, self.h, self.t0 = dt, tol, 0.0, 0.0
+
+    def stage(self, state0, x, p, h, coef, candidate, fallback, backward_euler):
+        self.h, self.t0 = h, x
+        return x + h, 1, x
+
+    def angle_error(self, x1, est):
+        end = round((self.t0 + self.h) / self.dt * 1024) % 1024 or 1024  # in ticks of the period
+        return self.tol * (self.h / self.dt) ** 2 * (0.08 if end <= 512 else 1.5)
+
+
+def test_a_period_whose_second_half_is_near_the_tolerance_is_not_tried_whole_again_and_again():
+    from types import SimpleNamespace
+
+    from finger_sim.stepping import advance
+
+    solver = SimpleNamespace(dt=0.05, scheme="euler", tolerance=1e-3, substeps=1)
+    plant = _PlateauPlant(solver.dt, solver.tolerance)
+    x, v, last, periods = 0.0, 1.0, 0.0, []
+    for _ in range(10):
+        period = advance(plant, solver, None, x, v, 0.0, last)
+        x, v, last = period.x, period.v, period.last_substep
+        periods.append((period.substeps, period.rejected))
+    assert periods[0] == (2, 1)  # the first period is tried whole once
+    assert periods[1:] == [(2, 0)] * 9  # then two halves, none rejected
+    assert x == pytest.approx(10 * solver.dt)
