@@ -227,6 +227,11 @@ def angle_size(q, dq, tip_rest, tip_phi, rms_scale):
     return max(tip, math.sqrt(dq @ dq) * rms_scale)
 
 
+SHARE_RESIDUAL = 100.0
+"""Newton stopped by its estimated distance (step_tol) also needs its residual within this many
+times the residual tolerance: the estimate alone, read from two increments, once stopped a stage
+0.032 deg short (a chord iteration's rate misread; the oracle on `test`, 2026-12-24)."""
+
 CHORD_CONTRACTION = 0.25
 """newton_stage's chord iterations go on while each cuts the residual at least fourfold."""
 
@@ -259,7 +264,8 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
     times the last increment, theta the ratio of the last two: it needs two full steps in a row,
     since a line search's short step says nothing of the distance left, and a chord iteration's
     one step nothing of its rate (one step's increment as the estimate was 3 times short with
-    backward Euler). 0: by the residual alone.
+    backward Euler); and with the residual within SHARE_RESIDUAL times the residual tolerance.
+    0: by the residual alone.
     Returns (status, x, iterations, residual norm, near pairs, whether K is the tangent at x);
     status is one of NEWTON_*."""
     r = q_n.shape[0]
@@ -290,6 +296,7 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
     fresh = not reuse_tangent  # K is the tangent at x
     previous = np.inf
     last_increment = np.inf
+    estimate = np.inf  # [rad] the distance to the solution left after the last step
     for it in range(1, max_iterations + 1):
         dq = x - q_n
         load = pA * (area_grad + area_hess @ x)
@@ -302,6 +309,8 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
         if not np.isfinite(rnorm):
             return NEWTON_NONFINITE, x, it - 1, rnorm, near, fresh
         if rnorm <= atol or rnorm <= rtol * ref:
+            return NEWTON_OK, x, it - 1, rnorm, near, fresh
+        if estimate <= step_tol and rnorm <= SHARE_RESIDUAL * rtol * ref:
             return NEWTON_OK, x, it - 1, rnorm, near, fresh
         if not fresh and rnorm > CHORD_CONTRACTION * previous:  # the chord is too slow here
             fresh = _retangent(law, x, G, GT, w, mu, lam, K, f_t)
@@ -354,7 +363,7 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
         if not accepted:
             return NEWTON_NO_DESCENT, x, it - 1, rnorm, near, fresh
         # the true energy either way: pairs off the near list add 0 where it covers
-        estimate = np.inf  # [rad] the distance to the solution left after this step
+        estimate = np.inf
         if step_tol > 0.0 and t == 1.0:
             increment = angle_size(x, step, tip_rest, tip_phi, rms_scale)
             if last_increment < np.inf:
@@ -373,8 +382,6 @@ def newton_stage(law, G, GT, w, mu, lam, X_c, phi_c, pairs, dhat, kappa,
             if _moved(xc, anchor, zero_c) > half:
                 anchor[:, :] = xc
                 near = _near_pairs(xc, pairs, dhat + NEAR_MARGIN)
-        if estimate <= step_tol:
-            return NEWTON_OK, x, it, rnorm, near, fresh
     return NEWTON_MAX_ITERATIONS, x, max_iterations, rnorm, near, fresh
 
 

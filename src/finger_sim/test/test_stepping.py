@@ -40,8 +40,9 @@ def test_a_newton_share_out_of_range_is_refused_naming_the_setting_and_its_limit
 
 def test_newton_stopped_at_a_share_of_the_tolerance_changes_the_default_plant_little_for_fewer_iterations():
     """The default plant's Newton stops once its estimated distance to the solution is 1 % of the
-    error control's tolerance: along steps to p_max and back, θ stays within 0.01° of Newton run
-    to the residual tolerance (0.002° measured, 2026-12-24), in fewer iterations (747 against 913)."""
+    error control's tolerance (and its residual is within 100 times the residual tolerance): along
+    steps to p_max and back, θ stays within 0.01° of Newton run to the residual tolerance (1.2e-4°
+    measured, 2026-12-24), in fewer iterations (793 against 903)."""
     p_max = FingerConfig().limits.p_max
     thetas, iterations = {}, {}
     for share in (0.0, FingerConfig().solver.newton_share):
@@ -54,6 +55,18 @@ def test_newton_stopped_at_a_share_of_the_tolerance_changes_the_default_plant_li
     assert np.abs(thetas[share] - thetas[0.0]).max() < 0.01
     assert iterations[share] < 0.9 * iterations[0.0]
     assert np.ptp(thetas[0.0]) > 30.0  # the history really bends the finger
+
+
+def test_newton_stopped_early_still_lets_the_oracle_put_theta_on_the_reference():
+    """θ(p) of the default plant stays continuous where Newton stops early: the oracle meets the
+    first 60 samples of `test` within 0.01° (0.002° measured). Stopped by its estimated distance
+    alone, one stage came out 0.032° short at step 45 (10 Newton iterations against 13 a
+    hundredth of a pascal higher), and the oracle missed by 0.029° there."""
+    from finger_sim.oracle import follow
+    from finger_sim.reference import trajectory_from_spec
+
+    run = follow(FingerSim(FingerConfig()).model, trajectory_from_spec("test"), 60)
+    assert np.abs(run.error_deg).max() < 0.01
 
 
 def test_error_control_shortens_the_substeps_after_a_jump_and_lengthens_them_at_rest(toy_configs):
