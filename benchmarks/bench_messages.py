@@ -36,8 +36,9 @@ from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from bench_loop import machine  # noqa: E402
-from finger_common import cdr, messages, spinning  # noqa: E402
-from finger_common import topics as tp  # noqa: E402
+from finger_common import cdr  # noqa: E402
+from finger_common.ros import messages, spinning  # noqa: E402
+from finger_common.ros import topics as tp  # noqa: E402
 
 
 def per_call_us(fn, calls: int) -> float:

@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from finger_common import ros_interface as ri
 from finger_common.lockstep import reference_problem, state_problem
-from finger_common.run_key import RunKey
+from finger_common.ros.run_key import RunKey
 
 
 class Monitor(Node):

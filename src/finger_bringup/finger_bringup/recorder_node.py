@@ -32,7 +32,7 @@ from finger_common import ros_interface as ri
 from finger_common.bag import BagError, BagWriter, qos_dict
 from finger_common.bag.marks import AUTHENTICATION, SIDE_PREFIX, WRITERS
 from finger_common.memory import fix_mmap_threshold
-from finger_common.run_key import RunKey
+from finger_common.ros.run_key import RunKey
 
 #: the design's topics (relative to the namespace) and their types
 DESIGN_TOPICS = {

@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 from . import auth, cdr
 from . import ros_interface as ri
 from .lockstep import MESSAGE_BYTES_LIMIT, Answerer
-from .run_key import RunKey
+from .ros.run_key import RunKey
 
 
 class Reader(NamedTuple):

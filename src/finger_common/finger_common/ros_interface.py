@@ -3,11 +3,11 @@ message <-> plain-number conversion (messages), and starting, spinning and stopp
 """
 from __future__ import annotations
 
-from .messages import *  # noqa: F401,F403
-from .messages import __all__ as _messages
-from .spinning import *  # noqa: F401,F403
-from .spinning import __all__ as _spin
-from .topics import *  # noqa: F401,F403
-from .topics import __all__ as _topics
+from .ros.messages import *  # noqa: F401,F403
+from .ros.messages import __all__ as _messages
+from .ros.spinning import *  # noqa: F401,F403
+from .ros.spinning import __all__ as _spin
+from .ros.topics import *  # noqa: F401,F403
+from .ros.topics import __all__ as _topics
 
 __all__ = [*_topics, *_messages, *_spin]

@@ -28,7 +28,7 @@ from std_msgs.msg import Header
 from finger_common import auth, cdr
 from finger_common import ros_interface as ri
 from finger_common.lockstep import ANGLE_LIMIT, HORIZON_NS
-from finger_common.run_key import RunKey
+from finger_common.ros.run_key import RunKey
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 

@@ -27,7 +27,7 @@ from finger_common import auth, cdr, lockstep
 from finger_common.claims import Claim, TopicTaken
 from finger_common import ros_interface as ri
 from finger_common.memory import fix_mmap_threshold
-from finger_common.run_key import RunKey
+from finger_common.ros.run_key import RunKey
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock

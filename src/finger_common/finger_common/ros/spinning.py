@@ -223,7 +223,7 @@ def run_node(name: str, make_node, args=None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    from .memory import fix_mmap_threshold
+    from ..memory import fix_mmap_threshold
 
     fix_mmap_threshold()  # long-lived: keep its memory flat
     stop = init_ros(args)

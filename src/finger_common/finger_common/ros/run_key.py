@@ -9,7 +9,7 @@ from __future__ import annotations
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.serialization import serialize_message
 
-from . import auth
+from .. import auth
 
 
 class RunKey:
