@@ -55,8 +55,9 @@ class SolverConfig:
     newton_share: float = 0.01
     """With error control (``tolerance`` > 0), a stage's Newton also stops once its estimated
     distance to the solution, in the tip-angle measure of the error control, is below this share
-    of ``tolerance`` (Hairer and Wanner, Solving ODEs II, IV.8): iterating further refines what
-    the time step's own error dwarfs. 0: by the residual alone (``newton_rtol``, ``newton_atol``).
+    of ``tolerance`` (Hairer and Wanner, Solving ODEs II, IV.8) and its residual is within 100
+    times ``newton_rtol``: iterating further refines what the time step's own error dwarfs.
+    0: by the residual alone (``newton_rtol``, ``newton_atol``).
     The reduced model's; the full model stops by the residual."""
     max_iterations: int = 25
     """Newton iterations per substep before NewtonDivergenceError."""

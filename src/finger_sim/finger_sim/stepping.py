@@ -40,8 +40,8 @@ TOLERANCE_RANGE = (1e-7, 0.1)  # [rad] solver.tolerance, when not 0
 SAFETY, GROWTH, SHRINK = 0.9, 4.0, 0.2
 KEEP_PROPOSAL_BELOW = 0.25
 """A substep cut short by the period's end keeps the longer proposal made before it only if its
-own error is below this share of the tolerance (then, at its length's square, the longer one is
-within the tolerance too)."""
+own error is below this share of the tolerance: the error grows with the length's square, so
+twice that length would still be within the tolerance."""
 
 
 def sdirk2_second_stage(x1_minus_xn, v_n, h):
