@@ -3,7 +3,8 @@
     PYTHONPATH=src/finger_sim python benchmarks/bench_rom.py ROM.npz --set mesh_order=2 --set mesh_nodes=8000 ...
 
 The --set values must be those the file was built with (finger_rom refuses any other model).
-Prints the tip-angle difference on a validation history unlike the training ones, the static
+Prints the tip-angle difference on a validation history unlike the training ones (and, with
+--pi-history, on the shipped PI's commands tracking `test` on the default plant), the static
 angles at p_max/4, p_max/2 and p_max (the reduced model run to rest, the full model's
 equilibrium), and the steps per second of both.
 """
@@ -39,6 +40,8 @@ def main():
     ap.add_argument("rom", type=Path)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--pi-history", action="store_true",
+                    help="also the shipped PI's commands on `test`, run on the default plant (the shipped model)")
     a = ap.parse_args()
     changes = {}
     for item in a.set:
@@ -55,6 +58,13 @@ def main():
     print(f"\nvalidation history ({a.steps} steps): mean |dtheta| {check['mean_deg']:.3f} deg, max {check['max_deg']:.3f} "
           f"deg (range {check['range_deg']:.1f} deg)")
     print(f"steps/s: reduced {check['rom_steps_per_s']:.0f}, full {check['full_steps_per_s']:.1f}")
+    if a.pi_history:
+        from bench_default import pi_on_test  # the shipped PI's commands on `test` (the default plant's)
+
+        commands, _ = pi_on_test(a.steps)
+        held = compare(full, rom, commands)
+        print(f"the PI's commands on `test` ({a.steps} steps, a closed-loop history the model was not built on): "
+              f"mean |dtheta| {held['mean_deg']:.3f} deg, max {held['max_deg']:.3f} deg (range {held['range_deg']:.1f} deg)")
     print("\n| p [kPa] | θ full, static [deg] | θ reduced, at rest [deg] | difference |\n|---:|---:|---:|---:|")
     s = full.initial_state()
     for p in (p_max / 4, p_max / 2, p_max):

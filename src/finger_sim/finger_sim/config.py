@@ -75,13 +75,14 @@ class ContactConfig:
     """Frictionless self-contact of the outer walls (the facing walls of the slits): a smooth
     log barrier in the incremental potential. Without it the walls pass through each other from
     about 3.75 kPa on converged meshes (docs/simulator.md)."""
-    activation_distance: float = 1e-4
+    activation_distance: float = 2e-5
     """Gap [m] below which the barrier acts (IPC's d-hat): the walls never come closer than
-    0 and start to push at this gap. 0.1 mm, 5 % of the 2 mm slit."""
-    stiffness: float = 0.15
-    """Barrier stiffness kappa over E * depth [-] (E the silicone's modulus): the contact force
-    of a pair is -kappa b'(d). 0.15 makes a pair as stiff as one element at half the activation
-    distance (IPC's rule: kappa b''(dhat/2) = E depth, b''(dhat/2) = 2 ln 2 + 5)."""
+    0 and start to push at this gap, so they stop between 0 and d-hat apart where hard contact
+    would close the gap. 0.02 mm, 1 % of the 2 mm slit (docs/simulator.md: the stand-off)."""
+    stiffness: float = 0.1
+    """The barrier's stiffness per unit wall length at half its range, over that of a layer of
+    the silicone d-hat thick (E depth / d-hat) [-]: contact.per_length_stiffness. Mesh
+    independent: the energy is an integral along the walls (contact.node_stiffness)."""
     search_radius: float = 4e-3
     """Node-segment pairs closer than this at rest [m] are the contact candidates."""
 

@@ -13,11 +13,17 @@ Conventions
   of a->b (outer boundary counter-clockwise, holes clockwise). Quadratic meshes pass the
   polyline through their mid-side nodes.
 - A contact pair is (node i, segment (a, b)), fixed once at rest by :func:`find_candidates`.
-- Per pair the barrier is b(d) = -(d - dhat)^2 ln(d / dhat) for 0 < d < dhat, 0 beyond,
-  +inf at d <= 0, on the unsquared point-segment distance d. The energy is
-  kappa * sum_pairs b(d); kappa [N/m] already carries the section depth.
-- Near a shared vertex of two candidate segments both pairs are active and both count
-  (the usual 2D IPC duplication); that is consistent because it is still one energy.
+- The barrier is b(d) = -(d - dhat)^2 ln(d / dhat) for 0 < d < dhat, 0 beyond, +inf at
+  d <= 0, on the unsquared point-segment distance d.
+- The energy is a quadrature of the barrier along the walls: kappa_i b(d) summed over the
+  pairs, kappa_i = kappa_per_length * (node i's share of the contact surface) [N/m],
+  carrying the section depth. So the energy, and the stand-off it allows, tend to one
+  integral over the wall as the mesh is refined, whatever the node spacing.
+- Near a shared vertex of two candidate segments both pairs are active and both count (the
+  usual 2D IPC duplication): over about d-hat on either side of each vertex of the other wall
+  a node counts twice. Counting only a node's nearest segment removes that, but its distance
+  has a kink where the nearest segment changes across a concave vertex, and Newton stalled
+  there (a step to 25 kPa on a 1 100-node mesh, 2026-12-24); the sum is one smooth energy.
 """
 from __future__ import annotations
 
@@ -33,7 +39,7 @@ __all__ = [
     "point_segment_distance", "point_segment_distance_derivatives",
     "barrier", "barrier_derivatives",
     "energy", "add_gradient_and_hessian", "pair_forces", "pair_distances", "min_distance",
-    "max_step", "suggest_stiffness", "BARRIER_CURVATURE_AT_HALF",
+    "max_step", "per_length_stiffness", "node_stiffness", "BARRIER_CURVATURE_AT_HALF",
 ]
 
 
@@ -410,7 +416,8 @@ def min_distance(x, node, seg):
 
 @nb.njit(cache=True)
 def energy(x, node, seg, dhat, kappa):
-    """kappa * sum_pairs b(d) [J]; inf as soon as one pair touches (d <= 0), so a line search rejects it."""
+    """sum over pairs of kappa[node] b(d) [J]; inf as soon as one pair touches (d <= 0), so a line
+    search rejects it. kappa (n_nodes,) [N/m]: node_stiffness."""
     total = 0.0
     for m in range(len(node)):
         i, a, b = node[m], seg[m, 0], seg[m, 1]
@@ -420,8 +427,8 @@ def energy(x, node, seg, dhat, kappa):
         if d <= 0.0:
             return np.inf
         r = d - dhat
-        total -= r * r * math.log(d / dhat)
-    return kappa * total
+        total -= kappa[node[m]] * r * r * math.log(d / dhat)
+    return total
 
 
 @nb.njit(cache=True)
@@ -441,7 +448,8 @@ def _project_psd_6(H):
 
 @nb.njit(cache=True)
 def add_gradient_and_hessian(x, node, seg, dhat, kappa, grad, hess, project_psd=False):
-    """grad (n, 2) += dE/dx; hess (k, 6, 6) is overwritten with each pair's Hessian (zeros when inactive).
+    """grad (n, 2) += dE/dx; hess (k, 6, 6) is overwritten with each pair's Hessian (zeros when
+    inactive). kappa (n_nodes,) [N/m] as in energy.
 
     The Hessian is exact, kappa (b'' g g^T + b' H_d), and therefore indefinite in general
     (b' < 0 times the distance's curvature); Newton and sensitivities want it that way.
@@ -466,8 +474,8 @@ def add_gradient_and_hessian(x, node, seg, dhat, kappa, grad, hess, project_psd=
             raise ValueError("contact pair at zero distance: the barrier is infinite")
         d = _distance_derivs(x[i, 0], x[i, 1], x[a, 0], x[a, 1], x[b, 0], x[b, 1], g, H)
         _, b1, b2 = barrier_derivatives(d, dhat)
-        k1 = kappa * b1
-        k2 = kappa * b2
+        k1 = kappa[i] * b1
+        k2 = kappa[i] * b2
         grad[i, 0] += k1 * g[0]
         grad[i, 1] += k1 * g[1]
         grad[a, 0] += k1 * g[2]
@@ -483,14 +491,15 @@ def add_gradient_and_hessian(x, node, seg, dhat, kappa, grad, hess, project_psd=
 
 @nb.njit(cache=True)
 def pair_forces(x, node, seg, dhat, kappa):
-    """(k,) normal force magnitude -kappa b'(d) >= 0 [N] of each pair (0 when inactive, inf when touching)."""
+    """(k,) normal force magnitude -kappa[node] b'(d) >= 0 [N] of each pair (0 when inactive, inf
+    when touching)."""
     k = len(node)
     out = np.zeros(k)
     for m in range(k):
         i, a, b = node[m], seg[m, 0], seg[m, 1]
         d = _distance(x[i, 0], x[i, 1], x[a, 0], x[a, 1], x[b, 0], x[b, 1])
         _, b1, _ = barrier_derivatives(d, dhat)
-        out[m] = -kappa * b1
+        out[m] = -kappa[i] * b1
     return out
 
 
@@ -626,22 +635,40 @@ def max_step(x, dx, node, seg, fraction=0.8):
 # stiffness
 # ---------------------------------------------------------------------------------------------
 
-def suggest_stiffness(youngs_modulus: float, depth: float, dhat: float | None = None, scale: float = 1.0) -> float:
-    """Barrier stiffness kappa [N/m] from IPC's rule of thumb.
+def per_length_stiffness(youngs_modulus: float, depth: float, dhat: float, scale: float = 1.0) -> float:
+    """The barrier's stiffness per unit wall length kappa_L [N/m^2] (node_stiffness spreads it).
 
-    The pair's contact stiffness at d = dhat/2 is kappa * b''(dhat/2) (b'' is dimensionless,
-    b''(dhat/2) = 2 ln 2 + 5 ~ 6.39, whatever dhat). Setting it equal to the stiffness of a
-    plane-strain element, E * (h * depth) / h = E * depth (modulus times the area h * depth
-    a boundary node carries, over the element size h: independent of h in 2D), gives
+    At half its range the barrier per unit wall length, kappa_L b''(dhat/2) (b'' is
+    dimensionless, b''(dhat/2) = 2 ln 2 + 5 ~ 6.39), is ``scale`` times as stiff as a layer of
+    the material dhat thick, E * depth / dhat:
 
-        kappa = scale * E * depth / (2 ln 2 + 5).
+        kappa_L = scale * E * depth / (dhat (2 ln 2 + 5)).
 
-    dhat is accepted for symmetry with the 3D rule and does not enter. With this kappa a
-    node carrying the force f = p * h * depth settles where -b'(d) = f / kappa; when that
-    needs d much smaller than dhat, raise scale (or dhat).
+    Neither depends on the mesh. The contact pressure at a gap d = s dhat is then
+    scale * E * |b'(s)| / (2 ln 2 + 5) with b(s) = -(s - 1)^2 ln s, so the walls stop at a
+    fraction s of dhat set by scale and the pressure alone: the stand-off scales with dhat.
     """
     if not youngs_modulus > 0 or not depth > 0:
         raise ValueError("youngs_modulus and depth must be > 0")
-    if dhat is not None and not dhat > 0:
+    if not dhat > 0:
         raise ValueError("dhat must be > 0")
-    return float(scale * youngs_modulus * depth / BARRIER_CURVATURE_AT_HALF)
+    return float(scale * youngs_modulus * depth / (dhat * BARRIER_CURVATURE_AT_HALF))
+
+
+def node_stiffness(nodes: np.ndarray, segments: np.ndarray, contact_nodes: np.ndarray,
+                   kappa_per_length: float) -> np.ndarray:
+    """(n_nodes,) kappa_i [N/m]: kappa_per_length times each contact node's share of the contact
+    surface, the trapezoidal weights of the barrier's integral along it. The contact surface is
+    the boundary segments both of whose ends are contact nodes (ContactPairs.node); a node's
+    share is half of each such segment it ends (0 for any other node), so a wall's last contact
+    node does not take a share of the free surface round the corner."""
+    nodes = np.asarray(nodes, dtype=float)
+    segments = np.asarray(segments, dtype=np.int64).reshape(-1, 2)
+    share = np.zeros(len(nodes))
+    on = np.zeros(len(nodes), bool)
+    on[np.asarray(contact_nodes, dtype=np.int64)] = True
+    segments = segments[on[segments[:, 0]] & on[segments[:, 1]]] if len(segments) else segments
+    if len(segments):
+        length = np.linalg.norm(nodes[segments[:, 1]] - nodes[segments[:, 0]], axis=1)
+        np.add.at(share, segments.ravel(), np.repeat(0.5 * length, 2))
+    return kappa_per_length * share

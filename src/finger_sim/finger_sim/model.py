@@ -114,6 +114,10 @@ class StepResult:
 
 
 STATIC_RTOL = 1e-10
+RESOLVED_STEP = 1e-12
+"""A Newton step shorter than this fraction of the largest coordinate (0.1 pm on the finger) ends
+the iteration as converged: its residual is then round-off (2026-12-24: a 0 Pa release on the
+8k-node model stalled at 7.2e-8 N against newton_atol 1e-9 N, its steps 7e-18 m)."""
   # the bending mode is soft: a static residual of 1e-6 leaves ~0.02 deg of angle
 
 
@@ -153,17 +157,13 @@ class FingerModel:
             self.contact_pairs = contact.ContactPairs(np.zeros(0, np.int64), np.zeros((0, 2), np.int64))
         self._pair_nodes = np.ascontiguousarray(
             np.column_stack([self.contact_pairs.node, self.contact_pairs.seg]).astype(np.int64).reshape(-1, 3))
-        self._kappa = k.stiffness * c.material.young * depth
         self._dhat = k.activation_distance
+        # the barrier per unit wall length, spread over the boundary nodes by their share of the wall
+        self._tributary = tributary = contact.node_stiffness(m.nodes, segments, self.contact_pairs.node, 1.0)  # [m]
+        self._kappa = contact.per_length_stiffness(c.material.young, depth, self._dhat, k.stiffness) * tributary
         self.pattern = pat = assembly.make_pattern(m.n_nodes, m.connectivity, m.clamped, (self._pair_nodes,))
         self._pair_slots = assembly.block_slots(pat, self._pair_nodes)
         self._pair_hess = np.zeros((len(self._pair_nodes), 6, 6))
-        # each boundary node's share of the wall [m], for the contact pressure
-        tributary = np.zeros(m.n_nodes)
-        if len(segments):
-            seg_len = np.linalg.norm(m.nodes[segments[:, 1]] - m.nodes[segments[:, 0]], axis=1)
-            np.add.at(tributary, segments.ravel(), np.repeat(0.5 * seg_len, 2))
-        self._tributary = tributary
         self.node_mass = node_mass = assembly.lumped_mass(e, c.material.density, m.n_nodes)
         self.mass_free = np.repeat(node_mass, 2)[pat.dof_of_free]
         self._total_mass = float(node_mass.sum())
@@ -494,6 +494,11 @@ class FingerModel:
                 data += (beta * c_v) * K_n
             self.add_pressure_stiffness(data, p)
             step = self._solve(data, -r)
+            if newton and np.abs(step).max() <= RESOLVED_STEP * np.abs(x).max():
+                # x is resolved: what is left of the residual is round-off, the stage matrix (its
+                # damping beta K / h large on short substeps) times a few ulps of x
+                self._converged_tangent = (None, None)  # data holds the whole stage matrix now
+                return x, it - 1
             far = newton and rnorm > 1e-3 * ref
             if far and not np.dot(r, step) < 0.0:
                 step = self._descent_step(data, r)

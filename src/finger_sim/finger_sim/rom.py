@@ -152,7 +152,8 @@ class ReducedFinger:
         self._pair_node = np.ascontiguousarray(self._pair_local[:, 0])
         self._pair_seg = np.ascontiguousarray(self._pair_local[:, 1:])
         self._GT = np.ascontiguousarray(self.G.reshape(-1, r).T)  # (r, 4 m): one BLAS product per sum
-        self._dhat, self._kappa = full._dhat, full._kappa
+        self._dhat = full._dhat
+        self._kappa = np.ascontiguousarray(full._kappa[self._contact_nodes]) if len(pairs) else np.zeros(0)
         # the pairs near the walls' positions at an anchor, kept from stage to stage (rom_kernels.near_step)
         self._anchor = np.full((len(self._contact_nodes), 2), np.inf)
         self._near = self._pair_local[:0].copy()
@@ -472,6 +473,9 @@ def main(argv=None) -> int:
                     help="a setting of the full model, e.g. mesh_order=2 (YAML values; repeatable)")
     ap.add_argument("--modes", type=int, default=30)
     ap.add_argument("--tolerance", type=float, default=1e-3, help="relative force error of the cubature")
+    ap.add_argument("--fitted-snapshots", type=int, default=200,
+                    help="snapshots the cubature is fitted on, evenly spread (default 200; memory: this times "
+                         "modes times quadrature points doubles)")
     args = ap.parse_args(argv)
     import yaml
 
@@ -488,7 +492,9 @@ def main(argv=None) -> int:
         full = FingerModel(config)
         print(f"finger_rom: full model {full.mesh.n_nodes} nodes, order {config.mesh_order}, contact "
               f"{'on' if config.contact.enabled else 'off'}, {config.solver.scheme}; collecting snapshots", flush=True)
-        rom = build_rom(full, args.modes, args.tolerance, progress=True)
+        if not 1 <= args.fitted_snapshots <= 100_000:
+            raise ConfigError(f"--fitted-snapshots {args.fitted_snapshots}: must be in [1, 100000]")
+        rom = build_rom(full, args.modes, args.tolerance, max_snapshots=args.fitted_snapshots, progress=True)
         check = compare(full, rom, validation_history(config.limits.p_max, config.solver.dt))
         rom.save(args.out)
     except (FingerSimError, OSError, yaml.YAMLError) as exc:

@@ -86,8 +86,9 @@ def contact_positions(q, X_c, phi_c, out):
 
 @nb.njit(cache=True)
 def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
-    """The barrier over every candidate pair at the wall positions xc: returns its energy [J] and
-    adds its reduced gradient (r,) and, with_hessian, its exact reduced Hessian Phi^T H Phi (r, r).
+    """The barrier over every candidate pair at the wall positions xc (contact.energy's, kappa
+    (n_wall,) per wall node): returns its energy [J] and adds its
+    reduced gradient (r,) and, with_hessian, its exact reduced Hessian Phi^T H Phi (r, r).
     Only active pairs (d < dhat) cost more than a distance; inf as soon as one pair touches. The
     Hessian is one BLAS product over the active pairs, B^T (H B) with B the pairs' 6 x r rows of
     Phi stacked: a scalar loop over each pair's r x r block cost 70 % of a Newton iteration."""
@@ -109,14 +110,14 @@ def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
             return np.inf
         d = contact._distance_derivs(xc[i, 0], xc[i, 1], xc[a, 0], xc[a, 1], xc[b, 0], xc[b, 1], g, H)
         b0, b1, b2 = contact.barrier_derivatives(d, dhat)
-        total += b0
+        total += kappa[i] * b0
         row = 6 * active if with_hessian else 0
         for n in range(3):
             node = pairs[k, n]
             for c in range(2):
                 for j in range(r):
                     B[row + 2 * n + c, j] = phi_c[node, c, j]
-        k1 = kappa * b1
+        k1 = kappa[i] * b1
         for j in range(r):
             t = 0.0
             for e in range(6):
@@ -124,7 +125,7 @@ def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
             grad[j] += k1 * t
         if not with_hessian:
             continue
-        k2 = kappa * b2
+        k2 = kappa[i] * b2
         for e in range(6):
             for f in range(6):
                 Hp[e, f] = k2 * g[e] * g[f] + k1 * H[e, f]
@@ -138,7 +139,7 @@ def reduced_contact(xc, phi_c, pairs, dhat, kappa, grad, hess, with_hessian):
     if with_hessian and active:
         n = 6 * active
         hess += np.ascontiguousarray(B[:n].T) @ HB[:n]
-    return kappa * total
+    return total
 
 
 @nb.njit(cache=True)

@@ -10,8 +10,8 @@ import triangle
 
 from finger_sim.contact import (BARRIER_CURVATURE_AT_HALF, ContactPairs, add_gradient_and_hessian, barrier,
                                 barrier_derivatives, boundary_arc_lengths, energy, find_candidates, max_step,
-                                min_distance, pair_distances, pair_forces, point_segment_distance,
-                                point_segment_distance_derivatives, suggest_stiffness)
+                                min_distance, node_stiffness, pair_distances, pair_forces,
+                                per_length_stiffness, point_segment_distance, point_segment_distance_derivatives)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -195,7 +195,8 @@ def _random_active_config(rng, dhat):
 
 def test_energy_gradient_and_hessian_match_finite_differences_of_energy():
     rng = np.random.default_rng(5)
-    dhat, kappa = 1.5, 2.0
+    dhat = 1.5
+    kappa = 2.0 * (1.0 + np.arange(6) / 6)  # per node, unequal: each node's own weight is used
     regions_seen = set()
     for _ in range(6):
         x, pairs = _random_active_config(rng, dhat)
@@ -223,7 +224,7 @@ def test_energy_gradient_and_hessian_match_finite_differences_of_energy():
 
 def test_exact_hessian_is_indefinite_and_projection_is_psd():
     rng = np.random.default_rng(6)
-    dhat, kappa = 1.5, 1.0
+    dhat, kappa = 1.5, np.ones(6)
     saw_negative = False
     for _ in range(5):
         x, pairs = _random_active_config(rng, dhat)
@@ -246,14 +247,14 @@ def test_exact_hessian_is_indefinite_and_projection_is_psd():
 
 
 def test_inactive_pairs_forces_and_touching():
-    dhat, kappa = 0.1, 3.0
+    dhat, kappa = 0.1, np.array([1.0, 1.0, 3.0, 3.0, 2.0, 1.0])
     x = np.array([[0.0, 0.0], [1.0, 0.0], [0.4, 0.05], [0.5, 0.2], [1.03, 0.04], [0.7, 0.0]])
     pairs = ContactPairs(np.array([2, 3, 4]), np.array([[0, 1], [0, 1], [0, 1]]))
     d = pair_distances(x, pairs.node, pairs.seg)
     np.testing.assert_allclose(d, [0.05, 0.2, 0.05], rtol=1e-12)
     assert min_distance(x, pairs.node, pairs.seg) == pytest.approx(0.05)
     f = pair_forces(x, pairs.node, pairs.seg, dhat, kappa)
-    expect = [-kappa * barrier_derivatives(di, dhat)[1] for di in d]
+    expect = [-kappa[i] * barrier_derivatives(di, dhat)[1] for i, di in zip(pairs.node, d)]
     np.testing.assert_allclose(f, expect, rtol=1e-14)
     assert f[1] == 0.0 and f[0] > 0 and f[2] > 0
     g, hess = _energy_grad(x, pairs, dhat, kappa)
@@ -278,13 +279,51 @@ def test_inactive_pairs_forces_and_touching():
     assert min_distance(x, np.zeros(0, np.int64), np.zeros((0, 2), np.int64)) == np.inf
 
 
-def test_suggest_stiffness():
-    k = suggest_stiffness(0.55e6, 0.02, 1e-4)
-    assert k == pytest.approx(0.55e6 * 0.02 / (2 * np.log(2) + 5))
-    assert k * barrier_derivatives(0.5e-4, 1e-4)[2] == pytest.approx(0.55e6 * 0.02)
-    assert suggest_stiffness(0.55e6, 0.02, 1e-4, scale=10) == pytest.approx(10 * k)
-    with pytest.raises(ValueError):
-        suggest_stiffness(-1.0, 0.02)
+def test_a_node_over_a_vertex_of_the_other_wall_counts_both_segments():
+    """The sum over pairs (contact.py's docstring says why not the nearest only): over a vertex both
+    pairs act, a d-hat beyond it one."""
+    dhat, kappa = 0.1, np.full(4, 2.0)
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 0.05]])  # node 3 above the shared vertex 1
+    pairs = ContactPairs(np.array([3, 3]), np.array([[0, 1], [1, 2]]))
+    assert energy(x, pairs.node, pairs.seg, dhat, kappa) == pytest.approx(2 * 2.0 * barrier(0.05, dhat), rel=1e-14)
+    x[3] = [1.0 + dhat, 0.05]
+    assert energy(x, pairs.node, pairs.seg, dhat, kappa) == pytest.approx(2.0 * barrier(0.05, dhat), rel=1e-14)
+
+
+@pytest.mark.parametrize("nodes_on_wall", [5, 17, 64])
+def test_the_barrier_is_an_integral_along_the_wall_whatever_the_mesh(nodes_on_wall):
+    """Two flat walls of length L a gap g < dhat apart: the energy is kappa_L L b(g) and the force
+    kappa_L L |b'(g)| for any node spacing (the per-pair barrier grew with the node count)."""
+    L, gap, dhat = 4e-3, 1.2e-5, 2e-5
+    kL = per_length_stiffness(0.55e6, 0.02, dhat, 0.1)
+    top = np.column_stack([np.linspace(0.0, L, nodes_on_wall), np.full(nodes_on_wall, gap)])
+    floor = np.array([[-1e-3, 0.0], [L + 1e-3, 0.0]])  # one segment: no vertex to count twice
+    x = np.concatenate([top, floor])
+    n = len(top)
+    wall = np.column_stack([np.arange(n - 1, 0, -1), np.arange(n - 2, -1, -1)])  # solid above: right to left
+    segs = np.concatenate([wall, n + np.array([[0, 1]])])
+    pairs = ContactPairs(np.arange(n), np.tile(n + np.array([[0, 1]]), (n, 1)))
+    kappa = node_stiffness(x, segs, pairs.node, kL)
+    assert kappa[:n].sum() == pytest.approx(kL * L, rel=1e-12) and np.all(kappa[n:] == 0.0)
+    assert energy(x, pairs.node, pairs.seg, dhat, kappa) == pytest.approx(kL * L * barrier(gap, dhat), rel=1e-12)
+    force = pair_forces(x, pairs.node, pairs.seg, dhat, kappa).sum()
+    assert force == pytest.approx(-kL * L * barrier_derivatives(gap, dhat)[1], rel=1e-12)
+
+
+def test_per_length_stiffness_is_a_layer_of_the_material_dhat_thick():
+    E, depth, dhat = 0.55e6, 0.02, 2e-5
+    kL = per_length_stiffness(E, depth, dhat)
+    assert kL * barrier_derivatives(0.5 * dhat, dhat)[2] == pytest.approx(E * depth / dhat, rel=1e-13)
+    assert per_length_stiffness(E, depth, dhat, scale=0.1) == pytest.approx(0.1 * kL)
+    # the walls stop at the same fraction of dhat whatever dhat: the pressure at s dhat is scale E |b'(s)| / b''(1/2)
+    for dh in (1e-4, 2e-5):
+        k = per_length_stiffness(E, depth, dh, 0.1)
+        s = 0.4
+        assert -k * barrier_derivatives(s * dh, dh)[1] / depth == pytest.approx(
+            0.1 * E * -barrier_derivatives(s, 1.0)[1] / BARRIER_CURVATURE_AT_HALF, rel=1e-12)
+    for bad in ((-1.0, depth, dhat), (E, 0.0, dhat), (E, depth, 0.0)):
+        with pytest.raises(ValueError):
+            per_length_stiffness(*bad)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -478,7 +517,7 @@ def test_find_candidates_on_a_comb():
     # none active at rest
     d = pair_distances(nodes, pairs.node, pairs.seg)
     assert d.min() >= 2 * MM - 1e-12 > 10 * dhat
-    assert energy(nodes, pairs.node, pairs.seg, dhat, 1.0) == 0.0
+    assert energy(nodes, pairs.node, pairs.seg, dhat, np.ones(len(nodes))) == 0.0
     # without the line-of-sight test the cavity corners pair with the slit bottom behind the wall
     blind = find_candidates(nodes, segs, radius=2.5 * MM, line_of_sight=False)
     assert len(blind) > len(pairs) and np.any(bottom[blind.seg].all(axis=1))
@@ -548,7 +587,7 @@ def test_block_pressed_on_rigid_floor_balances_the_force():
     free = np.ones(2 * n, bool)
     free[2 * nb_:] = False  # the floor is rigid
     free[2 * top[nx // 2]] = False  # no sliding: x of the top middle node
-    kappa = suggest_stiffness(E, depth, dhat)
+    kappa = node_stiffness(nodes, segs, pairs.node, per_length_stiffness(E, depth, dhat, 0.1))
     X0 = nodes.copy()
 
     def total(x):
@@ -592,7 +631,9 @@ def test_block_pressed_on_rigid_floor_balances_the_force():
     assert 0 < gap < dhat
     assert np.all(x[:nb_, 1] > 0)  # nothing went through the floor
     np.testing.assert_array_equal(x[nb_:], X0[nb_:])
-    # the contact pressure is about uniform under a uniform load: each pair carries its share
+    # the contact pressure is about uniform under a uniform load: each node carries its share of the
+    # bottom face (the corners half, not a share of the free sides)
     share = np.full(nx + 1, F / nx)
     share[[0, -1]] *= 0.5
+    np.testing.assert_allclose(kappa[pairs.node] / kappa[pairs.node].sum(), share / F, rtol=1e-12)
     np.testing.assert_allclose(forces, share, rtol=0.5)

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from finger_sim import ConfigError, FingerModel, FingerSim
+from finger_sim import model as model_module
 from finger_sim.config import linear_finger
+from finger_sim.errors import NewtonDivergenceError
 from finger_sim.pressure import loop_area
 from test_physics_fd import _full, _plus_minus, assert_pressure_derivatives
 
@@ -105,7 +107,6 @@ def test_walls_do_not_interpenetrate_up_to_p_max_and_contact_is_reported(p2_mode
     walls never cross and never come closer than the barrier lets them: the smallest gap is positive;
     the contact force and pressure are reported."""
     model = p2_model
-    slit = model.config.geometry.slit_width
     s = model.initial_state()
     gaps, forces = [], []
     for p in np.linspace(2.5e3, model.config.limits.p_max, 10):
@@ -114,7 +115,8 @@ def test_walls_do_not_interpenetrate_up_to_p_max_and_contact_is_reported(p2_mode
         gaps.append(o.min_gap)
         forces.append(o.contact_force)
         assert o.min_gap > 0 and model.contact_energy(s.x) < np.inf
-    assert min(gaps) > 0.01 * slit * 0.5  # the barrier keeps about a third of its 0.1 mm range open
+    # the barrier keeps about a third of its range open (0.007 mm of 0.02 at 25 kPa on this mesh)
+    assert min(gaps) > 0.25 * model.config.contact.activation_distance
     assert forces[0] == 0.0 and forces[-1] > 1.0 and np.all(np.diff(forces) >= -1e-9)
     sim = FingerSim(model=model)
     for _ in range(30):
@@ -213,3 +215,18 @@ def test_physical_static_curve_is_monotone_and_a_step_settles_on_it(p2_model):
     # a step's Newton tolerance (1e-6 of the load) leaves about 0.02 deg in the soft bending mode
     assert theta[-1] == pytest.approx(angles[-1], abs=1e-3)
     assert theta.max() <= angles[-1] * 1.01
+
+
+def test_newton_ends_once_its_step_resolves_x_below_a_residual_tolerance_round_off_cannot_meet(p2_model, monkeypatch):
+    """A residual tolerance below the stage's round-off (the stage matrix times a few ulps of x) is
+    met by the step instead: a release to 0 Pa converges; without that rule it stalls at 3e-10 N."""
+    tight = p2_model.config.replace(**{"solver.newton_atol": 1e-15, "solver.newton_rtol": 1e-14})
+    model = FingerModel(tight, mesh=p2_model.mesh)
+    s = model.initial_state()
+    for p in (3e3, 6e3):
+        s = model.equilibrium(s, p)
+    r = model.step(s, 0.0)
+    assert model.observe(r.state).tip_angle < model.observe(s).tip_angle
+    monkeypatch.setattr(model_module, "RESOLVED_STEP", 0.0)
+    with pytest.raises(NewtonDivergenceError, match="did not converge"):
+        model.step(s, 0.0)

@@ -37,10 +37,11 @@ def test_forward_sensitivities_match_finite_differences_of_whole_steps(moving):
     p = 8.5e3
     result = model.step(state, p)
     sens = StepSensitivity(model, state, result)
-    # the barrier is stiff where the walls nearly touch (gaps of 60 um here): a difference quotient
-    # is only accurate for state changes far below the gap, 1e-8 m here
+    # the barrier is stiff where the walls nearly touch (gaps of 10 um here): a difference quotient
+    # is only accurate for state changes far below the gap, 1e-8 m here; and a pressure change of
+    # 20 Pa already makes error control take 6 substeps instead of 5 (2026-12-24), so 0.2 Pa
     dx_dir, dv_dir = _direction(model, 1), _direction(model, 2)
-    for dp, dx, dv, eps in ((1.0, None, None, 20.0), (0.0, dx_dir, None, 1e-9), (0.0, None, dv_dir, 1e-7)):
+    for dp, dx, dv, eps in ((1.0, None, None, 0.2), (0.0, dx_dir, None, 1e-9), (0.0, None, dv_dir, 1e-7)):
         jx, jv = sens.jvp(dp, dx, dv)
         outs = []
         for sign in (1.0, -1.0):
@@ -75,18 +76,21 @@ def test_the_adjoint_is_the_transpose_of_the_forward(moving):
                                       pytest.param({"solver.tolerance": 1e-3}, id="error-controlled",
                                                    marks=pytest.mark.slow)])
 def test_the_tracking_gradient_matches_finite_differences_on_the_default_plant(stepping):
-    """Error control proposes substep lengths on a grid, so a change of 0.05 Pa leaves them as
+    """Error control proposes substep lengths on a grid, so a change of 0.01 Pa leaves them as
     they were and the gradient (which holds them fixed) is the cost's derivative there too."""
     model = _plant(**stepping).model
     commands = 5e3 + 3e3 * np.sin(np.arange(6) * 0.9)
     reference = np.radians(np.linspace(10.0, 40.0, 6))
     cost, grad = tracking_cost_and_gradient(model, model.initial_state(), commands, reference)
     for k in (0, 2, 5):
+        # 0.01 Pa: with fixed substeps the cost jumps by 1.4e-4 between 4 999.95 and 5 000.05 Pa in
+        # the first period (d-hat 0.02 mm, 2026-12-24; at 0.005 Pa the difference is the gradient to
+        # 1e-8): a difference across the jump is no derivative
         e = np.zeros(6)
-        e[k] = 0.05
+        e[k] = 0.01
         cp = tracking_cost_and_gradient(model, model.initial_state(), commands + e, reference)[0]
         cm = tracking_cost_and_gradient(model, model.initial_state(), commands - e, reference)[0]
-        assert grad[k] == pytest.approx((cp - cm) / 0.1, rel=1e-5, abs=1e-5 * np.abs(grad).max())
+        assert grad[k] == pytest.approx((cp - cm) / 0.02, rel=1e-5, abs=1e-5 * np.abs(grad).max())
 
 
 def test_a_failed_step_has_no_sensitivity():

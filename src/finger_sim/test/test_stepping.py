@@ -41,18 +41,24 @@ def test_a_newton_share_out_of_range_is_refused_naming_the_setting_and_its_limit
 def test_newton_stopped_at_a_share_of_the_tolerance_changes_the_default_plant_little_for_fewer_iterations():
     """The default plant's Newton stops once its estimated distance to the solution is 1 % of the
     error control's tolerance (and its residual is within 100 times the residual tolerance): along
-    steps to p_max and back, θ stays within 0.01° of Newton run to the residual tolerance (1.2e-4°
-    measured, 2026-12-24), in fewer iterations (793 against 903)."""
+    steps to p_max and back, θ moves by a small part of the plant's own time-stepping error (the
+    distance to 64 fixed substeps), in fewer iterations. Measured 2026-12-24 on the plant with
+    d-hat 0.02 mm: at most 0.14° (a period taken in 10 substeps instead of 11) against 2.76°, and
+    217 against 249 iterations in the first period; 1.2e-4° on the plant with d-hat 0.1 mm."""
     p_max = FingerConfig().limits.p_max
+    history = [p_max] * 6 + [0.3 * p_max] * 4 + [0.7 * p_max] * 4
     thetas, iterations = {}, {}
     for share in (0.0, FingerConfig().solver.newton_share):
         sim = FingerSim(FingerConfig().replace(**{"solver.newton_share": share}))
-        results = [sim.step(p) for p in [p_max] * 6 + [0.3 * p_max] * 4 + [0.7 * p_max] * 4]
+        results = [sim.step(p) for p in history]
         thetas[share] = np.degrees([r.observation.tip_angle for r in results])
         iterations[share] = sum(r.newton_iterations for r in results)
+    converged = FingerSim(FingerConfig().replace(**{"solver.tolerance": 0.0, "solver.substeps": 64}))
+    reference = np.degrees([converged.step(p).observation.tip_angle for p in history])
     share = FingerConfig().solver.newton_share
     assert share > 0.0
-    assert np.abs(thetas[share] - thetas[0.0]).max() < 0.01
+    moved = np.abs(thetas[share] - thetas[0.0]).max()
+    assert moved < 0.2 and moved < 0.1 * np.abs(thetas[0.0] - reference).max()
     assert iterations[share] < 0.9 * iterations[0.0]
     assert np.ptp(thetas[0.0]) > 30.0  # the history really bends the finger
 
