@@ -46,9 +46,10 @@ def sim():
 
 @pytest.mark.slow
 def test_shipped_model_tracks_a_slow_sine_closed_loop_better_than_open_loop(sim):
-    """Measured with the shipped model (200 steps from rest, sine 0.6 ± 0.2 rad at 0.1 Hz): closed
-    loop 0.86 deg mean |e| over all steps (the start from rest at 0.6 rad dominates), 0.009 deg
-    after 1 s; open loop 1.42 and 0.086 deg. The bounds leave a margin of about 2x and 5x."""
+    """Measured with the shipped model (200 steps from rest, sine 0.6 ± 0.2 rad at 0.1 Hz; the model
+    retrained on 2026-12-24's plant): closed loop 0.233 deg mean |e| over all steps, 0.020 deg
+    after 1 s; open loop 0.474 and 0.058 deg (the model of 2026-12-18 on its own plant: 0.86 and
+    0.009 closed, 1.42 and 0.086 open). The bounds leave a margin of about 6x and 2.5x."""
     from finger_sim.reference import sine
     ref = sine(amplitude=0.2, offset=0.6, frequency=0.1, duration=10.0)
     res = {mode: track(LstmController(load_model(DEFAULT_MODEL), mode), ref, 200, sim)
