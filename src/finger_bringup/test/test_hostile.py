@@ -364,10 +364,15 @@ def answers_to(pi: LoneController, stream) -> list[tuple[int, float]]:
     ref = pi.node.create_publisher(JointTrajectory, ri.REFERENCE, ri.CONTROL_QOS)
     pi.spin(0.5)
     for stamp, reference, angle in stream:  # as in the loop: the state, then the reference its tick brings
-        state.publish(ri.state_msg(stamp, angle, 0.0, 0.0))
-        ref.publish(ri.reference_msg(stamp, 0.05, [reference, reference]))
-        end = time.monotonic() + 10
+        end, sent = time.monotonic() + 10, -math.inf
         while not any(s == stamp for s, _ in answers) and time.monotonic() < end:
+            # sent again while unanswered, as the loop does (the simulator republishes its state, the
+            # reference publisher then resends): the two topics' messages may arrive in either order,
+            # and a new loop's reference that comes before its state is refused as far from the loop
+            if time.monotonic() - sent > 0.2:
+                state.publish(ri.state_msg(stamp, angle, 0.0, 0.0))
+                ref.publish(ri.reference_msg(stamp, 0.05, [reference, reference]))
+                sent = time.monotonic()
             pi.executor.spin_once(timeout_sec=0.01)
     return answers
 
