@@ -53,6 +53,29 @@ def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algori
     assert model.critic.optimizer.param_groups[0]["lr"] == settings.critic_learning_rate
 
 
+@pytest.mark.parametrize("kind", ["fmc", "rl"])
+def test_sac_explores_with_its_initial_std_in_every_state(sim, kind):
+    """exp(log_std_init) whatever the observation: SB3 ignores log_std_init without gSDE, and its
+    log-std layer's uniform draw explored with about 5-13 kPa increments a step, a different std
+    for every error."""
+    import torch
+
+    settings = Settings(plant="linear", mesh_nodes=COARSE, kind=kind, algorithm="sac")
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    log_std_init = settings_log_std_init(settings)
+    rng = np.random.default_rng(0)
+    observations = torch.as_tensor(rng.normal(0.0, 3.0, (16, *env.observation_space.shape)), dtype=torch.float32)
+    _, log_std, _ = model.actor.get_action_dist_params(observations)
+    assert torch.allclose(log_std, torch.full_like(log_std, log_std_init))
+
+
+def settings_log_std_init(settings: Settings) -> float:
+    from trainer.rl import sb3_arguments
+
+    return sb3_arguments(settings)["policy_kwargs"]["log_std_init"]
+
+
 def test_an_actor_with_a_bias_is_not_exported(sim):
     import torch
 

@@ -131,6 +131,17 @@ def freeze_actor_bias(model) -> None:
         layer.bias.requires_grad_(False)
 
 
+def set_initial_log_std(model, log_std: float) -> None:
+    """SAC's actor starts with the standard deviation exp(log_std) in every state. Without gSDE, SB3
+    ignores ``log_std_init`` and gives its actor a log-std layer of PyTorch's uniform draw over the
+    observation: a std of about 0.6-1.6 action bounds (5-13 kPa increments a step at 8 kPa), and
+    a different one for every error, so the first episodes were bang-bang (docs/training.md)."""
+    layer = model.actor.log_std
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.fill_(float(log_std))
+
+
 def set_actor_taps(model, taps) -> None:
     """The actor's weights (in its own units: per error_unit, over action_bound) set to ``taps``."""
     layer = actor_layer(model)

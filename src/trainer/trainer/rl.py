@@ -311,6 +311,8 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
         policy = fmc_policies.SigmoidScoresPolicy
     model = algorithm(policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                       tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
+    if settings.algorithm == "sac" and not hp.get("use_sde"):
+        fmc_policies.set_initial_log_std(model, policy_kwargs.get("log_std_init", -3.0))
     if fmc and settings.algorithm != "dqn":
         model.actor_learning_rate, model.actor_delay = actor_rate, settings.actor_delay
         model.warmup_with_actor = settings.warmup == "actor"
