@@ -68,6 +68,37 @@ def evaluation_domains() -> tuple[int, ...]:
     return domains
 
 
+PLANT_FILE = "plant.json"
+"""runs/<name>/plant.json: the plant a study's trainings were made on (``--reuse`` checks it)."""
+
+
+def study_plant(plant: str) -> dict:
+    """The plant a study trains on: its name and the fingerprint of its whole configuration."""
+    from finger_sim.config import plant_config
+    from trainer.objective import fingerprint
+
+    return dict(plant=plant, fingerprint=fingerprint(plant_config(plant)))
+
+
+def resumes_another_plant(runs: Path, plant: dict) -> str:
+    """Why ``--reuse`` must not continue the study in ``runs`` on ``plant`` ('' if it may): its
+    trainings were made on another plant (or its plant is not recorded), and mixing them with new
+    ones would put rows of two plants in one table."""
+    path = Path(runs) / PLANT_FILE
+    try:
+        earlier = json.loads(path.read_text())
+    except FileNotFoundError:
+        return (f"{runs}: its trainings do not record their plant ({path} is missing): --reuse continues "
+                f"only a study of the same plant; choose another --name, or drop --reuse to train again")
+    except (OSError, ValueError) as exc:
+        return f"{path}: unreadable ({exc}); choose another --name, or drop --reuse to train again"
+    if earlier != plant:
+        return (f"{runs}: its trainings were made on another plant ({earlier.get('plant')!r}, fingerprint "
+                f"{earlier.get('fingerprint')}; this one {plant['plant']!r}, {plant['fingerprint']}): --reuse "
+                f"continues only a study of the same plant; choose another --name, or drop --reuse to train again")
+    return ""
+
+
 def _say(message: str) -> None:
     print(f"[reproduce {time.strftime('%H:%M:%S')}] {message}", flush=True)
 
@@ -318,12 +349,19 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
             return 2
     seed_list = list(range(first_seed, first_seed + seeds))
     runs, bags, results = Path(runs) / name, Path(bags) / name, Path(results) / name
-    for d in (runs, bags, results):
-        d.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    timing: dict = {}
     cache = runs / "trained.json"
     trained = json.loads(cache.read_text()) if reuse and cache.is_file() else {}
+    this_plant = study_plant(plant)
+    if trained:
+        problem = resumes_another_plant(runs, this_plant)
+        if problem:  # before anything is written: the study's folders stay as they were
+            print(f"finger reproduce: {problem}", file=sys.stderr)
+            return 2
+    for d in (runs, bags, results):
+        d.mkdir(parents=True, exist_ok=True)
+    (runs / PLANT_FILE).write_text(json.dumps(this_plant, indent=1) + "\n")
+    t0 = time.perf_counter()
+    timing: dict = {}
     validation_seeds = tuple(budget["validation_seeds"] or VALIDATION_SEEDS)
     _say(f"{name}: budget {budget_name}, seeds {', '.join(map(str, seed_list))}, controllers {', '.join(keys)}")
     try:

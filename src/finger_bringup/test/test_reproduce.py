@@ -74,3 +74,23 @@ def test_bad_arguments_get_one_line(tmp_path, args, needle):
     done = _reproduce(tmp_path, "--quick", *args, timeout=120)
     assert done.returncode == 2 and needle in done.stderr and "Traceback" not in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_a_study_resumed_on_another_plant_is_one_line_and_writes_nothing(tmp_path):
+    """--reuse of trainings made on the physical finger, asked on the linear plant: one line, and
+    the study's folder is left as it was (no new bag, report or plant record)."""
+    from finger_bringup.reproduce import PLANT_FILE, study_plant
+
+    runs = tmp_path / "runs" / "r"
+    runs.mkdir(parents=True)
+    (runs / "trained.json").write_text(json.dumps({"pi/s0": {"file": "./pi.yaml"}}) + "\n")
+    (runs / PLANT_FILE).write_text(json.dumps(study_plant("physical")) + "\n")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    done = _reproduce(tmp_path, "--quick", "--reuse", "--plant", "linear", timeout=120)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "its trainings were made on another plant ('physical'" in done.stderr
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    (runs / PLANT_FILE).unlink()  # a study that does not record its plant is not resumed either
+    done = _reproduce(tmp_path, "--quick", "--reuse", "--plant", "linear", timeout=120)
+    assert done.returncode == 2 and "do not record their plant" in done.stderr, done.stderr
