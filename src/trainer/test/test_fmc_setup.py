@@ -76,6 +76,20 @@ def settings_log_std_init(settings: Settings) -> float:
     return sb3_arguments(settings)["policy_kwargs"]["log_std_init"]
 
 
+def test_an_actor_validated_before_is_not_run_again(tmp_path):
+    """While the actor waits out actor_delay it is the initial one, bit for bit: its validations after
+    episodes 2 and 3 are episode 1's score, and cost (and count) no plant samples."""
+    from trainer.rl import train
+
+    settings = _settings(episodes=3, validation_seeds=(1000,), validate_every=1, learning_starts=64,
+                         gradient_steps=1, actor_delay=100_000)
+    summary = train(settings, tmp_path, "waiting", progress=False)
+    rows = (tmp_path / "waiting" / "curve.csv").read_text().splitlines()[1:]
+    scores = {row.split(",")[7] for row in rows}
+    assert len(rows) == 3 and len(scores) == 1, rows  # validated after every episode, one score
+    assert summary["validation_samples"] == 400 and summary["samples"] == 1200 + 400
+
+
 def test_an_actor_with_a_bias_is_not_exported(sim):
     import torch
 

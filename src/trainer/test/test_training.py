@@ -43,9 +43,14 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
     history = [float(r["validation_excess_deg"]) for r in rows]  # validated after the first and the last
     assert summary["best"]["validation_excess_deg"] == pytest.approx(min(history))
     assert float(rows[0]["rms_step_kpa"]) >= 0.0  # the chatter the score charges for, beside the error
-    # every validation sample is counted: 1 reference x 400 steps after episodes 1 and 2
-    assert [int(r["validation_samples"]) for r in rows] == [400, 800]
-    assert summary["samples"] == summary["env_steps"] + 800 == summary["best"]["samples"] + 800 * (summary["best"]["episode"] == 1)
+    # every validation sample is counted: 1 reference x 400 steps after episodes 1 and 2; an FMC actor
+    # of DDPG or SAC waits out actor_delay (2 000 samples), so episode 2's validation is episode 1's
+    # actor, bit for bit, and is not run again
+    validation = [int(r["validation_samples"]) for r in rows]
+    assert validation == ([400, 400] if kind == "fmc" and algorithm != "dqn" else [400, 800])
+    assert summary["samples"] == summary["env_steps"] + validation[-1]
+    best = summary["best"]
+    assert best["samples"] == best["env_steps"] + validation[best["episode"] - 1]
     for n in (400, 800):  # the sample-efficiency checkpoints: the best so far, in the deployable format
         assert (folder / "checkpoints" / f"{n}{'.yaml' if kind == 'fmc' else ''}").exists()
         assert summary["checkpoints"][n]["best"]["env_steps"] <= n

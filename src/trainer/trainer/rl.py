@@ -361,6 +361,19 @@ def fmc_of(model, env: FingerTrackingEnv, provenance: dict | None = None):
                                   provenance=provenance or {})
 
 
+def acting_parameters(model) -> bytes:
+    """A digest of every parameter of what acts in validation: the actor (DDPG, SAC) or the
+    Q-network (DQN), names and values bit for bit."""
+    import hashlib
+
+    net = model.actor if getattr(model, "actor", None) is not None else model.q_net
+    digest = hashlib.sha256()
+    for name, tensor in net.state_dict().items():
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().numpy().tobytes())
+    return digest.digest()
+
+
 def controller_of(model, env: FingerTrackingEnv, settings: Settings):
     """The deployable controller core of the model (what the node will run), for validation."""
     if settings.kind == "fmc":
@@ -415,6 +428,8 @@ class TrainingRun:
     checkpoints: dict = field(default_factory=dict)
     last_env_steps: int = 0
     """The environment steps at the previous episode's end (which checkpoints it passed)."""
+    validated: dict = field(default_factory=dict)
+    """Evaluations by acting_parameters: an actor validated before, bit for bit, is not run again."""
 
     # the callback's hook
     def episode_done(self, model, mean_reward: float, env_steps: int):
@@ -427,7 +442,13 @@ class TrainingRun:
                     or n == 1 or n == self.settings.episodes)
         val = excess = chatter = math.nan
         if validate:
-            e = self.objective.evaluate(controller_of(model, self.env, self.settings))
+            # the plant and the references are deterministic, so an actor validated before (an FMC
+            # actor waiting out actor_delay is the initial one, bit for bit) has that score again,
+            # without running the plant: no samples are spent on it, and none are counted
+            key = acting_parameters(model)
+            e = self.validated.get(key)
+            if e is None:
+                e = self.validated[key] = self.objective.evaluate(controller_of(model, self.env, self.settings))
             val, chatter, excess = geometric_mean(e.errors), geometric_mean(e.chatter), e.score
         wall = time.perf_counter() - self.t0
         score = -mean_reward if self.settings.selection == "episode" else excess
