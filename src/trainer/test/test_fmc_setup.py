@@ -14,7 +14,7 @@ from finger_sim.config import linear_finger
 from fmc_controller import FiniteMemoryController, WeightsFileError, load_weights, pi_controller, save_weights
 from fmc_controller.fmc import FmcState
 from trainer.envs import CONTEXT
-from trainer.rl import REFERENCE_PI, Settings, fmc_of, make_env, make_model, pi_taps
+from trainer.rl import ACTOR_LEARNING_RATE, REFERENCE_PI, Settings, fmc_of, make_env, make_model, pi_taps
 
 COARSE = 150
 
@@ -49,7 +49,7 @@ def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algori
     trained = fmc_of(model, env)
     assert trained.bias == 0.0 and trained.weights != start.weights  # trained, and the bias stayed out
     # two rates: the actor's own, the critic's from the schedule
-    assert model.actor.optimizer.param_groups[0]["lr"] == settings.actor_learning_rate
+    assert model.actor.optimizer.param_groups[0]["lr"] == ACTOR_LEARNING_RATE[algorithm]
     assert model.critic.optimizer.param_groups[0]["lr"] == settings.critic_learning_rate
 
 

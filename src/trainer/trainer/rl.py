@@ -122,19 +122,24 @@ class Settings:
     noise; 'uniform': SB3's uniform random actions (bang-bang increments of +-action_bound)."""
     gradient_steps: int = field(default=4, metadata=dict(range=(1, 100)))
     """Updates per sample (every algorithm's train_freq is 1 step)."""
-    actor_learning_rate: float = field(default=1e-4, metadata=dict(range=(1e-8, 1.0)))
-    """Adam's rate for the FMC actor (DDPG, SAC); each step moves the taps by about this much (per
-    degree, in units of action_bound), so it must be small against the PI's taps. Measured here: the
-    physical finger's PI taps are about 0.08 in these units."""
+    actor_learning_rate: float | None = field(default=None, metadata=dict(range=(1e-8, 1.0)))
+    """Adam's rate for the FMC actor (DDPG, SAC); None: the algorithm's own, ACTOR_LEARNING_RATE
+    (DDPG 1e-5, SAC 1e-4). Each step moves the taps by about this much (per degree, in units of
+    action_bound), and there are gradient_steps of them a sample, so it must be small against the
+    PI's taps: about 0.08 in these units on the physical finger. Measured there (seed 0, 2026-12-24):
+    FMC-DDPG at 1e-4 went from the PI's 0.46 deg on validation to 40 deg within three episodes of
+    the actor's first update (docs/training.md)."""
     actor_delay: int = field(default=2000, metadata=dict(range=(0, 10**7), unit="samples"))
     """FMC actors (DDPG, SAC): samples before the actor learns at all (the critic learns from the first
     batch): until the critic knows the initial actor's values its gradient undoes the PI the actor
     starts as (benchmarks/ablate_fmc.py)."""
     critic_learning_rate: float = field(default=1e-3, metadata=dict(range=(1e-8, 1.0)))
     """Adam's rate for the critics (and DQN's Q-network, FMC kind)."""
-    exploration_sigma: float = field(default=0.015, metadata=dict(range=(0.0, 1.0), unit="of action_bound"))
-    """DDPG's Gaussian action noise (0.015 * 8 kPa = 120 Pa a step): it adds to an increment, so it
-    accumulates into a random walk of the pressure."""
+    exploration_sigma: float = field(default=0.05, metadata=dict(range=(0.0, 1.0), unit="of action_bound"))
+    """DDPG's Gaussian action noise (0.05 * 8 kPa = 400 Pa a step): it adds to an increment, so it
+    accumulates into a random walk of the pressure; with less (0.015) the critic's slope in the
+    action, which is all the actor learns from, was too poorly known on the physical finger and the
+    actor's updates took it from the PI's 0.46 deg on validation to 5 deg (docs/training.md)."""
     reward_normalisation: bool = True
     """The agent learns from (1 - gamma) (r - floor) / -floor, in [0, 1 - gamma] per step, so that
     returns lie in [0, 1] (needed by FMC-DQN's sigmoid scores, and the critics' scale for every
@@ -228,6 +233,12 @@ DDPG, SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps ab
 noise), and a short horizon (gamma 0.9, about the finger's rise time of 10-15 steps)."""
 
 
+ACTOR_LEARNING_RATE = {"ddpg": 1e-5, "sac": 1e-4}
+"""The FMC actor's Adam rate where ``Settings.actor_learning_rate`` is None. SAC's stochastic actor
+improved on the PI at 1e-4 (validation excess 0.491 -> 0.454 deg in 60 episodes); DDPG's
+deterministic one followed its critic's slope off the PI at 1e-4 (docs/training.md)."""
+
+
 def sb3_arguments(settings: Settings) -> dict:
     """The SB3 constructor arguments of a training (plus this project's ``noise`` and
     ``actor_learning_rate``): DEFAULTS, the FMC kind's named settings, then ``hyperparameters``."""
@@ -238,7 +249,8 @@ def sb3_arguments(settings: Settings) -> dict:
         if settings.algorithm == "ddpg":
             hp["noise"] = settings.exploration_sigma
         if settings.algorithm in ("ddpg", "sac"):
-            hp["actor_learning_rate"] = settings.actor_learning_rate
+            hp["actor_learning_rate"] = (ACTOR_LEARNING_RATE[settings.algorithm] if settings.actor_learning_rate is None
+                                         else settings.actor_learning_rate)
         if settings.algorithm == "dqn" and settings.dqn_hidden_units:
             hp["policy_kwargs"] = dict(net_arch=[settings.dqn_hidden_units], activation_fn="sigmoid")
     hp.update(settings.hyperparameters)
