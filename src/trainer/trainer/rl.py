@@ -126,7 +126,7 @@ class Settings:
     """Adam's rate for the FMC actor (DDPG, SAC); None: the algorithm's own, ACTOR_LEARNING_RATE
     (DDPG 1e-5, SAC 1e-4). Each step moves the taps by about this much (per degree, in units of
     action_bound), and there are gradient_steps of them a sample, so it must be small against the
-    PI's taps: about 0.08 in these units on the physical finger. Measured there (seed 0, 2026-12-24):
+    PI's taps (about 0.08 in these units on the physical finger). Measured there (seed 0, 2026-12-24):
     FMC-DDPG at 1e-4 went from the PI's 0.46 deg on validation to 40 deg within three episodes of
     the actor's first update (docs/training.md)."""
     actor_delay: int = field(default=2000, metadata=dict(range=(0, 10**7), unit="samples"))
@@ -137,9 +137,10 @@ class Settings:
     """Adam's rate for the critics (and DQN's Q-network, FMC kind)."""
     exploration_sigma: float = field(default=0.05, metadata=dict(range=(0.0, 1.0), unit="of action_bound"))
     """DDPG's Gaussian action noise (0.05 * 8 kPa = 400 Pa a step): it adds to an increment, so it
-    accumulates into a random walk of the pressure; with less (0.015) the critic's slope in the
-    action, which is all the actor learns from, was too poorly known on the physical finger and the
-    actor's updates took it from the PI's 0.46 deg on validation to 5 deg (docs/training.md)."""
+    accumulates into a random walk of the pressure, but the critic's slope in the action is all
+    DDPG's actor learns from. Measured on the physical finger with 0.015: that slope was too poorly
+    known, and the actor's updates took it from the PI's 0.46 deg on validation to 5 deg
+    (docs/training.md)."""
     reward_normalisation: bool = True
     """The agent learns from (1 - gamma) (r - floor) / -floor, in [0, 1 - gamma] per step, so that
     returns lie in [0, 1] (needed by FMC-DQN's sigmoid scores, and the critics' scale for every
