@@ -1,11 +1,11 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -4.280182361602783
-- 1.4509459733963013
-- 0.4728391766548157
-- -0.2981431782245636
-- -0.038045547902584076
+- -4.25
+- 0.25
+- 0.0
+- 0.0
+- 0.0
 bias: 0.0
 activation: tanh
 scale: 8000.0
@@ -16,8 +16,9 @@ provenance:
   algorithm: FMC-DDPG (stable-baselines3 DDPG, single-layer actor)
   run: job
   seed: 0
-  training_samples: 20800
-  episodes: 52
+  training_samples: 400
+  samples_with_validation: 2800
+  episodes: 1
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -29,13 +30,15 @@ provenance:
   - 1005
   validate_every: 4
   best:
-    episode: 52
-    env_steps: 20800
-    wall_time_s: 1338.41
-    mean_episode_reward: -0.7006094427212008
-    validation_error_deg: 0.9274477804589691
-    validation_excess_deg: 0.6621629890690728
-  date: '2026-12-18'
+    episode: 1
+    env_steps: 400
+    samples: 2800
+    wall_time_s: 14.9
+    mean_episode_reward: -0.07821905047085079
+    validation_error_deg: 0.459740123660485
+    validation_excess_deg: 0.4910378493507848
+    rms_step_kpa: 0.33213589443716385
+  date: '2026-12-24'
   complete: true
   interrupted: false
   config:
@@ -55,22 +58,31 @@ provenance:
     - 3200.0
     reward_floor: -1.0
     reward: squared
+    actor_init: pi
+    initial_gains:
+    - 2000.0
+    - 640000.0
+    critic_inputs: context
+    reward_normalisation: true
+    warmup: actor
+    actor_delay: 2000
     mesh_nodes: 8000
+    plant: physical
     sb3:
-      learning_rate: 0.003
       gamma: 0.9
       batch_size: 256
-      learning_starts: 400
-      noise: 0.05
       policy_kwargs:
         net_arch:
           pi: []
           qf:
           - 64
           - 64
-  converted: '2026-12-23: bias 0.0008861655951477587 set to 0 (the paper''s FMC has
-    none; a bias in an increment law is a constant ramp of the pressure); weights
-    as trained'
+      learning_rate: 0.001
+      learning_starts: 256
+      train_freq: 1
+      gradient_steps: 4
+      noise: 0.015
+      actor_learning_rate: 0.0001
 manifest:
-  content: 0806fa07a4d4e71aa6185bb52c10d4f3c7ecedf3be07a1f5384e1809ce8cd5fa
+  content: 8f04697d91090935fffe002c57c2eddd49a540b42382e5aab508496521275a6d
   files: {}

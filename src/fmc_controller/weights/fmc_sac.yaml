@@ -1,11 +1,11 @@
 schema: fmc_weights/1
 memory_units: 4
 weights:
-- -4.674124717712402
-- 0.5685484409332275
-- 0.6388603448867798
-- -0.062140267342329025
-- 0.02008315548300743
+- -4.281940460205078
+- 0.36384525895118713
+- 0.3722097873687744
+- -0.2289855033159256
+- -0.275643914937973
 bias: 0.0
 activation: tanh
 scale: 8000.0
@@ -16,8 +16,9 @@ provenance:
   algorithm: FMC-SAC (stable-baselines3 SAC, single-layer actor)
   run: job
   seed: 0
-  training_samples: 17600
-  episodes: 44
+  training_samples: 14400
+  samples_with_validation: 45600
+  episodes: 36
   episodes_run: 60
   selection: validation
   validation_seeds:
@@ -29,13 +30,15 @@ provenance:
   - 1005
   validate_every: 4
   best:
-    episode: 44
-    env_steps: 17600
-    wall_time_s: 795.07
-    mean_episode_reward: -0.7284376251625371
-    validation_error_deg: 0.8137768035240912
-    validation_excess_deg: 0.5358369095435804
-  date: '2026-12-18'
+    episode: 36
+    env_steps: 14400
+    samples: 45600
+    wall_time_s: 561.87
+    mean_episode_reward: -0.08250973002348375
+    validation_error_deg: 0.4212992301988823
+    validation_excess_deg: 0.45027859741581
+    rms_step_kpa: 0.31114783095878923
+  date: '2026-12-24'
   complete: true
   interrupted: false
   config:
@@ -55,12 +58,19 @@ provenance:
     - 3200.0
     reward_floor: -1.0
     reward: squared
+    actor_init: pi
+    initial_gains:
+    - 2000.0
+    - 640000.0
+    critic_inputs: context
+    reward_normalisation: true
+    warmup: actor
+    actor_delay: 2000
     mesh_nodes: 8000
+    plant: physical
     sb3:
-      learning_rate: 0.003
       gamma: 0.9
       batch_size: 256
-      learning_starts: 400
       target_entropy: -3.0
       policy_kwargs:
         net_arch:
@@ -69,9 +79,11 @@ provenance:
           - 64
           - 64
         log_std_init: -3.0
-  converted: '2026-12-23: bias 0.0020333381835371256 set to 0 (the paper''s FMC has
-    none; a bias in an increment law is a constant ramp of the pressure); weights
-    as trained'
+      learning_rate: 0.001
+      learning_starts: 256
+      train_freq: 1
+      gradient_steps: 4
+      actor_learning_rate: 0.0001
 manifest:
-  content: 7c4ac2bcdf6873e4f4a8139c50dfefa268855e2496deab03601e1225adb62eee
+  content: 6745a50ea61796c00283f8c7fd7cc0a3c612f40868f36b59a86af60a1da41aff
   files: {}
