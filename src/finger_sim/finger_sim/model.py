@@ -301,11 +301,13 @@ class FingerModel:
         self.check_state(state)
         return requested, p, why
 
-    def step(self, state: FingerState, command: float) -> StepResult:
-        """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+    def step(self, state: FingerState, command: float, record: list | None = None) -> StepResult:
+        """Advance one control period under a pressure command [Pa]; ``state`` is not modified.
+        ``record``, a list, receives each accepted substep's stages (finger_sim.stepping.advance),
+        which StepSensitivity differentiates without stepping again."""
         requested, p, why = self.accept(state, command)
         s = self.config.solver
-        period = advance(self, s, state, state.x, state.v, p, state.substep)
+        period = advance(self, s, state, state.x, state.v, p, state.substep, record=record)
         new = FingerState(period.x, period.v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
         mj = self.min_J(new)
         if not mj > 0.0:

@@ -299,16 +299,17 @@ class ReducedFinger:
         return float(t)
 
     # ---- stepping --------------------------------------------------------------------------------
-    def step(self, state: FingerState, command: float) -> StepResult:
-        """Advance one control period under a pressure command [Pa]; ``state`` is not modified."""
+    def step(self, state: FingerState, command: float, record: list | None = None) -> StepResult:
+        """Advance one control period under a pressure command [Pa]; ``state`` is not modified.
+        ``record``: as FingerModel.step's, in q."""
         with one_blas_thread():
-            return self._step(state, command)
+            return self._step(state, command, record)
 
-    def _step(self, state: FingerState, command: float) -> StepResult:
+    def _step(self, state: FingerState, command: float, record: list | None = None) -> StepResult:
         requested, p, why = self.accept(state, command)
         s = self.config.solver
         q, qd = self._coordinates(state)
-        period = advance(self, s, state, q, qd, p, state.substep)
+        period = advance(self, s, state, q, qd, p, state.substep, record=record)
         new = ReducedState(self, period.x, period.v, p, state.time + s.dt, state.step + 1, self.id, period.last_substep)
         mj = self._converged[2]
         if not mj > 0.0:

@@ -74,6 +74,47 @@ def reduced_energy_force_tangent(law, q, G, GT, w, mu, lam, force, tangent, with
 
 
 @nb.njit(cache=True)
+def tangent_change(law, q, a, b, eps, G, GT, w, mu, lam):
+    """(K(q + eps a) - K(q - eps a)) b / (2 eps), K the cubature's tangent, without forming K.
+
+    F is affine in q (F_p = I + G_p q), so each point's share is w_p G_p^T (C_p(F+) - C_p(F-)) G_p b
+    with F+- = F_p +- eps G_p a: two 4 x 4 tangents a point and one BLAS product, where a central
+    difference of whole tangents takes two 30 x 1 300 x 30 products (the sensitivities' T)."""
+    m, r = G.shape[0], q.shape[0]
+    F = np.empty(4)
+    Fa = np.empty(4)
+    Gb = np.empty(4)
+    P = np.empty(4)
+    Cp = np.empty((4, 4))
+    Cm = np.empty((4, 4))
+    Fp = np.empty(4)
+    Fm = np.empty(4)
+    out = np.empty(4 * m)
+    for p in range(m):
+        _point_F(q, G, p, F)
+        for i in range(4):
+            sa = 0.0
+            sb = 0.0
+            for j in range(r):
+                sa += G[p, i, j] * a[j]
+                sb += G[p, i, j] * b[j]
+            Fa[i] = sa
+            Gb[i] = sb
+        for i in range(4):
+            Fp[i] = F[i] + eps * Fa[i]
+            Fm[i] = F[i] - eps * Fa[i]
+        stress_and_tangent(law, Fp, mu[p], lam[p], P, Cp)
+        stress_and_tangent(law, Fm, mu[p], lam[p], P, Cm)
+        scale = w[p] / (2.0 * eps)
+        for i in range(4):
+            t = 0.0
+            for k in range(4):
+                t += (Cp[i, k] - Cm[i, k]) * Gb[k]
+            out[4 * p + i] = scale * t
+    return GT @ out
+
+
+@nb.njit(cache=True)
 def contact_positions(q, X_c, phi_c, out):
     """out (n_c, 2) = the wall nodes' positions X_c + Phi_c q."""
     for c in range(X_c.shape[0]):

@@ -33,6 +33,7 @@ from . import assembly
 from .errors import FingerSimError
 from .model import SDIRK_GAMMA, FingerModel, FingerState, StepResult
 from .rom import ReducedFinger, one_blas_thread
+from .rom_kernels import tangent_change
 from .stepping import advance
 
 
@@ -64,9 +65,11 @@ class StepSensitivity:
     model. Positions and velocities are (n, 2) arrays; clamped nodes have zero derivatives (for
     the reduced model, a change of the full state acts through its projection on q).
     ``dp_dcommand`` is 1 where the command reached the finger unchanged, 0 where a limit acted.
+    ``record``: the stages ``model.step(state, command, record=record)`` filled; without it the
+    period is replayed (one more forward step) to find them. ``step_and_sensitivity`` does both.
     """
 
-    def __init__(self, model, state: FingerState, result: StepResult):
+    def __init__(self, model, state: FingerState, result: StepResult, record: list | None = None):
         s = model.config.solver
         if s.mode != "newton":
             raise SensitivityError("step sensitivities need solver.mode 'newton' (a linearised step solves no equation)")
@@ -82,16 +85,19 @@ class StepSensitivity:
         self.lin = lin = linearisation(model)
         self.scheme = s.scheme
         self.dp_dcommand = 1.0 if result.clamped == "" else 0.0
-        x, v = lin.coordinates(state)
         p = result.pressure_applied
-        record = []
-        try:  # replay the period: the same arithmetic gives the same x
-            with lin.arithmetic():
-                period = advance(model, s, state, x, v, p, state.substep, record=record)
-        except FingerSimError as exc:
-            raise SensitivityError(f"no sensitivity of a failed step: {exc}") from None
-        if not lin.same(period.x, result.state):
-            raise SensitivityError("replaying the step did not reach the result's state (another model or state?)")
+        if record is None:  # replay the period: the same arithmetic gives the same x
+            x, v = lin.coordinates(state)
+            record = []
+            try:
+                with lin.arithmetic():
+                    period = advance(model, s, state, x, v, p, state.substep, record=record)
+            except FingerSimError as exc:
+                raise SensitivityError(f"no sensitivity of a failed step: {exc}") from None
+            if not lin.same(period.x, result.state):
+                raise SensitivityError("replaying the step did not reach the result's state (another model or state?)")
+        elif not record:
+            raise SensitivityError("the record given holds no substep (pass the list model.step(..., record=) filled)")
         self._subs = []
         for h, stages in record:
             c_v = 1.0 / h if self.scheme == "euler" else 1.0 / (SDIRK_GAMMA * h)
@@ -350,8 +356,11 @@ class _ReducedLinearisation:
         if scale == 0.0 or not np.any(b):
             return np.zeros(self.n)
 
-        def central(eps):
-            return (self._tangent(d + eps * a) @ b - self._tangent(d - eps * a) @ b) / (2.0 * eps)
+        rom = self.model
+        d, a, b = (np.ascontiguousarray(v, dtype=float) for v in (d, a, b))
+
+        def central(eps):  # (K(d + eps a) - K(d - eps a)) b / (2 eps), point by point
+            return tangent_change(rom.law, d, a, b, eps, rom.G, rom._GT, rom.w, rom.mu, rom.lam)
 
         eps = 2e-5 * self.model.config.geometry.height / scale
         return (4.0 * central(0.5 * eps) - central(eps)) / 3.0
@@ -368,6 +377,14 @@ class _ReducedLinearisation:
         c, s = d0[0] * d[1] - d0[1] * d[0], d0 @ d
         g = -(s * np.array([-d0[1], d0[0]]) - c * d0) / (s * s + c * c)
         return g @ rom._tip_phi
+
+
+def step_and_sensitivity(model, state: FingerState, command: float) -> tuple[StepResult, "StepSensitivity"]:
+    """One step and its sensitivity from the same arithmetic (no replay): what a forward sweep
+    that will be differentiated takes. A failed step raises as model.step does."""
+    record: list = []
+    result = model.step(state, command, record=record)
+    return result, StepSensitivity(model, state, result, record=record)
 
 
 def tip_angle_gradient(model: FingerModel, x) -> np.ndarray:
@@ -398,8 +415,8 @@ def tracking_cost_and_gradient(model, state: FingerState, commands, reference):
     lin = linearisation(model)
     states, steps, cost = [state], [], 0.0
     for u, r in zip(commands, reference):
-        result = model.step(states[-1], u)
-        steps.append(StepSensitivity(model, states[-1], result))
+        result, sensitivity = step_and_sensitivity(model, states[-1], u)
+        steps.append(sensitivity)
         states.append(result.state)
         cost += (result.observation.tip_angle - r) ** 2
     grad = np.zeros(len(commands))

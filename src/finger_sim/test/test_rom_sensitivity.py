@@ -5,7 +5,8 @@ import pytest
 
 from finger_sim import FingerConfig, FingerSim, NewtonDivergenceError
 from finger_sim.rom import ReducedFinger
-from finger_sim.sensitivity import SensitivityError, StepSensitivity, tracking_cost_and_gradient
+from finger_sim.rom_kernels import tangent_change
+from finger_sim.sensitivity import SensitivityError, StepSensitivity, step_and_sensitivity, tracking_cost_and_gradient
 
 TIGHT = {"solver.newton_rtol": 1e-12, "solver.newton_atol": 1e-12, "solver.newton_share": 0.0, "solver.max_iterations": 60}
 
@@ -100,3 +101,28 @@ def test_a_failed_step_has_no_sensitivity():
         model.step(state, model.config.limits.p_max)
     with pytest.raises(SensitivityError, match="no sensitivity of a failed step"):
         StepSensitivity(model, state, failed.value)
+
+
+def test_the_step_s_own_record_gives_the_replay_s_sensitivities_without_stepping_again(moving):
+    model, state = moving
+    result, sens = step_and_sensitivity(model, state, 8.5e3)
+    replayed = StepSensitivity(model, state, result)  # steps the period again to find its stages
+    np.testing.assert_array_equal(result.state.q, model.step(state, 8.5e3).state.q)
+    dx, dv = _direction(model, 6), _direction(model, 7)
+    for a, b in zip(sens.jvp(0.3, dx, dv), replayed.jvp(0.3, dx, dv)):
+        np.testing.assert_array_equal(a, b)
+    gx = np.random.default_rng(8).standard_normal(state.x.shape)
+    for a, b in zip(sens.vjp(gx=gx), replayed.vjp(gx=gx)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(SensitivityError, match="holds no substep"):
+        StepSensitivity(model, state, result, record=[])
+
+
+def test_the_tangent_s_change_point_by_point_is_the_difference_of_whole_tangents(moving):
+    model, state = moving
+    q = model._coordinates(state)[0]
+    rng = np.random.default_rng(9)
+    a, b, eps = 1e-4 * rng.standard_normal(model.modes), rng.standard_normal(model.modes), 1e-3
+    whole = (model._internal(q + eps * a)[1] @ b - model._internal(q - eps * a)[1] @ b) / (2 * eps)
+    by_points = tangent_change(model.law, q, a, b, eps, model.G, model._GT, model.w, model.mu, model.lam)
+    np.testing.assert_allclose(by_points, whole, rtol=0, atol=1e-10 * np.abs(whole).max())

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from finger_sim import FingerSim, StepFailedError
-from finger_sim.sensitivity import StepSensitivity, linearisation
+from finger_sim.sensitivity import linearisation, step_and_sensitivity
 
 from .envs import RAMP_IN, blend_in
 
@@ -60,8 +60,8 @@ def loop_cost_and_gradient(sim: FingerSim, taps, scale: float, reference, steps:
         zk = float(w @ E)
         pre = u_prev + scale * math.tanh(zk)
         uk = min(max(pre, 0.0), p_max)
-        result = model.step(state, uk)  # StepFailedError: the caller's (no gradient of a failed run)
-        sens.append(StepSensitivity(model, state, result))
+        result, sensitivity = step_and_sensitivity(model, state, uk)  # StepFailedError: the caller's
+        sens.append(sensitivity)
         thetas_q.append(lin.coordinates(state)[0])
         e.append(ek), z.append(zk), m.append(1.0 if 0.0 < pre < p_max else 0.0), u.append(uk)
         state, u_prev = result.state, uk
@@ -94,9 +94,24 @@ def loop_cost_and_gradient(sim: FingerSim, taps, scale: float, reference, steps:
     return LoopGradient(cost, g_w, math.degrees(float(np.mean(np.abs(e)))), rms)
 
 
-def descend(sim: FingerSim, start_taps, scale: float, references, steps: int, iterations: int = 30,
-            progress=None) -> dict:
-    """L-BFGS-B on the mean of J over ``references`` from ``start_taps``; (taps, the history)."""
+def mean_cost_and_gradient(sim: FingerSim, taps, scale: float, references, steps: int):
+    """(mean J, mean dJ/dw) of the closed loop over ``references``; None where the finger refuses the
+    candidate (a step failed: there is no gradient of a failed run)."""
+    total, grad = 0.0, np.zeros(len(taps))
+    try:
+        for ref in references:
+            g = loop_cost_and_gradient(sim, taps, scale, ref, steps)
+            total += g.cost / len(references)
+            grad += g.gradient / len(references)
+    except StepFailedError:
+        return None
+    return total, grad
+
+
+def descend(evaluate, start_taps, iterations: int = 30, progress=None) -> dict:
+    """L-BFGS-B from ``start_taps`` on ``evaluate(taps)`` -> (cost, dcost/dtaps), or None for a
+    candidate the finger refuses (mean_cost_and_gradient, or its references spread over processes:
+    trainer.direct); returns the best taps evaluated and the history."""
     from scipy.optimize import minimize
 
     history = []
@@ -106,20 +121,16 @@ def descend(sim: FingerSim, start_taps, scale: float, references, steps: int, it
 
     def fun(y):
         taps = y * unit
-        total, grad = 0.0, np.zeros_like(y)
-        try:
-            for ref in references:
-                g = loop_cost_and_gradient(sim, taps, scale, ref, steps)
-                total += g.cost / len(references)
-                grad += g.gradient * unit / len(references)
-        except StepFailedError:
+        found = evaluate(taps)
+        if found is None:
             return 1e3, np.zeros_like(y)  # a candidate the finger refuses: uphill, no direction
+        total, grad = found
         history.append(dict(evaluation=len(history) + 1, cost=total, taps=[float(t) for t in taps]))
         if progress:
             progress(history[-1])
         if not norm:
             norm.append(total if total > 0 else 1.0)
-        return total / norm[0], grad / norm[0]
+        return total / norm[0], grad * unit / norm[0]
 
     result = minimize(fun, x0 / unit, jac=True, method="L-BFGS-B", options=dict(maxiter=iterations))
     best = min(history, key=lambda h: h["cost"])

@@ -121,7 +121,8 @@ def cmd_direct(args) -> int:
         print(f"evaluation {row['evaluation']}: mean cost {row['cost']:.4g}", flush=True)
 
     if settings.method == "adjoint":
-        result = optimise_by_gradient(kp, ki, settings.iterations, progress=step, cache=args.out)
+        result = optimise_by_gradient(kp, ki, settings.iterations, progress=step, cache=args.out,
+                                      workers=settings.workers)
     else:
         result = optimise(kp, ki, settings.evaluations, settings.workers, settings.seed, progress=progress,
                           cache=args.out)

@@ -53,7 +53,7 @@ class DirectSettings:
     evaluations: int = field(default=160, metadata=dict(range=(2, 10**6)))
     """cma: objective evaluations (each runs the six validation references, 400 steps each)."""
     workers: int = field(default=2, metadata=dict(range=(1, 1024)))
-    """processes evaluating candidates in parallel."""
+    """processes working in parallel: CMA-ES's candidates, or the references of each gradient."""
     seed: int = field(default=0, metadata=dict(range=(0, 2**32 - 1)))
     """CMA-ES's seed."""
     kp: float | None = field(default=None, metadata=dict(range=(0.0, 1e8), unit="Pa/rad"))
@@ -157,13 +157,35 @@ def optimise(kp: float, ki: float, evaluations: int = 160, workers: int = 2, see
                 validation_seeds=list(settings.validation_seeds))
 
 
+def _start_gradient_worker(config, seeds) -> None:
+    from finger_sim import FingerSim
+    from finger_sim.reference import random_training
+
+    _worker.update(sim=FingerSim(config),
+                   references=[random_training(s, duration=STEPS * config.solver.dt) for s in seeds])
+
+
+def _gradient_in_worker(job):
+    """One reference's (J, dJ/dw) in a worker, None where the finger refused the candidate."""
+    from .adjoint import mean_cost_and_gradient
+
+    taps, scale, index = job
+    return mean_cost_and_gradient(_worker["sim"], taps, scale, [_worker["references"][index]], STEPS)
+
+
 def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: Settings | None = None,
-                         progress=None, floors=None, cache: Path | None = None) -> dict:
-    """L-BFGS-B on the closed loop's exact gradient (trainer.adjoint) from the PI; the result as optimise's."""
+                         progress=None, floors=None, cache: Path | None = None, workers: int = 1) -> dict:
+    """L-BFGS-B on the closed loop's exact gradient (trainer.adjoint) from the PI; the result as optimise's.
+    ``workers`` > 1 spreads the references of each gradient over that many processes (the same
+    sums in the same order: the same search)."""
+    import multiprocessing
+
     from finger_sim import FingerSim
 
-    from .adjoint import descend
+    from .adjoint import descend, mean_cost_and_gradient
 
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
     settings = settings or Settings(kind="fmc", algorithm="ddpg")
     config = settings.config()
     x0, scale = start_point(kp, ki, settings, config.solver.dt)
@@ -173,8 +195,28 @@ def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: S
     t0 = time.perf_counter()
     start = fmc_of(x0, scale, settings, config.limits.p_max)
     start_score = objective.score(start)
-    found = descend(FingerSim(config), start.weights, settings.action_bound, objective.references, STEPS, iterations,
-                    progress)
+    bound, n = settings.action_bound, len(objective.references)
+
+    def evaluator(mapper, one):
+        def evaluate(taps):  # one reference per job, summed in their order: the same for any workers
+            parts = list(mapper(one, [(taps, bound, i) for i in range(n)]))
+            if any(part is None for part in parts):
+                return None
+            return sum(c for c, _ in parts) / n, sum(g for _, g in parts) / n
+        return evaluate
+
+    if workers == 1:
+        sim = FingerSim(config)
+
+        def one(job):
+            return mean_cost_and_gradient(sim, job[0], job[1], [objective.references[job[2]]], STEPS)
+
+        found = descend(evaluator(map, one), start.weights, iterations, progress)
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, n), mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_start_gradient_worker,
+                                 initargs=(config, list(settings.validation_seeds))) as pool:
+            found = descend(evaluator(pool.map, _gradient_in_worker), start.weights, iterations, progress)
     controller = FiniteMemoryController(tuple(found["taps"]), 0.0, "tanh", settings.action_bound, config.limits.p_max)
     score = objective.score(controller)
     if not score <= start_score:  # the smooth cost and the selection score disagree: keep what the score prefers
