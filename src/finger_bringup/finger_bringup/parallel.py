@@ -117,16 +117,19 @@ def start_ray(address: str | None = None, workers: int | None = None) -> None:
 
 def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str | None = None,
              workers: int | None = None, on_event: Callable[[str], None] | None = None,
-             on_result: Callable[[str, dict], None] | None = None) -> tuple[dict, dict]:
+             on_result: Callable[[str, dict], None] | None = None,
+             finished: dict | None = None) -> tuple[dict, dict]:
     """({job name: result}, {job name: why it is missing}); every job ends in exactly one of them.
     ``on_result(name, result)`` is called as each job's folder is in place (to keep a record that
-    survives an interrupted study)."""
+    survives an interrupted study). ``finished``: {job name: result} of jobs done before (a resumed
+    study's), which satisfy the needs of these and are not run or returned again."""
     import ray
 
     names = [j.name for j in jobs]
     if len(set(names)) != len(names):
         raise ValueError("two jobs with the same key and seed")
-    unknown = sorted({n for j in jobs for n in j.needs} - set(names))
+    finished = dict(finished or {})
+    unknown = sorted({n for j in jobs for n in j.needs} - set(names) - set(finished))
     if unknown:
         raise ValueError(f"jobs need unknown jobs: {', '.join(unknown)}")
     say = on_event or (lambda message: None)
@@ -147,9 +150,9 @@ def run_jobs(jobs: list[Job], destination: Callable[[Job], Path], address: str |
                 waiting.remove(job)
                 missing[job.name] = f"not run: it needs {', '.join(blocked)}, which is missing"
                 say(f"{job.name}: {missing[job.name]}")
-            elif all(n in results for n in job.needs):
+            elif all(n in results or n in finished for n in job.needs):
                 waiting.remove(job)
-                kwargs = job.kwargs(results) if callable(job.kwargs) else job.kwargs
+                kwargs = job.kwargs({**finished, **results}) if callable(job.kwargs) else job.kwargs
                 running[task.remote(job.fn, kwargs)] = job
                 started[job.name] = time.perf_counter()
                 say(f"{job.name}: queued")

@@ -52,6 +52,12 @@ direct_evaluations); --quick takes CMA-ES's 4 evaluations, a smoke run of the st
 own tests are trainer's)."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
+
+
+def deterministic_rows(budget: dict) -> tuple[str, ...]:
+    """DETERMINISTIC, and the direct FMC where the budget finds it by the gradient (L-BFGS-B from the
+    PI has no seed: five seeds would run the same search five times)."""
+    return DETERMINISTIC + (("fmc_direct",) if budget["direct_method"] == "adjoint" else ())
 EVALUATION_DOMAINS_VARIABLE = "FINGER_EVALUATION_DOMAINS"
 """Two comma-separated ROS domain ids in place of 71 and 72 (the tests give each session its own)."""
 
@@ -189,9 +195,11 @@ def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_se
     if "pi" in keys or "fmc_direct" in keys:
         jobs.append(Job("pi", 0, job_pi, dict(grid=budget["pi_grid"], seeds=validation_seeds, floors=floors,
                                               plant=plant)))
+    once = "fmc_direct" in deterministic_rows(budget)
     for seed in seeds:
-        if "fmc_direct" in keys:
-            jobs.append(Job("fmc_direct", seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=seed: dict(
+        if "fmc_direct" in keys and not (once and seed != seeds[0]):
+            direct_seed = 0 if once else seed  # its own name: the rows below keep this loop's seed
+            jobs.append(Job("fmc_direct", direct_seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=direct_seed: dict(
                 evaluations=budget["direct_evaluations"], iterations=budget["direct_iterations"], seed=seed,
                 method=budget["direct_method"], gains=done["pi/s0"]["gains"],
                 seeds=validation_seeds, floors=floors, plant=plant)))
@@ -214,9 +222,10 @@ def _row_job(key: str) -> str:
     return "lstm" if key in ("lstm_open", "lstm_closed") else key
 
 
-def _job_name(key: str, seed: int) -> str:
-    """The training a row's controller comes from: the PI's one grid search, else the row's job of that seed."""
-    return "pi/s0" if key == "pi" else f"{_row_job(key)}/s{seed}"
+def _job_name(key: str, seed: int, deterministic=DETERMINISTIC) -> str:
+    """The training a row's controller comes from: a deterministic row's one job (the PI's grid
+    search; the direct FMC by the gradient), else the row's job of that seed."""
+    return f"{key}/s0" if key in deterministic and key != "oracle" else f"{_row_job(key)}/s{seed}"
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -300,7 +309,7 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict, 
     items = []
     for key in keys:
         for seed in seeds:
-            result = trained.get(_job_name(key, seed))
+            result = trained.get(_job_name(key, seed, deterministic_rows(budget)))
             if not result:
                 continue
             if key.startswith(("fmc_", "rl_")) and key != "fmc_direct":
@@ -376,17 +385,18 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
             tmp.replace(cache)
 
         done, missing = run_jobs(jobs, lambda job: runs / (job.key if job.key == "pi" else f"s{job.seed}/{job.key}"),
-                                 address=address, workers=workers, on_event=_say, on_result=keep) if jobs else ({}, {})
+                                 address=address, workers=workers, on_event=_say, on_result=keep,
+                                 finished=trained) if jobs else ({}, {})
         trained.update(done)
         timing["training_s"] = round(time.perf_counter() - t_train, 1)
         stop_ray()
-        to_run = []
+        to_run, once = [], deterministic_rows(budget)
         for key in keys:
-            for seed in ([seed_list[0]] if key in DETERMINISTIC else seed_list):
+            for seed in ([seed_list[0]] if key in once else seed_list):
                 if key == "oracle":
                     to_run.append((key, seed, None))
-                elif _job_name(key, seed) in trained:
-                    to_run.append((key, seed, Path(trained[_job_name(key, seed)]["file"])))
+                elif _job_name(key, seed, once) in trained:
+                    to_run.append((key, seed, Path(trained[_job_name(key, seed, once)]["file"])))
         t_eval = time.perf_counter()
         _say(f"evaluating {len(to_run)} controllers on both references in the ROS graph")
         evaluated = _evaluate_all(to_run, bags, results, plant)
@@ -444,7 +454,7 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
         if (key, first, "test") not in evaluated:
             continue
         label, paper = PAPER[key]
-        job = trained.get(_job_name(key, first), {})
+        job = trained.get(_job_name(key, first, deterministic_rows(budget)), {})
         controllers.append(dict(key=key, label=label, bag=evaluated[(key, first, "test")],
                                 stress_bag=evaluated[(key, first, "stress")], paper=paper,
                                 training=job.get("training", {})))
@@ -460,7 +470,7 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
                          if trained.get(f"{k}/s{s}", {}).get("curve")},
                  training={f"{k}/s{s}": trained[f"{_row_job(k)}/s{s}"]["training"] for k in keys for s in seed_list
                            if f"{_row_job(k)}/s{s}" in trained},
-                 efficiency=inputs["efficiency"], missing=inputs["missing"], deterministic=list(DETERMINISTIC),
+                 efficiency=inputs["efficiency"], missing=inputs["missing"], deterministic=list(deterministic_rows(budget)),
                  job_seconds={name: r.get("job_seconds") or r.get("training", {}).get("total_wall_time_s")
                               or r.get("training", {}).get("wall_time_s") for name, r in trained.items()},
                  lstm_samples=budget["lstm_samples"])

@@ -54,6 +54,17 @@ def test_jobs_run_and_their_folders_come_back_where_the_driver_wants_them(tmp_pa
     assert all(r["pid"] != os.getpid() for r in results.values())  # in Ray's workers, not here
 
 
+def test_a_resumed_study_s_finished_jobs_satisfy_the_needs_of_the_rest(tmp_path):
+    # `finger reproduce --reuse` after the PI: the direct FMC needs pi/s0, which is not run again
+    earlier = {"a/s0": dict(text="seed 0, from before")}
+    jobs = [Job("b", 0, write, needs=("a/s0",), kwargs=lambda done: dict(text=done["a/s0"]["text"] + " + b"))]
+    results, missing = run_jobs(jobs, lambda job: tmp_path / job.key, finished=earlier)
+    assert not missing and set(results) == {"b/s0"}
+    assert Path(results["b/s0"]["file"]).read_text() == "seed 0, from before + b"
+    with pytest.raises(ValueError, match="jobs need unknown jobs: a/s0"):
+        run_jobs(jobs, lambda job: tmp_path / job.key)
+
+
 def test_a_failing_job_is_missing_with_its_reason_and_its_dependants_are_not_run(tmp_path):
     jobs = [Job("bad", 0, fail), Job("after", 0, write, dict(text="x"), needs=("bad/s0",)),
             Job("good", 0, write, dict(text="ok"))]

@@ -94,3 +94,22 @@ def test_a_study_resumed_on_another_plant_is_one_line_and_writes_nothing(tmp_pat
     (runs / PLANT_FILE).unlink()  # a study that does not record its plant is not resumed either
     done = _reproduce(tmp_path, "--quick", "--reuse", "--plant", "linear", timeout=120)
     assert done.returncode == 2 and "do not record their plant" in done.stderr, done.stderr
+
+
+def test_the_direct_fmc_by_the_gradient_is_one_job_for_every_seed_and_by_cma_es_one_a_seed():
+    from finger_bringup.reproduce import BUDGETS, _job_name, _jobs, deterministic_rows
+
+    def direct_jobs(budget):
+        return [(j.key, j.seed) for j in _jobs(["fmc_direct"], budget, [0, 1, 2], None, (1003,), "linear")
+                if j.key == "fmc_direct"]
+
+    full, quick = BUDGETS["full"], BUDGETS["quick"]
+    assert full["direct_method"] == "adjoint" and quick["direct_method"] == "cma"
+    assert direct_jobs(full) == [("fmc_direct", 0)]  # L-BFGS-B from the PI has no seed: run once
+    assert direct_jobs(quick) == [("fmc_direct", 0), ("fmc_direct", 1), ("fmc_direct", 2)]
+    assert "fmc_direct" in deterministic_rows(full) and "fmc_direct" not in deterministic_rows(quick)
+    assert _job_name("fmc_direct", 2, deterministic_rows(full)) == "fmc_direct/s0"
+    assert _job_name("fmc_direct", 2, deterministic_rows(quick)) == "fmc_direct/s2"
+    assert _job_name("pi", 2) == "pi/s0" and _job_name("fmc_sac", 2) == "fmc_sac/s2"
+    later = [(j.key, j.seed) for j in _jobs(["fmc_direct", "fmc_sac"], full, [3, 4], None, (1003,), "linear")]
+    assert sorted(later) == [("fmc_direct", 0), ("fmc_sac", 3), ("fmc_sac", 4), ("pi", 0)]  # --seed 3: the rows keep theirs
