@@ -50,8 +50,11 @@ def test_the_shipped_direct_fmc_is_of_the_ddpg_class_and_says_how_it_was_found()
     c, data = load_weights(DEFAULT.parent / "fmc_direct.yaml")
     prov = data["provenance"]
     assert c.memory_units == 4 and c.activation == "tanh" and c.scale == 8000.0  # 0.8 p_max, the DDPG's bound
-    assert prov["algorithm"].startswith("CMA-ES") and prov["validation_excess_deg"] < prov["start_validation_excess_deg"]
-    assert prov["evaluations"] == 64 and prov["training_samples"] == 64 * 6 * 400
+    # found by L-BFGS-B on the exact gradient from the PI (finger reproduce, 2026-12-24): each of its
+    # evaluations runs the six validation references, and the start and the result are scored once more
+    assert prov["algorithm"].startswith("L-BFGS-B") and prov["validation_excess_deg"] < prov["start_validation_excess_deg"]
+    assert prov["validation_seeds"] == [1000, 1001, 1002, 1003, 1004, 1005]
+    assert prov["training_samples"] == (prov["evaluations"] + 2) * 6 * 400
 
 
 @pytest.mark.parametrize("data, message", [

@@ -33,8 +33,8 @@ provenance:
     episode: 1
     env_steps: 400
     samples: 2800
-    wall_time_s: 14.9
-    mean_episode_reward: -0.07821905047085079
+    wall_time_s: 48.31
+    mean_episode_reward: -0.6003329553606169
     validation_error_deg: 0.459740123660485
     validation_excess_deg: 0.4910378493507848
     rms_step_kpa: 0.33213589443716385
@@ -81,8 +81,8 @@ provenance:
       learning_starts: 256
       train_freq: 1
       gradient_steps: 4
-      noise: 0.015
-      actor_learning_rate: 0.0001
+      noise: 0.05
+      actor_learning_rate: 1.0e-05
 manifest:
-  content: 8f04697d91090935fffe002c57c2eddd49a540b42382e5aab508496521275a6d
+  content: b3f4c938e3000496ab13aaefb8d181d7c66111bdc736b093f46a71cd6d25207e
   files: {}
