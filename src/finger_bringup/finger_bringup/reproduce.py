@@ -129,7 +129,8 @@ def job_pi(folder: Path, grid, seeds, floors, plant: str = "physical") -> dict:
         samples=result["samples"], episodes=result["evaluations"] * len(result["seeds"]),
         wall_time_s=result["wall_time_s"], algorithm="grid search of (kp, ki) on the validation objective",
         note=f"kp {b['kp']:g} Pa/rad, ki {b['ki']:g} Pa/(rad s); {result['evaluations']} gain pairs x "
-             f"{len(result['seeds'])} references of 400 steps"))
+             f"{len(result['seeds'])} references of 400 steps, {result['stopped']} pairs stopped once they "
+             f"could not win"))
 
 
 def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, plant: str = "physical",

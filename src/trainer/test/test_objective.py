@@ -30,6 +30,22 @@ def test_the_score_is_the_geometric_mean_of_the_excess_over_the_oracle(tmp_path)
     assert obj.samples == 2 * 2 * 400  # two evaluations of two references: every sample counted
 
 
+@pytest.mark.slow
+def test_a_loop_that_cannot_beat_the_score_to_beat_stops_with_a_lower_bound(tmp_path):
+    obj = ValidationObjective(CONFIG, (1000, 1003), cache=tmp_path)
+    good, ringing = pi_controller(1e4, 3.2e6, CONFIG.solver.dt), pi_controller(1.6e5, 5e7, CONFIG.solver.dt)
+    whole = obj.evaluate(ringing)
+    assert obj.evaluate(ringing, beat=1e9) == whole  # side by side and never stopped: the same figures, bit for bit
+    assert whole.stopped_after is None
+    best = obj.evaluate(good).score
+    assert best < whole.score
+    before = obj.samples
+    cut = obj.evaluate(ringing, beat=best)
+    assert 0 < cut.stopped_after < 400 and obj.samples - before == 2 * cut.stopped_after  # its steps counted
+    assert best < cut.score <= whole.score  # a bound that already loses, never above the whole figure
+    assert all(c <= w for c, w in zip(cut.errors + cut.chatter, whole.errors + whole.chatter))
+
+
 def test_the_rms_pressure_step_skips_the_start_and_is_in_kpa():
     assert objective.rms_step_kpa([0.0, 5000.0, 5000.0, 5100.0, 5000.0], skip=1) == pytest.approx(
         (2 * 100.0 ** 2 / 3) ** 0.5 / 1e3)

@@ -45,9 +45,12 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
     assert float(rows[0]["rms_step_kpa"]) >= 0.0  # the chatter the score charges for, beside the error
     # every validation sample is counted: 1 reference x 400 steps after episodes 1 and 2; an FMC actor
     # of DDPG or SAC waits out actor_delay (2 000 samples), so episode 2's validation is episode 1's
-    # actor, bit for bit, and is not run again
+    # actor, bit for bit, and is not run again; an actor that cannot beat the best stops early
     validation = [int(r["validation_samples"]) for r in rows]
-    assert validation == ([400, 400] if kind == "fmc" and algorithm != "dqn" else [400, 800])
+    stopped = rows[1]["validation_stopped_after"]
+    second = 400 + (int(stopped) if stopped else 400)
+    assert validation == ([400, 400] if kind == "fmc" and algorithm != "dqn" else [400, second])
+    assert not stopped or float(rows[1]["validation_excess_deg"]) > summary["best"]["validation_excess_deg"]
     assert summary["samples"] == summary["env_steps"] + validation[-1]
     best = summary["best"]
     assert best["samples"] == best["env_steps"] + validation[best["episode"] - 1]
@@ -151,7 +154,12 @@ def test_pi_tuning_in_two_processes_gives_the_same_table(tmp_path):
     config = linear_finger().replace(mesh_nodes=COARSE)
     kwargs = dict(kp_grid=(5e3, 1e4), ki_grid=(1.6e6, 3.2e6), seeds=(1003,), config=config, cache=tmp_path)
     one, two = tune_pi(**kwargs), tune_pi(**kwargs, workers=2)
-    assert two["table"] == one["table"] and two["best"] == one["best"] and two["workers"] == 2
+    assert two["best"] == one["best"] and two["workers"] == 2
+    for a, b in zip(one["table"], two["table"]):  # which losing pairs stop, and where, depends on the order they end
+        if a["stopped_after_steps"] is None and b["stopped_after_steps"] is None:
+            assert a == b
+        else:
+            assert min(a["validation_excess_deg"], b["validation_excess_deg"]) > one["best"]["validation_excess_deg"]
     with pytest.raises(ValueError, match="workers must be a whole number >= 1, got 0"):
         tune_pi(**kwargs, workers=0)
     done = subprocess.run([sys.executable, "-m", "trainer.cli", "pi", "--workers", "0"], capture_output=True, text=True)
@@ -166,6 +174,9 @@ def test_pi_tuning_picks_the_best_pair_of_its_grid(tmp_path):
                      cache=tmp_path)
     assert len(result["table"]) == 4
     assert result["best"]["validation_excess_deg"] == min(r["validation_excess_deg"] for r in result["table"])
+    stopped = [r for r in result["table"] if r["stopped_after_steps"] is not None]
+    assert result["stopped"] == len(stopped) >= 1 and result["best"] not in stopped
+    assert result["samples"] == sum(r["stopped_after_steps"] or 400 for r in result["table"])  # the steps it ran
     floor = result["objective"]["oracle_floors_deg"][0]
     for r in result["table"]:  # one reference: its excess over the oracle plus the chatter charge
         assert r["validation_excess_deg"] == pytest.approx(max(r["validation_error_deg"] - floor, EXCESS_FLOOR_DEG)

@@ -96,7 +96,8 @@ def cmd_pi(args) -> int:
     files = write_pi(result, args.out / (args.name or "pi"))
     b = result["best"]
     print(f"PI: kp = {b['kp']:g} Pa/rad, ki = {b['ki']:g} Pa/(rad s): {b['validation_excess_deg']:.4f} deg in excess of the "
-          f"oracle's on the validation references ({result['wall_time_s']:.0f} s) -> {files['weights']}, {files['params']}")
+          f"oracle's on the validation references ({result['wall_time_s']:.0f} s; {result['stopped']} of "
+          f"{result['evaluations']} pairs stopped once they could not win) -> {files['weights']}, {files['params']}")
     return 0
 
 

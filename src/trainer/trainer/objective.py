@@ -56,31 +56,60 @@ def geometric_mean(values) -> float:
     return float(math.exp(np.mean(np.log(np.maximum(values, 1e-9)))))
 
 
+class _Loop:
+    """One reference's closed loop, a step at a time (so that several can run side by side)."""
+
+    def __init__(self, controller, reference, sim, steps: int, ramp_in: float):
+        self.controller, self.sim, self.steps = controller, sim, steps
+        self.dt = sim.model.config.solver.dt
+        sim.reset()
+        self.memory, self.theta, self.errors, self.pressures = controller.initial_state(), sim.observe().tip_angle, [], [0.0]
+        self.target = blend_in(reference, self.theta, ramp_in) if ramp_in > 0 else reference
+        self.k = 0
+
+    @property
+    def done(self) -> bool:
+        return len(self.errors) >= self.steps
+
+    def advance(self) -> None:
+        """One control period; a step the simulator refuses counts as half a turn for every remaining sample."""
+        r = float(self.target(self.k * self.dt))
+        self.errors.append(abs(self.theta - r))
+        u, self.memory = self.controller.act(self.memory, self.theta, [r, float(self.target((self.k + 1) * self.dt))])
+        self.pressures.append(u)
+        self.k += 1
+        try:
+            self.theta = self.sim.step(u).observation.tip_angle
+        except StepFailedError:
+            self.errors.extend([math.pi] * (self.steps - len(self.errors)))
+
+    def result(self, settle: int) -> tuple[float, float]:
+        return math.degrees(float(np.mean(self.errors))), rms_step_kpa(self.pressures, settle)
+
+    def lower_bound(self, settle: int) -> tuple[float, float]:
+        """What this loop's (average error [deg], RMS step [kPa]) can no longer come below, whatever its
+        remaining steps: the sums so far over the whole run's counts (every term is >= 0)."""
+        steps = np.diff(np.asarray(self.pressures, float))[settle:]
+        count = self.steps - settle
+        chatter = float(np.sqrt(np.sum(steps ** 2) / count)) / 1e3 if count > 0 else 0.0
+        return math.degrees(float(np.sum(self.errors)) / self.steps), chatter
+
+
 def closed_loop(controller, references, config: FingerConfig, sim=None, steps: int = STEPS,
                 ramp_in: float = RAMP_IN) -> tuple[list[float], list[float]]:
     """(the paper's average tracking error [deg], the RMS pressure step after SETTLE_S [kPa]) of a
     controller core on each reference, in process, from rest, the reference blended in over
     ``ramp_in`` s; a step the simulator refuses counts as half a turn for every remaining sample."""
     sim = sim or FingerSim(config)
-    dt = sim.model.config.solver.dt
-    settle = int(round(SETTLE_S / dt))
+    settle = int(round(SETTLE_S / sim.model.config.solver.dt))
     scores, chatter = [], []
     for reference in references:
-        sim.reset()
-        memory, theta, errors, pressures = controller.initial_state(), sim.observe().tip_angle, [], [0.0]
-        target = blend_in(reference, theta, ramp_in) if ramp_in > 0 else reference
-        for k in range(steps):
-            r = float(target(k * dt))
-            errors.append(abs(theta - r))
-            u, memory = controller.act(memory, theta, [r, float(target((k + 1) * dt))])
-            pressures.append(u)
-            try:
-                theta = sim.step(u).observation.tip_angle
-            except StepFailedError:
-                errors.extend([math.pi] * (steps - k - 1))
-                break
-        scores.append(math.degrees(float(np.mean(errors))))
-        chatter.append(rms_step_kpa(pressures, settle))
+        loop = _Loop(controller, reference, sim, steps, ramp_in)
+        while not loop.done:
+            loop.advance()
+        error, rms = loop.result(settle)
+        scores.append(error)
+        chatter.append(rms)
     return scores, chatter
 
 
@@ -142,11 +171,19 @@ class Evaluation(NamedTuple):
     """[kPa] the RMS pressure step after the first second."""
     excess: list[float]
     """[deg] the error in excess of the oracle's, plus the chatter charge."""
+    stopped_after: int | None = None
+    """None for a whole evaluation; else the steps each reference ran before its score could no longer
+    come below the one to beat (``ValidationObjective.evaluate``): every figure above is then a lower bound."""
 
     @property
     def score(self) -> float:
-        """[deg] the objective: the geometric mean of the excess."""
+        """[deg] the objective: the geometric mean of the excess (a lower bound when ``stopped_after``)."""
         return geometric_mean(self.excess)
+
+
+BOUND_MARGIN = 1e-9
+"""A run is stopped only once its bound exceeds the score to beat by this share, so that rounding in
+the running sums never stops a run that would have tied or won."""
 
 
 class ValidationObjective:
@@ -164,13 +201,38 @@ class ValidationObjective:
         if len(self.floors) != len(self.seeds):
             raise ValueError(f"{len(self.floors)} oracle floors for {len(self.seeds)} references")
         self.sim = FingerSim(self.config)
+        self._side_by_side: list[FingerSim] = []
         self.samples = 0
 
-    def evaluate(self, controller) -> Evaluation:
-        """The controller's closed loop on every reference, and what the objective makes of it."""
-        errors, chatter = closed_loop(controller, self.references, self.config, self.sim, self.steps)
-        self.samples += len(self.references) * self.steps
-        return Evaluation(errors, chatter, self.excess(errors, chatter))
+    def evaluate(self, controller, beat: float | None = None) -> Evaluation:
+        """The controller's closed loop on every reference, and what the objective makes of it.
+
+        With ``beat`` (a score to beat), the references run side by side, one plant each, and the
+        evaluation stops as soon as the score's lower bound from the sums so far exceeds ``beat``: a
+        gain pair whose loop rings or diverges is known to lose after a fraction of its steps, which
+        are the plant's slowest. A whole evaluation gives the same figures either way, bit for bit."""
+        if beat is None:
+            errors, chatter = closed_loop(controller, self.references, self.config, self.sim, self.steps)
+            self.samples += len(self.references) * self.steps
+            return Evaluation(errors, chatter, self.excess(errors, chatter))
+        while len(self._side_by_side) < len(self.references):
+            self._side_by_side.append(FingerSim(self.config))
+        settle = int(round(SETTLE_S / self.config.solver.dt))
+        loops = [_Loop(controller, r, sim, self.steps, RAMP_IN) for r, sim in zip(self.references, self._side_by_side)]
+        stopped_after = None
+        for k in range(1, self.steps + 1):
+            for loop in loops:
+                if not loop.done:
+                    loop.advance()
+                    self.samples += 1
+            if k < self.steps:
+                errors, chatter = zip(*(loop.lower_bound(settle) for loop in loops))
+                if geometric_mean(self.excess(errors, chatter)) > beat * (1 + BOUND_MARGIN):
+                    stopped_after = k
+                    break
+        figures = [loop.lower_bound(settle) if stopped_after else loop.result(settle) for loop in loops]
+        errors, chatter = (list(x) for x in zip(*figures))
+        return Evaluation(errors, chatter, self.excess(errors, chatter), stopped_after)
 
     def excess(self, errors: Sequence[float], chatter: Sequence[float] | None = None) -> list[float]:
         """Per reference: the error in excess of the oracle's, plus the chatter charge where given."""

@@ -8,11 +8,18 @@ edge of stability rings and loses. The grid is logarithmic (factor 2) and
 centred on gains that keep the loop stable on the default finger; the best pair is written as
 an ``fmc_weights/1`` file (the PI is the linear FMC w = [-(kp + ki dt), kp]) and as the
 ``pi_controller`` node's params file.
+
+Most of the grid's pairs ring or diverge on this finger, and those are the plant's slowest runs
+(contact made and broken every period). So each pair's references run side by side and a pair
+stops as soon as its score's lower bound passes the best whole score so far
+(``ValidationObjective.evaluate(beat=)``): its row then holds that bound and the steps it ran. The
+choice, and every figure of a pair that could win, are those of the whole grid.
 """
 from __future__ import annotations
 
 import datetime
 import itertools
+import math
 import time
 from pathlib import Path
 
@@ -28,10 +35,11 @@ KI = (3.2e5, 6.4e5, 1.28e6, 2.56e6, 5.12e6, 1.024e7)
 
 
 def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig | None = None, progress=None,
-            cache: Path | None = None, floors=None, workers: int = 1) -> dict:
-    """Every (kp, ki) of the grid scored; returns the best and the whole table. ``workers`` > 1 scores
-    the pairs in that many processes (the table, and so the choice, is the same as with one: the
-    plant is deterministic and the oracle's floors are computed once, here)."""
+            cache: Path | None = None, floors=None, workers: int = 1, stop_losing: bool = True) -> dict:
+    """Every (kp, ki) of the grid scored; returns the best and the table. ``workers`` > 1 scores
+    the pairs in that many processes (the choice is the same as with one: the plant is deterministic
+    and the oracle's floors are computed once, here). ``stop_losing=False`` runs every pair whole
+    (a table of every pair's score, at several times the cost)."""
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
     objective = ValidationObjective(config or FingerConfig(), seeds, cache=cache, floors=floors)
@@ -39,53 +47,74 @@ def tune_pi(kp_grid=KP, ki_grid=KI, seeds=VALIDATION_SEEDS, config: FingerConfig
     t0 = time.perf_counter()
     pairs = list(itertools.product(kp_grid, ki_grid))
     if workers == 1:
-        table = []
+        table, best = [], math.inf
         for i, (kp, ki) in enumerate(pairs):
-            table.append(_score(objective, kp, ki))
+            table.append(_score(objective, kp, ki, best if stop_losing else math.inf))
+            if table[-1]["stopped_after_steps"] is None:
+                best = min(best, table[-1]["validation_excess_deg"])
             if progress:
                 progress(i + 1, len(pairs))
+        samples = objective.samples
     else:
-        table = _score_in_processes(cfg, list(seeds), objective.floors, pairs, workers, progress)
-    best = min(table, key=lambda row: row["validation_excess_deg"])
+        table, samples = _score_in_processes(cfg, list(seeds), objective.floors, pairs, workers, progress, stop_losing)
+    whole = [row for row in table if row["stopped_after_steps"] is None]
+    best = min(whole, key=lambda row: row["validation_excess_deg"])
     return dict(best=best, table=table, seeds=list(seeds), wall_time_s=round(time.perf_counter() - t0, 2),
-                evaluations=len(pairs), samples=len(pairs) * len(seeds) * objective.steps, dt=cfg.solver.dt,
+                evaluations=len(pairs), stopped=len(table) - len(whole), samples=samples, dt=cfg.solver.dt,
                 p_max=cfg.limits.p_max, objective=objective.describe(), workers=workers)
 
 
-def _score(objective: ValidationObjective, kp: float, ki: float) -> dict:
-    """One pair's row of the table."""
+def _score(objective: ValidationObjective, kp: float, ki: float, beat: float) -> dict:
+    """One pair's row of the table; stopped once it cannot beat ``beat`` (its figures then lower bounds)."""
     cfg = objective.config
-    e = objective.evaluate(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max))
+    e = objective.evaluate(pi_controller(kp, ki, cfg.solver.dt, cfg.limits.p_max),
+                           beat=beat if math.isfinite(beat) else None)
     return dict(kp=kp, ki=ki, validation_excess_deg=e.score, validation_error_deg=geometric_mean(e.errors),
-                rms_step_kpa=geometric_mean(e.chatter))
+                rms_step_kpa=geometric_mean(e.chatter), stopped_after_steps=e.stopped_after)
 
 
 _worker_objective: ValidationObjective | None = None
+_worker_best = None
 
 
-def _start_worker(config, seeds, floors) -> None:
-    global _worker_objective
-    _worker_objective = ValidationObjective(config, seeds, floors=floors)
+_worker_stops = True
 
 
-def _score_in_worker(pair) -> dict:
-    return _score(_worker_objective, *pair)
+def _start_worker(config, seeds, floors, best, stop_losing) -> None:
+    global _worker_objective, _worker_best, _worker_stops
+    _worker_objective, _worker_best = ValidationObjective(config, seeds, floors=floors), best
+    _worker_stops = stop_losing
 
 
-def _score_in_processes(config, seeds, floors, pairs, workers, progress) -> list[dict]:
-    """The pairs scored by ``workers`` spawned processes, each with its own plant; rows in grid order."""
+def _score_in_worker(pair) -> tuple[dict, int]:
+    before = _worker_objective.samples
+    row = _score(_worker_objective, *pair, _worker_best.value if _worker_stops else math.inf)
+    if row["stopped_after_steps"] is None:
+        with _worker_best.get_lock():
+            _worker_best.value = min(_worker_best.value, row["validation_excess_deg"])
+    return row, _worker_objective.samples - before
+
+
+def _score_in_processes(config, seeds, floors, pairs, workers, progress, stop_losing) -> tuple[list[dict], int]:
+    """The pairs scored by ``workers`` spawned processes, each with its own plants, sharing the best
+    whole score so far; rows in grid order, and the plant steps run. Which losing pairs stop, and
+    where, depends on the order the pairs finish in; the choice does not."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    context = multiprocessing.get_context("spawn")
+    best = context.Value("d", math.inf)
     rows: list = [None] * len(pairs)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_start_worker, initargs=(config, seeds, floors)) as pool:
+    samples = 0
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                             initializer=_start_worker, initargs=(config, seeds, floors, best, stop_losing)) as pool:
         futures = {pool.submit(_score_in_worker, pair): i for i, pair in enumerate(pairs)}
         for done, future in enumerate(as_completed(futures), 1):
-            rows[futures[future]] = future.result()
+            rows[futures[future]], steps = future.result()
+            samples += steps
             if progress:
                 progress(done, len(pairs))
-    return rows
+    return rows, samples
 
 
 def write_pi(result: dict, folder: Path) -> dict[str, Path]:

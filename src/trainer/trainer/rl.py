@@ -454,15 +454,21 @@ class TrainingRun:
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
                     or n == 1 or n == self.settings.episodes)
         val = excess = chatter = math.nan
+        stopped_after = None
         if validate:
             # the plant and the references are deterministic, so an actor validated before (an FMC
             # actor waiting out actor_delay is the initial one, bit for bit) has that score again,
             # without running the plant: no samples are spent on it, and none are counted
+            # Under validation selection only whether an actor beats the best so far matters, so
+            # its run stops once its score's lower bound passes the best (its figures then bounds,
+            # `validation_stopped_after` in curve.csv); the curves plot the episodes' rewards.
             key = acting_parameters(model)
             e = self.validated.get(key)
             if e is None:
-                e = self.validated[key] = self.objective.evaluate(controller_of(model, self.env, self.settings))
+                beat = self.best_score if self.settings.selection == "validation" and math.isfinite(self.best_score) else None
+                e = self.validated[key] = self.objective.evaluate(controller_of(model, self.env, self.settings), beat=beat)
             val, chatter, excess = geometric_mean(e.errors), geometric_mean(e.chatter), e.score
+            stopped_after = e.stopped_after
         wall = time.perf_counter() - self.t0
         score = -mean_reward if self.settings.selection == "episode" else excess
         improved = validate and score < self.best_score
@@ -477,7 +483,8 @@ class TrainingRun:
         self.history.append(dict(episode=n, env_steps=env_steps, validation_samples=self.objective.samples,
                                  samples=env_steps + self.objective.samples, wall_time_s=round(wall, 3),
                                  mean_episode_reward=mean_reward, validation_error_deg=val,
-                                 validation_excess_deg=excess, rms_step_kpa=chatter, best=improved))
+                                 validation_excess_deg=excess, rms_step_kpa=chatter,
+                                 validation_stopped_after=stopped_after, best=improved))
         model.logger.record("finger/mean_episode_reward", mean_reward)
         if validate:
             model.logger.record("finger/validation_error_deg", val)
