@@ -41,7 +41,7 @@ def cmd_run(args) -> int:
     try:
         spec = describe_run(spec_file=args.spec, controller=args.controller, controller_file=args.controller_file,
                             plant=args.plant, steps=args.steps, trajectory=args.trajectory, name=args.name,
-                            namespace=args.namespace)
+                            namespace=args.namespace, lockstep_timeout=args.lockstep_timeout)
         bag = None if args.no_record else free_bag_dir(args.bags, spec.name)
         if bag is not None:
             spec = with_recorder(spec, bag, args.compression)
@@ -111,7 +111,7 @@ def _run(args, spec, bag, key_folder) -> int:
             except EvaluationError as exc:
                 raise LaunchError(str(exc)) from None
             write_run_report(spec, r.t, r.theta, r.theta_ref, r.pressure, out, wall, f"the bag {bag} ({mode}"
-                   + (f"; CONTAMINATED: {r.contamination}" if r.contamination else "") + ")")
+                   + (f"; CONTAMINATED: {r.contamination}" if r.contamination else "") + ")", r.timeouts)
         return 0
     except LaunchError as exc:
         print(f"finger run: {exc}", file=sys.stderr)
@@ -387,6 +387,9 @@ def _main(argv=None) -> int:
     run.add_argument("--no-record", action="store_true", help="no bag; evaluate from a live monitor instead")
     run.add_argument("--compression", choices=["", "zstd", "lz4"], default="zstd", help="bag chunk compression")
     run.add_argument("--timeout", type=positive_seconds, default=600.0, help="wall seconds before the run is abandoned")
+    run.add_argument("--lockstep-timeout", type=positive_seconds,
+                     help="wall seconds the simulator waits for each command before it holds the last pressure "
+                          "(default 1, finger_sim.yaml); a run whose simulator timed out says so")
     run.add_argument("--open", action="store_true",
                      help="no run key: nothing signed or checked (a node of your own that takes no run_key_file)")
     run.add_argument("--allow-contaminated", action="store_true",

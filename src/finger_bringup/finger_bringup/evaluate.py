@@ -82,6 +82,9 @@ class RunData:
     """whether the run was keyed: its topics hold only messages signed with its key."""
     ignored: dict = field(default_factory=dict)
     """messages left out, by reason: invalid (what no controller takes), stray (a stamp far past the run)."""
+    timeouts: int = 0
+    """the steps at which the simulator gave up waiting for the command and applied its timeout policy
+    (its diagnostics' count; 0 where the bag has none): the figure is then not the controller's alone."""
 
 
 def _span(stamps) -> str:
@@ -191,9 +194,9 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
         for item in reader.messages([state_topic, ref_topic] + cmd_topics + diagnostics, decode=True):
             msg = item.message
             if item.topic in diagnostics:
-                found = _sim_steps_of(msg, state_topic)
+                found = _sim_status_of(msg, state_topic)
                 if found is not None:
-                    steps_at.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, found))
+                    steps_at.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, *found))
                 continue
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             value = _checked(item.topic, msg, stamp, state_topic, ref_topic)
@@ -225,8 +228,9 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
         seen[state_topic].pop(s, None)
     if strays:
         ignored["stray"] = len(strays)
-    steps = [n for at, n in steps_at if at <= end]
+    steps = [n for at, n, _ in steps_at if at <= end]
     sim_steps = max(steps) if steps else None
+    timeouts = max([held for at, _, held in steps_at if at <= end], default=0)  # a running count
     why = contamination(seen, {} if marks.authenticated else marks.writers)
     if why and not allow_contaminated:
         raise EvaluationError(f"{bag}: contaminated: {why}: its figure would not be the run's own "
@@ -247,7 +251,7 @@ def read_run(bag: Path, namespace: str | None = None, allow_partial: bool = Fals
     return RunData(name=name, t=np.array(stamps, float) * 1e-9,
                    theta=np.array([states[s][0] for s in stamps]), theta_ref=np.array([refs[s] for s in stamps]),
                    pressure=np.append(applied[1:], applied[-1]), config=config, coverage=covered,
-                   contamination=why, authenticated=marks.authenticated, ignored=ignored)
+                   contamination=why, authenticated=marks.authenticated, ignored=ignored, timeouts=timeouts)
 
 
 def _checked(topic: str, msg, stamp: int, state_topic: str, ref_topic: str):
@@ -274,14 +278,15 @@ def _checked(topic: str, msg, stamp: int, state_topic: str, ref_topic: str):
         return None
 
 
-def _sim_steps_of(msg, state_topic: str) -> int | None:
-    """The step count in a diagnostics array from the simulator of ``state_topic``'s namespace."""
+def _sim_status_of(msg, state_topic: str) -> tuple[int, int] | None:
+    """(the step count, the timeouts so far) in a diagnostics array from the simulator of
+    ``state_topic``'s namespace; the timeouts are 0 where the simulator does not report them."""
     namespace = state_topic.rsplit("/", 1)[0]
     for status in msg.status:
         values = {kv.key: kv.value for kv in status.values}
         if "step" in values and "sim_time" in values and status.name.rsplit("/", 1)[0] == namespace:
             try:
-                return int(values["step"])
+                return int(values["step"]), int(values.get("timeouts", "0"))
             except ValueError:
                 return None
     return None

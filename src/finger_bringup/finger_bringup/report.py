@@ -271,6 +271,10 @@ def _table_section(evaluated: list[Evaluated]) -> str:
                      f"{_kpa(e.metrics.get('pressure_step_rms_kpa'))} |")
     if not evaluated:
         lines.append("| (no controllers) | | | | | | |")
+    held = [f"{x.label} ({x.run.timeouts})" for e in evaluated for x in (e, e.stress) if x is not None and x.run.timeouts]
+    if held:
+        lines += ["", "**Warning: in these runs the simulator gave up waiting for commands (how many times) and "
+                  "held the last pressure, so their figures are not the controllers' alone**: " + ", ".join(held) + "."]
     lines += ["", "“—”: the paper does not list the row (plain RL controllers) or nothing was trained. "
               "The RMS pressure step (the RMS change of the command per step, on `test`) shows a loop that "
               "rings: the paper reports error only. "

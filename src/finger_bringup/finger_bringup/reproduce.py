@@ -231,6 +231,12 @@ def _job_name(key: str, seed: int, deterministic=DETERMINISTIC) -> str:
 
 # ----------------------------------------------------------------------------- evaluation
 
+EVALUATION_LOCKSTEP_TIMEOUT_S = 30.0
+"""[s] how long the simulator of an evaluation run waits for each command: two runs side by side
+beside trainings can leave a controller (the oracle's solve) over the interactive default of 1 s,
+and a held pressure would make the row's figure not the controller's (the report flags any)."""
+
+
 def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path, trajectory: str = "test",
               domain: int | None = None, plant: str = "physical") -> Path:
     """`finger run` of one controller on a reference ('test' or 'stress'); returns its bag."""
@@ -242,7 +248,8 @@ def _evaluate(key: str, controller_file: Path | None, bags: Path, results: Path,
     shutil.rmtree(bag, ignore_errors=True)
     given = [] if controller_file is None else ["--controller-file", str(controller_file)]
     cmd = [sys.executable, "-m", "finger_bringup.cli", "run", "--controller", choice, *given, "--trajectory",
-           trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key), "--plant", plant]
+           trajectory, "--name", key, "--bags", str(bags), "--out", str(results / "runs" / key), "--plant", plant,
+           "--lockstep-timeout", str(EVALUATION_LOCKSTEP_TIMEOUT_S)]
     env = dict(os.environ, **({"ROS_DOMAIN_ID": str(domain)} if domain is not None else {}))
     _say("  " + " ".join(cmd[2:]))
     done = subprocess.run(cmd, capture_output=True, text=True, env=env)

@@ -10,8 +10,10 @@ from finger_common.launcher import LaunchError
 from .metrics import markdown_table, tracking_metrics
 
 
-def write_run_report(spec, t, theta, ref, u, out: Path, wall: float, source: str) -> dict:
-    """Print a finished run's table and write results/<run>/tracking.{md,csv,png}; its metrics."""
+def write_run_report(spec, t, theta, ref, u, out: Path, wall: float, source: str, timeouts: int = 0) -> dict:
+    """Print a finished run's table and write results/<run>/tracking.{md,csv,png}; its metrics.
+    ``timeouts``: the steps at which the simulator gave up waiting for a command (from its diagnostics):
+    said in the head, since the figure is then not the controller's alone."""
     from .plots import ANGLE, PRESSURE, Curve, tracking_plot
 
     m = tracking_metrics(t, theta, ref, u)
@@ -20,7 +22,9 @@ def write_run_report(spec, t, theta, ref, u, out: Path, wall: float, source: str
     table = markdown_table({spec.name: m})
     out.mkdir(parents=True, exist_ok=True)
     head = (f"Run `{spec.name}`: {int(m['samples'])} steps ({m['duration_s']:.2f} s simulated) in {wall:.1f} s wall, "
-            f"nodes {', '.join(spec.node_names)}; computed from {source}.")
+            f"nodes {', '.join(spec.node_names)}; computed from {source}."
+            + (f" **TIMEOUTS: the simulator waited in vain for {timeouts} commands and applied its timeout "
+               f"policy** (a loaded machine? `--lockstep-timeout`)." if timeouts else ""))
     (out / "tracking.md").write_text(f"# Tracking\n\n{head}\n\n{table}\n")
     np.savetxt(out / "tracking.csv", np.column_stack([t, theta, ref, u]), delimiter=",",
                header="time_s,theta_rad,theta_ref_rad,pressure_pa", comments="")

@@ -45,16 +45,27 @@ def with_controller(spec: RunSpec, choice: str, controller_file: Path | None = N
                                    parameters=files + ((inline,) if inline else ())))
 
 
+LOCKSTEP_TIMEOUT_S = (1e-3, 3600.0)
+"""[s] the simulator's range for lockstep_timeout (finger_sim/sim_node.py)."""
+
+
 def describe_run(*, spec_file: Path | None = None, controller: str = "pi", controller_file: Path | None = None,
                  plant: str = "physical", steps: int | None = None, trajectory: str | None = None,
-                 name: str | None = None, namespace: str | None = None, mode: str | None = None) -> RunSpec:
-    """The run: config/run_pi.yaml (or ``spec_file``, then controller and file are its own) with the choices."""
+                 name: str | None = None, namespace: str | None = None, mode: str | None = None,
+                 lockstep_timeout: float | None = None) -> RunSpec:
+    """The run: config/run_pi.yaml (or ``spec_file``, then controller and file are its own) with the choices.
+    ``lockstep_timeout``: the wall seconds the simulator waits for each command before its timeout
+    policy (holding the last pressure): a long one where the figure matters more than the pace, as
+    in a study's evaluations on a loaded machine."""
     if plant not in PLANTS:
         raise RunSpecError(f"plant {plant!r}: choose one of {', '.join(PLANTS)}")
     if mode is not None and mode not in MODES:
         raise RunSpecError(f"mode {mode!r}: choose one of {', '.join(MODES)}")
     if steps is not None and steps < 1:
         raise RunSpecError(f"steps {steps}: a run needs at least 1 control step")
+    if lockstep_timeout is not None and not LOCKSTEP_TIMEOUT_S[0] <= lockstep_timeout <= LOCKSTEP_TIMEOUT_S[1]:
+        raise RunSpecError(f"lockstep_timeout {lockstep_timeout:g} s: must be in [{LOCKSTEP_TIMEOUT_S[0]:g}, "
+                           f"{LOCKSTEP_TIMEOUT_S[1]:g}] s")
     spec = load_run_spec(spec_file or config_dir() / "run_pi.yaml")
     if spec_file is None:
         spec = with_controller(spec, controller, controller_file)
@@ -70,6 +81,8 @@ def describe_run(*, spec_file: Path | None = None, controller: str = "pi", contr
         spec = spec.with_parameters(sim, {"max_steps": steps})
     if mode is not None:
         spec = spec.with_parameters(sim, {"mode": mode})
+    if lockstep_timeout is not None:
+        spec = spec.with_parameters(sim, {"lockstep_timeout": float(lockstep_timeout)})
     # the loop starts when the controller and the listener (recorder or monitor) subscribe; a run
     # description with more controllers (config/run_swap.yaml) says how many itself
     if not any(isinstance(p, dict) and "start_after_subscribers" in p for p in spec.node(sim).parameters):

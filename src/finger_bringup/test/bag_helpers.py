@@ -157,3 +157,23 @@ def check_messages(path: Path, written, mcap_name: str | None = None):
     for (topic, log, pub, data, msg), (g_topic, g_log, g_pub, g_raw, g_dec) in zip(written, got):
         assert (g_topic, g_log, g_pub, g_raw) == (topic, log, pub, data)
         assert plain(g_dec) == plain(msg)
+
+
+def with_timeouts(source: Path, out: Path, count: int) -> Path:
+    """``source`` rewritten with every simulator diagnostics reporting ``count`` lockstep timeouts
+    (the steps it gave up waiting for a command), as a run on a loaded machine records them."""
+    reader = bag.BagReader(source)
+    diagnostics = 'diagnostic_msgs/msg/DiagnosticArray'
+    with BagWriter(out) as writer:
+        for topic, type_name in reader.topics().items():
+            writer.add_topic(topic, type_name)
+        for m in reader.messages():
+            data = m.data
+            if reader.topics()[m.topic] == diagnostics:
+                msg = TS.deserialize_cdr(data, diagnostics)
+                status = [dataclasses.replace(s, values=[dataclasses.replace(kv, value=str(count))
+                                                         if kv.key == 'timeouts' else kv for kv in s.values])
+                          for s in msg.status]
+                data = bytes(TS.serialize_cdr(dataclasses.replace(msg, status=status), diagnostics))
+            writer.write(m.topic, data, m.log_time_ns, m.publish_time_ns)
+    return out

@@ -162,6 +162,16 @@ def test_every_controller_is_told_the_simulators_dt_and_p_max():
     assert set(told) == {"dt", "reachable_min", "reachable_max"}, "and what the plant can hold (test_reach.py)"
 
 
+def test_the_simulators_lockstep_timeout_is_a_run_choice_with_its_limits():
+    """A study's evaluation on a loaded machine waits longer for each command than the interactive 1 s."""
+    from finger_common.run_spec import RunSpecError
+
+    spec = describe_run(controller="pi", plant="linear", lockstep_timeout=30.0)
+    assert {"lockstep_timeout": 30.0} in spec.node(spec.ends_with).parameters
+    with pytest.raises(RunSpecError, match=r"lockstep_timeout 7200 s: must be in \[0.001, 3600\] s"):
+        describe_run(controller="pi", lockstep_timeout=7200.0)
+
+
 def test_a_controller_file_made_for_another_plant_is_refused_with_one_line(tmp_path):
     """The shipped FMC was trained on the physical finger (p_max 10 kPa); the linear model has 25 kPa."""
     done = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "run", "--controller", "fmc",

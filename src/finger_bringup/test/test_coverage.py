@@ -92,3 +92,27 @@ def test_a_run_stopped_by_sigterm_keeps_its_last_state_in_the_bag(tmp_path):
     assert run.returncode == 130, err[-2000:]
     stopped = read_run(bag)  # refused if the recorder missed a state the simulator made
     assert stopped.coverage.complete and stopped.coverage.end_known and len(stopped.t) > 20
+
+
+def test_a_run_whose_simulator_timed_out_says_how_often(tmp_path):
+    """The simulator counts the steps it gave up waiting for a command (holding the last pressure):
+    the bag's figure is then not the controller's alone, and the evaluation carries the count."""
+    from bag_helpers import with_timeouts
+
+    assert read_run(REFERENCE_BAG).timeouts == 0
+    run = read_run(with_timeouts(REFERENCE_BAG, tmp_path / "held", 3))
+    assert run.timeouts == 3 and run.coverage.complete
+
+
+def test_finger_runs_report_says_when_its_simulator_timed_out(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    from finger_bringup.run_report import write_run_report
+
+    run = read_run(REFERENCE_BAG)
+    spec = SimpleNamespace(name="held", node_names=["finger_sim", "pi_controller"])
+    write_run_report(spec, run.t, run.theta, run.theta_ref, run.pressure, tmp_path, 1.0, "a bag", timeouts=3)
+    assert "TIMEOUTS: the simulator waited in vain for 3 commands" in (tmp_path / "tracking.md").read_text()
+    assert "TIMEOUTS" in capsys.readouterr().out
+    write_run_report(spec, run.t, run.theta, run.theta_ref, run.pressure, tmp_path, 1.0, "a bag")
+    assert "TIMEOUTS" not in (tmp_path / "tracking.md").read_text()

@@ -223,3 +223,16 @@ def test_stress_bags_add_their_columns_and_rows_of_bags(tmp_path, synthetic_bag)
     assert float(by_key["oracle"]["stress_avg_error_deg"]) == stress["mean_abs_deg"]
     assert by_key["oracle"]["stress_bag"] == str(PI_BAG) and by_key["pi"]["stress_bag"] == ""
     assert "| Feasibility oracle (stress) |" in text.split("## Bags", 1)[1]
+
+
+def test_a_row_whose_simulator_timed_out_is_flagged(tmp_path):
+    """A run on a loaded machine whose simulator held the pressure: the report says which and how often."""
+    from bag_helpers import with_timeouts
+
+    held = with_timeouts(PI_BAG, tmp_path / "held", 2)
+    controllers = [dict(key="oracle", label="Feasibility oracle", bag=PI_BAG, stress_bag=held),
+                   dict(key="pi", label="PI", bag=PI_BAG, paper=0.05369)]
+    text = write_report(tmp_path / "out", controllers, {}, META).read_text()
+    assert "held the last pressure, so their figures are not the controllers' alone**: Feasibility oracle (stress) (2)." in text
+    clean = write_report(tmp_path / "clean", controllers[1:], {}, META).read_text()
+    assert "held the last pressure" not in clean
