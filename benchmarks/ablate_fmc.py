@@ -54,6 +54,21 @@ VARIANTS = {
                                           critic_inputs="errors"),
 }
 
+DQN_VARIANTS = {
+    "none": None,
+    "new set-up": {},
+    "epsilon from 0.1": dict(dqn_epsilon_start=0.1),
+    "Q rate 1e-5": dict(critic_learning_rate=1e-5),
+    "Q rate 1e-5 and epsilon 0.1": dict(critic_learning_rate=1e-5, dqn_epsilon_start=0.1),
+    "Q rate 1e-4 and epsilon 0.1": dict(critic_learning_rate=1e-4, dqn_epsilon_start=0.1),
+    "scores from zero (hold)": dict(actor_init="zero"),
+    "layer random (PyTorch) and uniform warm-up": dict(actor_init="random", warmup="uniform"),
+    "hidden layer of 64 (random and uniform warm-up)": dict(dqn_hidden_units=64, actor_init="random", warmup="uniform"),
+}
+"""FMC-DQN's set-up, one choice at a time (--algorithm dqn): the single layer's scores start as the
+PI rounded to the nearest increment (``fmc_policies.set_scores_from_taps``) and it acts
+epsilon-greedily with them from the first step; each variant reverts one of those choices."""
+
 
 def own_objective(controller, settings: Settings, sim) -> float:
     """The mean clipped reward per step on OWN_SEEDS, through the environment (ramp-in) as in training."""
@@ -102,7 +117,7 @@ def chatter_table(plant: str) -> None:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", default="linear", choices=("linear", "physical"))
-    ap.add_argument("--algorithm", default="ddpg", choices=("ddpg", "sac"))
+    ap.add_argument("--algorithm", default="ddpg", choices=("ddpg", "sac", "dqn"))
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--variants", default="all")
@@ -112,8 +127,9 @@ def main():
     if args.chatter:
         chatter_table(args.plant)
         return
-    names = [n for n in VARIANTS if VARIANTS[n] is not None] if args.variants == "all" else \
-        [v.strip() for v in args.variants.split(",") if VARIANTS.get(v.strip()) is not None]
+    variants = DQN_VARIANTS if args.algorithm == "dqn" else VARIANTS
+    names = [n for n in variants if variants[n] is not None] if args.variants == "all" else \
+        [v.strip() for v in args.variants.split(",") if variants.get(v.strip()) is not None]
     base = Settings(plant=args.plant, algorithm=args.algorithm, episodes=args.episodes, seed=args.seed)
     sim = FingerSim(base.config())
     cfg = sim.model.config
@@ -123,7 +139,12 @@ def main():
     env = make_env(base, sim=sim)
     tanh_pi = FiniteMemoryController(tuple(t / env.error_unit for t in pi_taps(kp, ki, base)), 0.0, "tanh",
                                      env.action_bound, cfg.limits.p_max)
-    for label, controller in (("PI (linear)", pi), ("PI as the tanh FMC the actor starts as", tanh_pi)):
+    starts = [("PI (linear)", pi), ("PI as the tanh FMC the actor starts as", tanh_pi)]
+    if args.algorithm == "dqn":
+        from trainer.rl import fmc_of, make_model
+
+        starts[1] = ("PI rounded to the increments (DQN)", fmc_of(make_model(base, env), env))
+    for label, controller in starts:
         e, c = test_figures(controller, sim)
         print(f"{label:<32} own {own_objective(controller, base, sim):+.4f}  selection "
               f"{objective.score(controller):.4f} deg  test {e:.4f} deg, {c:.3f} kPa", flush=True)
@@ -131,7 +152,7 @@ def main():
 
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
-            settings = dataclasses.replace(base, **VARIANTS[name])
+            settings = dataclasses.replace(base, **variants[name])
             t0 = time.perf_counter()
             summary = train(settings, Path(tmp), name.replace(" ", "_"), progress=False, floors=objective.floors)
             controller, _ = load_weights(summary["artifact"])

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 import yaml
 
 from finger_sim import FingerSim
@@ -135,8 +136,31 @@ def test_fmc_dqn_is_one_layer_of_sigmoid_scores_and_exports_the_same_argmax(sim)
         obs = rng.normal(0.0, 2.0, 5).astype(np.float32)
         action, _ = model.predict(obs, deterministic=True)
         assert int(np.argmax(controller.scores(obs.astype(float) * env.error_unit))) == int(action)
-    hidden = make_model(_settings(algorithm="dqn", dqn_hidden_units=16), env)
+    hidden = make_model(_settings(algorithm="dqn", dqn_hidden_units=16, actor_init="random"), env)
     assert [type(m).__name__ for m in hidden.q_net.q_net] == ["Linear", "Sigmoid", "Linear"]
+
+
+def test_fmc_dqn_starts_as_the_pi_rounded_to_the_nearest_increment(sim):
+    """The single layer's scores from the PI's taps: its greedy increment is the PI's, rounded."""
+    settings = _settings(algorithm="dqn")
+    env = make_env(settings, sim=sim)
+    model = make_model(settings, env)
+    assert type(model).__name__ == "FmcDQN" and model.warmup_with_actor
+    controller, taps = fmc_of(model, env), pi_taps(*REFERENCE_PI["linear"], settings)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        e = rng.normal(0.0, 1.0, settings.memory_units + 1)  # errors in the observation's unit (degrees)
+        pi_increment = settings.action_bound * float(np.dot(taps, e))
+        nearest = env.increments[np.argmin(np.abs(env.increments - pi_increment))]
+        assert env.increments[int(np.argmax(controller.scores(e * env.error_unit)))] == nearest
+    for name, parameter in model.q_net.state_dict().items():  # the target network starts the same
+        assert torch.equal(parameter, model.q_net_target.state_dict()[name])
+    hold = fmc_of(make_model(_settings(algorithm="dqn", actor_init="zero"), env), env)
+    assert env.increments[int(np.argmax(hold.scores(rng.normal(0.0, 1.0, 5) * env.error_unit)))] == 0.0
+    with pytest.raises(ValueError, match="actor_init 'pi' needs FMC-DQN's single layer .* with dqn_hidden_units 16 "
+                                         "choose actor_init 'random'"):
+        _settings(algorithm="dqn", dqn_hidden_units=16)
+    assert make_model(_settings(algorithm="dqn", dqn_epsilon_start=0.1), env).exploration_initial_eps == 0.1
 
 
 def test_the_normalised_reward_keeps_returns_in_the_unit_interval(sim):

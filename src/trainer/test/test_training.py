@@ -41,19 +41,25 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
     assert summary["episodes_run"] == 2 and summary["env_steps"] == 800 and not summary["interrupted"]
     rows = list(csv.DictReader(curve))
     history = [float(r["validation_excess_deg"]) for r in rows]  # validated after the first and the last
-    assert summary["best"]["validation_excess_deg"] == pytest.approx(min(history))
-    assert float(rows[0]["rms_step_kpa"]) >= 0.0  # the chatter the score charges for, beside the error
-    # every validation sample is counted: 1 reference x 400 steps after episodes 1 and 2; an FMC actor
-    # of DDPG or SAC waits out actor_delay (2 000 samples), so episode 2's validation is episode 1's
-    # actor, bit for bit, and is not run again; an actor that cannot beat the best stops early
-    validation = [int(r["validation_samples"]) for r in rows]
-    stopped = rows[1]["validation_stopped_after"]
-    second = 400 + (int(stopped) if stopped else 400)
-    assert validation == ([400, 400] if kind == "fmc" and algorithm != "dqn" else [400, second])
-    assert not stopped or float(rows[1]["validation_excess_deg"]) > summary["best"]["validation_excess_deg"]
-    assert summary["samples"] == summary["env_steps"] + validation[-1]
     best = summary["best"]
-    assert best["samples"] == best["env_steps"] + validation[best["episode"] - 1]
+    # a PI-initialised FMC's start is a candidate too (episode 0), validated before the first episode
+    start = 400 if kind == "fmc" else 0
+    assert best["validation_excess_deg"] == pytest.approx(min(history + ([best["validation_excess_deg"]] if start else [])))
+    assert best["episode"] >= (0 if start else 1)
+    assert float(rows[0]["rms_step_kpa"]) >= 0.0  # the chatter the score charges for, beside the error
+    # every validation sample is counted: 1 reference x 400 steps each time; an actor validated
+    # before, bit for bit, is not run again (an FMC actor of DDPG or SAC waits out actor_delay, 2 000
+    # samples: its episodes 1 and 2 are its start), and one that cannot beat the best stops early
+    validation = [int(r["validation_samples"]) for r in rows]
+    for ran, row in zip(np.diff([start] + validation), rows):
+        stopped = row["validation_stopped_after"]
+        if kind == "fmc" and algorithm != "dqn":
+            assert ran == 0 and not stopped
+        else:
+            assert ran == (int(stopped) if stopped else 400)
+            assert not stopped or float(row["validation_excess_deg"]) > best["validation_excess_deg"]
+    assert summary["samples"] == summary["env_steps"] + validation[-1]
+    assert best["samples"] == best["env_steps"] + ([start] + validation)[best["episode"]]
     for n in (400, 800):  # the sample-efficiency checkpoints: the best so far, in the deployable format
         assert (folder / "checkpoints" / f"{n}{'.yaml' if kind == 'fmc' else ''}").exists()
         assert summary["checkpoints"][n]["best"]["env_steps"] <= n
@@ -143,7 +149,7 @@ def test_an_interrupted_training_leaves_its_best_weights(tmp_path, signum):
     controller, data = load_weights(tmp_path / "cut" / "fmc_ddpg.yaml")
     summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert summary["interrupted"] and data["provenance"]["interrupted"] and not data["provenance"]["complete"]
-    assert data["provenance"]["episodes"] == summary["best"]["episode"] >= 1
+    assert data["provenance"]["episodes"] == summary["best"]["episode"] >= 0  # 0: the start (the PI) was kept
     assert controller.memory_units == 4
 
 

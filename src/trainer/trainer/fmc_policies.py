@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import torch
 from gymnasium import spaces
-from stable_baselines3 import DDPG, SAC
+from stable_baselines3 import DDPG, DQN, SAC
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.dqn.policies import DQNPolicy
 from stable_baselines3.sac.policies import SACPolicy
@@ -106,6 +106,11 @@ class _ActorWarmup:
         return super()._sample_action(0 if self.warmup_with_actor else learning_starts, action_noise, n_envs)
 
 
+class FmcDQN(_ActorWarmup, DQN):
+    """SB3's DQN acting epsilon-greedily with its initial Q-network before learning starts (its own
+    warm-up is uniform random increments)."""
+
+
 class FmcDDPG(_ActorRate, _ActorWarmup, DDPG):
     """SB3's DDPG with its own actor learning rate and an actor's warm-up."""
 
@@ -140,6 +145,26 @@ def set_initial_log_std(model, log_std: float) -> None:
     with torch.no_grad():
         layer.weight.zero_()
         layer.bias.fill_(float(log_std))
+
+
+def set_scores_from_taps(model, taps, increments, action_bound: float) -> None:
+    """FMC-DQN's single layer set so that its greedy increment is the linear FMC ``taps``'s (in the
+    actor's units) rounded to the nearest of ``increments``: with z = taps . e and f_j = increment_j /
+    action_bound, the score f_j z - f_j^2 / 2 is largest for the f_j nearest z, and the sigmoid keeps
+    that order. Taps of 0 hold the pressure (the increment 0)."""
+    layers = [m for m in model.q_net.q_net if isinstance(m, torch.nn.Linear)]
+    if len(layers) != 1:
+        raise ValueError(f"scores from taps need FMC-DQN's single layer; this Q-network has {len(layers)} layers")
+    layer = layers[0]
+    f = torch.as_tensor([x / action_bound for x in increments], dtype=layer.weight.dtype)
+    taps = torch.as_tensor(list(taps), dtype=layer.weight.dtype)
+    if layer.weight.shape != (len(f), len(taps)):
+        raise ValueError(f"the Q-network's layer is {tuple(layer.weight.shape)}, the taps and increments give "
+                         f"({len(f)}, {len(taps)})")
+    with torch.no_grad():
+        layer.weight.copy_(f[:, None] * taps[None, :])
+        layer.bias.copy_(-0.5 * f ** 2)
+    model.q_net_target.load_state_dict(model.q_net.state_dict())
 
 
 def set_actor_taps(model, taps) -> None:

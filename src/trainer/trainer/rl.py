@@ -107,7 +107,8 @@ class Settings:
     hyperparameters: dict = field(default_factory=dict)
     """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
     actor_init: str = field(default="pi", metadata=dict(choices=ACTOR_INITS))
-    """FMC actors (DDPG, SAC): the taps they start from. 'pi': the plant's tuned PI (REFERENCE_PI, or
+    """FMC actors: the taps they start from (FMC-DQN: its single layer's scores, whose greedy increment
+    is those taps' rounded to the nearest increment: fmc_policies.set_scores_from_taps). 'pi': the plant's tuned PI (REFERENCE_PI, or
     --initial-pi) written in the actor's units, so training starts from a stable loop; 'zero': no
     taps; 'random': PyTorch's uniform draw (the paper's "randomly initialize": taps of random signs,
     several times the PI's). Measured here: about +-0.45 per degree, 3 times the linear toy's PI gain
@@ -148,6 +149,9 @@ class Settings:
     critic_inputs: str = field(default="context", metadata=dict(choices=CRITIC_INPUTS))
     """FMC kind: what the critic sees besides the action. 'context': the errors and theta, the
     reference and the next one, and the pressure (fmc_policies); 'errors': the errors only, as the actor."""
+    dqn_epsilon_start: float = field(default=1.0, metadata=dict(range=(0.0, 1.0)))
+    """FMC-DQN: where its epsilon-greedy exploration starts (SB3's 1.0: uniform random increments at
+    first), falling to exploration_final_eps over exploration_fraction of the training."""
     dqn_hidden_units: int = field(default=0, metadata=dict(range=(0, 4096)))
     """FMC-DQN: 0, the paper's single layer of sigmoid scores; > 0, a hidden layer of that many sigmoid
     units before linear scores (the earlier variant, reported as its own row)."""
@@ -163,9 +167,12 @@ class Settings:
         self.config()  # the plant's own checks (ConfigError, a ValueError: e.g. mesh_nodes in [50, 200000])
         if self.hyperparameters:
             self._check_hyperparameters()
+        if self.kind == "fmc" and self.algorithm == "dqn" and self.dqn_hidden_units and self.actor_init != "random":
+            raise ValueError(f"actor_init {self.actor_init!r} needs FMC-DQN's single layer (the PI's scores); with "
+                             f"dqn_hidden_units {self.dqn_hidden_units} choose actor_init 'random'")
         if self.reward_normalisation and self.reward_floor is None:
             raise ValueError("reward_normalisation needs a reward_floor (it maps [floor, 0] onto [0, 1 - gamma])")
-        if self.kind == "fmc" and self.actor_init == "pi" and self.algorithm != "dqn":
+        if self.kind == "fmc" and self.actor_init == "pi":
             self.initial_gains()  # a PI file for another plant is one line now, not after the simulator is built
 
     def initial_gains(self) -> tuple[float, float]:
@@ -252,6 +259,8 @@ def sb3_arguments(settings: Settings) -> dict:
         if settings.algorithm in ("ddpg", "sac"):
             hp["actor_learning_rate"] = (ACTOR_LEARNING_RATE[settings.algorithm] if settings.actor_learning_rate is None
                                          else settings.actor_learning_rate)
+        if settings.algorithm == "dqn":
+            hp["exploration_initial_eps"] = settings.dqn_epsilon_start
         if settings.algorithm == "dqn" and settings.dqn_hidden_units:
             hp["policy_kwargs"] = dict(net_arch=[settings.dqn_hidden_units], activation_fn="sigmoid")
     hp.update(settings.hyperparameters)
@@ -321,11 +330,17 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
         algorithm = fmc_policies.FmcSAC
         policy = fmc_policies.FmcSACPolicy if context else policy
     elif fmc and not settings.dqn_hidden_units and not policy_kwargs.get("net_arch"):
-        policy = fmc_policies.SigmoidScoresPolicy
+        algorithm, policy = fmc_policies.FmcDQN, fmc_policies.SigmoidScoresPolicy
     model = algorithm(policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                       tensorboard_log=tensorboard_log, device="cpu", verbose=0, **hp)
     if settings.algorithm == "sac" and not hp.get("use_sde"):
         fmc_policies.set_initial_log_std(model, policy_kwargs.get("log_std_init", -3.0))
+    if algorithm is fmc_policies.FmcDQN:
+        model.warmup_with_actor = settings.warmup == "actor"
+        if settings.actor_init != "random":
+            taps = (pi_taps(*settings.initial_gains(), settings) if settings.actor_init == "pi"
+                    else [0.0] * (settings.memory_units + 1))
+            fmc_policies.set_scores_from_taps(model, taps, settings.increments, settings.action_bound)
     if fmc and settings.algorithm != "dqn":
         model.actor_learning_rate, model.actor_delay = actor_rate, settings.actor_delay
         model.warmup_with_actor = settings.warmup == "actor"
@@ -493,6 +508,20 @@ class TrainingRun:
         self._write_curve()
         self.validation_seconds += time.perf_counter() - t_val
 
+    def validate_start(self, model) -> None:
+        """The controller a PI-initialised FMC starts as is a candidate of the selection too (episode
+        0): a training that never beats it returns it, and its provenance says so (episodes 0),
+        instead of its least degraded episode. Its validation samples count like every other."""
+        t_val = time.perf_counter()
+        e = self.validated[acting_parameters(model)] = self.objective.evaluate(controller_of(model, self.env, self.settings))
+        self.best_score = e.score
+        self.best_at = dict(episode=0, env_steps=0, samples=self.objective.samples,
+                            wall_time_s=round(time.perf_counter() - self.t0, 2), mean_episode_reward=None,
+                            validation_error_deg=geometric_mean(e.errors), validation_excess_deg=e.score,
+                            rms_step_kpa=geometric_mean(e.chatter))
+        export(model, self.env, self.settings, self.artifact, self.provenance(final=False))
+        self.validation_seconds += time.perf_counter() - t_val
+
     def _checkpoint(self, samples: int) -> None:
         """The best controller so far, copied to checkpoints/<samples><suffix> (sample-efficiency curves)."""
         if not self.best_at:
@@ -523,7 +552,7 @@ class TrainingRun:
             complete=final and not interrupted, interrupted=interrupted,
             config=dict(memory_units=s.memory_units, action_bound=s.action_bound, increments=list(s.increments),
                         reward_floor=s.reward_floor, reward=s.reward, actor_init=s.actor_init,
-                        initial_gains=list(s.initial_gains()) if s.actor_init == "pi" and s.algorithm != "dqn" and s.kind == "fmc" else None,
+                        initial_gains=list(s.initial_gains()) if s.actor_init == "pi" and s.kind == "fmc" else None,
                         critic_inputs=s.critic_inputs, reward_normalisation=s.reward_normalisation, warmup=s.warmup,
                         actor_delay=s.actor_delay,
                         mesh_nodes=s.mesh_nodes or s.config().mesh_nodes, plant=s.plant, sb3=json.loads(json.dumps(hp, default=str))),
@@ -561,6 +590,9 @@ class TrainingRun:
 
         torch.set_num_threads(1)  # small networks: threads cost more than they give (measured)
         model = make_model(self.settings, self.train_env, tensorboard_log=str(self.folder / "tb"))
+        s = self.settings
+        if s.kind == "fmc" and s.actor_init == "pi" and s.selection == "validation":
+            self.validate_start(model)
         interrupted = False
         previous = self._install_stop_handlers()
         try:
