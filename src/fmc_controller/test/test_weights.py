@@ -43,7 +43,27 @@ def test_the_shipped_fmcs_load_and_carry_their_provenance(name):
     c, data = load_weights(path)
     prov = data["provenance"]
     assert c.memory_units == 4 and prov["algorithm"].startswith(("FMC-DDPG", "FMC-DQN", "FMC-SAC"))
-    assert prov["complete"] and prov["training_samples"] > 0 and prov["episodes"] >= 1 and "seed" in prov
+    assert prov["complete"] and "seed" in prov
+    if prov["episodes"] == 0:  # the training never beat its start, the PI it was initialised from: it says so
+        assert prov["training_samples"] == 0 and prov["config"]["actor_init"] == "pi"
+        assert prov["config"]["initial_gains"] == [2000.0, 640000.0] and prov["episodes_run"] >= 1
+    else:
+        assert prov["training_samples"] > 0
+
+
+def test_the_shipped_fmc_dqn_is_its_start_the_pi_rounded_to_the_increments():
+    """FMC-DQN's learning never beat its start on the physical finger (docs/training.md): the file is that start."""
+    import numpy as np
+
+    c, data = load_weights(DEFAULT.parent / "fmc_dqn.yaml")
+    assert data["provenance"]["episodes"] == 0 and data["provenance"]["episodes_run"] == 60
+    kp, ki, dt = 2000.0, 640000.0, 0.05
+    increments = np.asarray(c.increments)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        e = rng.normal(0.0, 0.01, c.memory_units + 1)  # [rad]
+        pi = -(kp + ki * dt) * e[0] + kp * e[1]
+        assert increments[int(np.argmax(c.scores(e)))] == increments[np.argmin(np.abs(increments - pi))]
 
 
 def test_the_shipped_direct_fmc_is_of_the_ddpg_class_and_says_how_it_was_found():
