@@ -84,11 +84,15 @@ class Settings:
     the earlier 25 kPa plant: below ~0.8 p_max the tanh caps the increments the tuned PI uses at
     fast steps (the PI written as a tanh FMC lost 11 % of its accuracy at 0.2 p_max, 3 % at 0.4,
     0.5 % at 0.8)."""
-    increments: tuple[float, ...] = field(default=(-3200.0, -1200.0, -400.0, -120.0, -40.0, 0.0, 40.0, 120.0, 400.0,
-                                                   1200.0, 3200.0), metadata=dict(range=(-1e7, 1e7), unit="Pa"))
-    """[Pa] the paper's F for DQN: about a factor 3 apart, up to 0.32 p_max. Measured on FMC-DQN on
-    the earlier 25 kPa plant (the same fractions of its p_max; test trajectory, in process, 16 000 /
-    20 000 samples): these 11, 0.20 / 0.24 deg; 9 a factor 4 apart, 0.54 / 0.51."""
+    increments: tuple[float, ...] = field(default=(-2560.0, -1280.0, -640.0, -320.0, -160.0, -80.0, -40.0, -20.0, 0.0,
+                                                   20.0, 40.0, 80.0, 160.0, 320.0, 640.0, 1280.0, 2560.0),
+                                          metadata=dict(range=(-1e7, 1e7), unit="Pa"))
+    """[Pa] the paper's F for DQN: a factor 2 apart, from 20 Pa (a third of the tuned PI's RMS step on
+    the physical finger) to 0.26 p_max, finer than the earlier 11 a factor 3 apart (40 to 3 200 Pa).
+    Measured (in process, 2026-12-24; docs/training.md): the PI rounded to them (FMC-DQN's start)
+    scores 0.599 deg on validation against 0.686 with the earlier 11, and 0.111 deg at a 0.080 kPa
+    RMS step on `test` against 0.136 at 0.108. On the earlier 25 kPa plant a factor 3 beat a factor
+    4 (FMC-DQN on test: 0.20 / 0.24 against 0.54 / 0.51 deg after 16 000 / 20 000 samples)."""
     reward_floor: float | None = field(default=-1.0, metadata=dict(range=(-1e9, 0.0)))
     """The agent's per-step reward is clipped here (|e| > 1.8 deg); curves keep the paper's reward.
     Measured on FMC-DDPG on the earlier 25 kPa linear plant (test trajectory, in process): no clip
