@@ -301,6 +301,13 @@ def pi_taps(kp: float, ki: float, settings: Settings) -> list[float]:
     return [wi * unit / settings.action_bound for wi in w[:settings.memory_units + 1]]
 
 
+def initial_taps(settings: Settings) -> list[float]:
+    """The taps an FMC starts from (actor_init 'pi' or 'zero'), in the actor's units."""
+    if settings.actor_init == "pi":
+        return pi_taps(*settings.initial_gains(), settings)
+    return [0.0] * (settings.memory_units + 1)
+
+
 def make_model(settings: Settings, env, tensorboard_log: str | None = None):
     """The SB3 algorithm configured for the paper's actor (fmc_policies for the FMC kind)."""
     import torch
@@ -342,17 +349,13 @@ def make_model(settings: Settings, env, tensorboard_log: str | None = None):
     if algorithm is fmc_policies.FmcDQN:
         model.warmup_with_actor = settings.warmup == "actor"
         if settings.actor_init != "random":
-            taps = (pi_taps(*settings.initial_gains(), settings) if settings.actor_init == "pi"
-                    else [0.0] * (settings.memory_units + 1))
-            fmc_policies.set_scores_from_taps(model, taps, settings.increments, settings.action_bound)
+            fmc_policies.set_scores_from_taps(model, initial_taps(settings), settings.increments, settings.action_bound)
     if fmc and settings.algorithm != "dqn":
         model.actor_learning_rate, model.actor_delay = actor_rate, settings.actor_delay
         model.warmup_with_actor = settings.warmup == "actor"
         fmc_policies.freeze_actor_bias(model)
         if settings.actor_init != "random":
-            taps = (pi_taps(*settings.initial_gains(), settings) if settings.actor_init == "pi"
-                    else [0.0] * (settings.memory_units + 1))
-            fmc_policies.set_actor_taps(model, taps)
+            fmc_policies.set_actor_taps(model, initial_taps(settings))
     return model
 
 
