@@ -144,7 +144,7 @@ def job_direct(folder: Path, evaluations: int, seed: int, gains, seeds, floors, 
     settings = Settings(kind="fmc", algorithm="ddpg", validation_seeds=tuple(seeds), plant=plant)
     if method == "adjoint":
         result = optimise_by_gradient(kp, ki, iterations, settings=settings, floors=floors)
-        how = f"L-BFGS-B on the exact gradient, {result['evaluations']} evaluations"
+        how = f"L-BFGS-B on the exact gradient of the score, {result['evaluations']} evaluations"
     else:
         result = optimise(kp, ki, evaluations, workers=1, seed=seed, settings=settings, floors=floors)
         how = f"CMA-ES, {result['evaluations']} evaluations"

@@ -67,15 +67,62 @@ def test_the_closed_loop_gradient_is_the_finite_difference_of_its_cost():
         assert g.gradient[j] == pytest.approx(fd, rel=1e-3)
 
 
+def _score_setup(floors):
+    from finger_sim import FingerSim
+    from trainer.objective import ValidationObjective
+
+    objective = ValidationObjective(SMALL.config(), (1003, 1004), steps=60, floors=floors)
+    w = np.array([-(2e4 + 3.2e6 * 0.05), 2e4, 300.0, -200.0, 100.0]) / 8000.0  # a PI with memory taps
+    return objective, FingerSim(SMALL.config()), w
+
+
+@pytest.mark.parametrize("floors", [(0.05, 0.1), (0.05, 1e3)], ids=["both in excess", "one at the floor"])
+def test_the_score_gradient_is_the_validation_objective_and_its_finite_difference(floors):
+    """The adjoint's score is the selection's own (the same loop, excess, chatter charge and geometric
+    mean), and its gradient that score's central difference, also where one reference is floored."""
+    from fmc_controller import FiniteMemoryController
+    from trainer.adjoint import references_score_parts, score_and_gradient
+
+    objective, sim, w = _score_setup(list(floors))
+
+    def score(taps):
+        return score_and_gradient(references_score_parts(sim, taps, 8000.0, objective.references, 60), objective.floors)
+
+    s, g = score(w)
+    fmc = FiniteMemoryController(tuple(w), 0.0, "tanh", 8000.0, SMALL.config().limits.p_max)
+    evaluation = objective.evaluate(fmc)
+    assert s == pytest.approx(evaluation.score, rel=1e-12)
+    assert min(evaluation.chatter) > 0 and np.all(np.isfinite(g)) and np.any(g != 0)
+    for j in range(len(w)):
+        h = 1e-4 * abs(w[j])  # the plant's sensitivities agree with differences to about 2e-4 (the smooth cost's 5e-5)
+        up, down = w.copy(), w.copy()
+        up[j] += h
+        down[j] -= h
+        assert g[j] == pytest.approx((score(up)[0] - score(down)[0]) / (2 * h), rel=1e-3)
+
+
+def test_an_unknown_gradient_cost_is_refused():
+    from trainer.direct import DirectSettings, optimise_by_gradient
+
+    with pytest.raises(ValueError, match="cost must be one of score, smooth"):
+        optimise_by_gradient(1e4, 3.2e6, cost="mean")
+    with pytest.raises(ValueError, match="cost"):
+        DirectSettings(cost="mean")
+
+
 @pytest.mark.slow  # 3 L-BFGS-B iterations over one reference of 400 steps on the linear toy, about 60 s
 def test_the_gradient_search_improves_on_the_pi_and_writes_an_fmc_of_the_class(tmp_path):
     from trainer.direct import optimise_by_gradient
 
     result = optimise_by_gradient(1e4, 3.2e6, iterations=3, settings=SMALL)
-    assert result["method"] == "adjoint" and result["cost"] < result["start_cost"]
+    assert result["method"] == "adjoint" and result["cost_function"] == "score"
+    assert result["cost"] < result["start_cost"]
+    # the score it descended is the selection's: the start's is the start's validation excess
+    assert result["start_cost"] == pytest.approx(result["start_validation_excess_deg"], rel=1e-9)
     assert result["validation_excess_deg"] <= result["start_validation_excess_deg"]
     files = write_direct(result, tmp_path)
     controller, meta = load_weights(files["weights"])
     assert controller.bias == 0.0 and len(controller.weights) == 5
     assert meta["provenance"]["algorithm"].startswith("L-BFGS-B")
+    assert "the validation objective itself" in meta["provenance"]["algorithm"]
     assert (tmp_path / "curve.csv").read_text().startswith("evaluation,cost")

@@ -119,11 +119,11 @@ def cmd_direct(args) -> int:
               f"(this generation {row['generation_best_deg']:.4f}), {row['wall_time_s']:.0f} s", flush=True)
 
     def step(row):
-        print(f"evaluation {row['evaluation']}: mean cost {row['cost']:.4g}", flush=True)
+        print(f"evaluation {row['evaluation']}: {settings.cost} {row['cost']:.4g}", flush=True)
 
     if settings.method == "adjoint":
         result = optimise_by_gradient(kp, ki, settings.iterations, progress=step, cache=args.out,
-                                      workers=settings.workers)
+                                      workers=settings.workers, cost=settings.cost)
     else:
         result = optimise(kp, ki, settings.evaluations, settings.workers, settings.seed, progress=progress,
                           cache=args.out)

@@ -9,11 +9,11 @@ candidate they evaluated, so what they return is the ceiling the RL should appro
 FMC of the class on the training family.
 
 With ``method = "adjoint"`` (the default) the search is L-BFGS-B on the closed loop's exact
-gradient through the plant (trainer.adjoint): the class's ceiling by gradients, scored by the same
-objective; CMA-ES (``method = "cma"``, the ``cma`` package) stays as the check that needs no
+gradient through the plant (trainer.adjoint) of that very objective (``cost = "score"``; "smooth",
+mean e^2 plus a chatter charge, is the earlier surrogate): the class's ceiling by gradients; CMA-ES (``method = "cma"``, the ``cma`` package) stays as the check that needs no
 gradient.
 
-    trainer direct [--method adjoint|cma] [--iterations 20] [--evaluations 160] [--workers 2] [--seed 0]
+    trainer direct [--method adjoint|cma] [--cost score|smooth] [--iterations 20] [--evaluations 160] [--workers 2] [--seed 0]
         -> runs/fmc_direct/fmc_direct.yaml
 """
 from __future__ import annotations
@@ -38,6 +38,8 @@ from .rl import Settings
 SIGMA0 = 0.2
 """CMA-ES's initial step for the weights, in units of the PI's largest weight (each weight is scaled by it)."""
 STEPS = 400
+COSTS = ("score", "smooth")
+"""What the gradient search descends (trainer.adjoint): the selection's own score, or the smooth cost."""
 
 _worker: dict = {}
 
@@ -48,6 +50,8 @@ class DirectSettings:
 
     method: str = field(default="adjoint", metadata=dict(choices=("adjoint", "cma")))
     """'adjoint': L-BFGS-B on the exact gradient through the plant; 'cma': CMA-ES, no gradient."""
+    cost: str = field(default="score", metadata=dict(choices=COSTS))
+    """adjoint: what L-BFGS-B descends: 'score', the validation objective itself; 'smooth', mean e^2 + chatter."""
     iterations: int = field(default=20, metadata=dict(range=(1, 10**4)))
     """adjoint: L-BFGS-B iterations (each one or a few forward runs and reverse sweeps of the six references)."""
     evaluations: int = field(default=160, metadata=dict(range=(2, 10**6)))
@@ -165,27 +169,39 @@ def _start_gradient_worker(config, seeds) -> None:
                    references=[random_training(s, duration=STEPS * config.solver.dt) for s in seeds])
 
 
-def _gradient_in_worker(job):
-    """One reference's (J, dJ/dw) in a worker, None where the finger refused the candidate."""
-    from .adjoint import mean_cost_and_gradient
+def _reference_gradient(sim, references, job):
+    """One reference's gradient job (taps, scale, index, cost): its ScoreParts (cost 'score') or its
+    smooth (J, dJ/dw), as a one-item list; None where the finger refused the candidate."""
+    from .adjoint import mean_cost_and_gradient, references_score_parts
 
-    taps, scale, index = job
-    return mean_cost_and_gradient(_worker["sim"], taps, scale, [_worker["references"][index]], STEPS)
+    taps, scale, index, cost = job
+    if cost == "score":
+        return references_score_parts(sim, taps, scale, [references[index]], STEPS)
+    found = mean_cost_and_gradient(sim, taps, scale, [references[index]], STEPS)
+    return None if found is None else [found]
+
+
+def _gradient_in_worker(job):
+    return _reference_gradient(_worker["sim"], _worker["references"], job)
 
 
 def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: Settings | None = None,
-                         progress=None, floors=None, cache: Path | None = None, workers: int = 1) -> dict:
+                         progress=None, floors=None, cache: Path | None = None, workers: int = 1,
+                         cost: str = "score") -> dict:
     """L-BFGS-B on the closed loop's exact gradient (trainer.adjoint) from the PI; the result as optimise's.
-    ``workers`` > 1 spreads the references of each gradient over that many processes (the same
-    sums in the same order: the same search)."""
+    ``cost`` 'score' descends the validation objective itself (so the search and the selection agree),
+    'smooth' the smooth cost. ``workers`` > 1 spreads the references of each gradient over that many
+    processes (the same sums in the same order: the same search)."""
     import multiprocessing
 
     from finger_sim import FingerSim
 
-    from .adjoint import descend, mean_cost_and_gradient
+    from .adjoint import descend, score_and_gradient
 
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
+    if cost not in COSTS:
+        raise ValueError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
     settings = settings or Settings(kind="fmc", algorithm="ddpg")
     config = settings.config()
     x0, scale = start_point(kp, ki, settings, config.solver.dt)
@@ -198,20 +214,20 @@ def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: S
     bound, n = settings.action_bound, len(objective.references)
 
     def evaluator(mapper, one):
-        def evaluate(taps):  # one reference per job, summed in their order: the same for any workers
-            parts = list(mapper(one, [(taps, bound, i) for i in range(n)]))
+        def evaluate(taps):  # one reference per job, combined in their order: the same for any workers
+            parts = list(mapper(one, [(taps, bound, i, cost) for i in range(n)]))
             if any(part is None for part in parts):
                 return None
+            parts = [part[0] for part in parts]
+            if cost == "score":
+                return score_and_gradient(parts, objective.floors)
             return sum(c for c, _ in parts) / n, sum(g for _, g in parts) / n
         return evaluate
 
     if workers == 1:
         sim = FingerSim(config)
-
-        def one(job):
-            return mean_cost_and_gradient(sim, job[0], job[1], [objective.references[job[2]]], STEPS)
-
-        found = descend(evaluator(map, one), start.weights, iterations, progress)
+        found = descend(evaluator(map, lambda job: _reference_gradient(sim, objective.references, job)),
+                        start.weights, iterations, progress)
     else:
         with ProcessPoolExecutor(max_workers=min(workers, n), mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_start_gradient_worker,
@@ -226,8 +242,8 @@ def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: S
                 history=history, evaluations=found["evaluations"],
                 samples=(found["evaluations"] + 2) * len(settings.validation_seeds) * STEPS,
                 wall_time_s=round(time.perf_counter() - t0, 2), seed=0, scale=scale, dt=config.solver.dt,
-                validation_seeds=list(settings.validation_seeds), method="adjoint", cost=found["cost"],
-                start_cost=found["start_cost"], message=found["message"])
+                validation_seeds=list(settings.validation_seeds), method="adjoint", cost_function=cost,
+                cost=found["cost"], start_cost=found["start_cost"], message=found["message"])
 
 
 def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[str, Path]:
@@ -235,7 +251,9 @@ def write_direct(result: dict, folder: Path, name: str = "fmc_direct") -> dict[s
     import cma
 
     folder.mkdir(parents=True, exist_ok=True)
-    method = ("L-BFGS-B (scipy) on the closed loop's exact gradient through the plant (mean e^2 + chatter), "
+    descended = ("the validation objective itself" if result.get("cost_function") == "score"
+                 else "mean e^2 + chatter")
+    method = (f"L-BFGS-B (scipy) on the closed loop's exact gradient through the plant ({descended}), "
               "scored by the validation objective, from the tuned PI" if result.get("method") == "adjoint" else
               f"CMA-ES (cma {cma.__version__}) on the validation objective, from the tuned PI")
     provenance = dict(algorithm=method,
