@@ -35,12 +35,13 @@ TITLE = "Reproduction of “Memory-based Controllers for Efficient Data-driven C
 # The floor, Table 5.1's rows in the paper's order, the FMC ceiling found without RL, then the
 # plain RL controllers (the last two are not in the paper's table).
 ROW_ORDER = ["oracle", "pi", "lstm_open", "lstm_closed", "fmc_sac", "fmc_dqn", "fmc_ddpg", "fmc_direct",
-             "rl_ddpg", "rl_dqn", "rl_sac"]
+             "fmc_direct_cma", "rl_ddpg", "rl_dqn", "rl_sac"]
 
 # One colour per controller across every figure, so a curve is recognisable from figure to figure.
 COLOURS = {"pi": "tab:gray", "lstm_open": "tab:brown", "lstm_closed": "tab:purple", "fmc_sac": "tab:green",
            "fmc_dqn": "tab:orange", "fmc_ddpg": "tab:blue", "rl_ddpg": "tab:cyan", "rl_dqn": "tab:olive",
-           "rl_sac": "tab:pink", "oracle": "black", "fmc_direct": "tab:red"}
+           "rl_sac": "tab:pink", "oracle": "black", "fmc_direct": "tab:red",
+           "fmc_direct_cma": "darkred"}
 
 CSV_COLUMNS = ["key", "controller", "paper_avg_error_deg", "avg_error_deg", "max_error_deg", "rms_error_deg",
                "avg_error_after_1s_deg", "samples_n_plus_1", "duration_s", "trajectory", "training_samples",

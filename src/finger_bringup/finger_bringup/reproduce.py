@@ -2,7 +2,8 @@
 
 1. trains, for each seed (default 5, ``--seeds``), every learned row: the LSTM inverse model (its
    samples also recorded as a bag; also on 2 000 and 5 000 samples, for sample efficiency), the
-   FMCs with DDPG, DQN and SAC, the FMC of the same class found directly by CMA-ES, and the plain
+   FMCs with DDPG, DQN and SAC, the FMC of the same class found directly (L-BFGS-B on the exact
+   gradient of the selection score, with CMA-ES on the same score as its check), and the plain
    RL controllers with DDPG, DQN and SAC; the PI's grid search and the feasibility oracle do not
    depend on a seed and run once. The trainings go side by side through Ray (this machine, or a
    cluster: ``--address``) -> runs/<name>/s<seed>/<key>/, runs/<name>/pi/;
@@ -35,29 +36,36 @@ PAPER = {  # Table 5.1, average tracking error [deg]; the oracle, the direct FMC
     "lstm_closed": ("Closed-loop LSTM-based", 0.02454), "fmc_sac": ("FMC, SAC algorithm", 0.75345),
     "fmc_dqn": ("FMC, DQN algorithm", 0.25283), "fmc_ddpg": ("FMC, DDPG algorithm", 0.00154),
     "fmc_direct": ("FMC, direct optimisation (no RL)", None),
+    "fmc_direct_cma": ("FMC, direct by CMA-ES (the gradient's check)", None),
     "rl_ddpg": ("DDPG (plain RL)", None), "rl_dqn": ("DQN (plain RL)", None), "rl_sac": ("SAC (plain RL)", None),
 }
 ORDER = list(PAPER)
 BUDGETS = {
     "full": dict(pi_grid=None, lstm_samples=20000, lstm_epochs=1000, lstm_efficiency=(2000, 5000),
                  fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
-                 direct_method="adjoint", direct_evaluations=64, direct_iterations=20, validation_seeds=None),
+                 direct_method="adjoint", direct_evaluations=64, direct_iterations=20, direct_check_evaluations=96,
+                 validation_seeds=None),
     "quick": dict(pi_grid=((2e3, 4e3, 8e3), (6.4e5, 1.28e6, 2.56e6)), lstm_samples=1200, lstm_epochs=15,
                   lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
-                  direct_method="cma", direct_evaluations=4, direct_iterations=1, validation_seeds=(1003,)),
+                  direct_method="cma", direct_evaluations=4, direct_iterations=1, direct_check_evaluations=0,
+                  validation_seeds=(1003,)),
 }
 """validation_seeds None: trainer.objective.VALIDATION_SEEDS. The direct FMC is found by the exact
 gradient (direct_method "adjoint": direct_iterations of L-BFGS-B) or by CMA-ES ("cma":
 direct_evaluations); --quick takes CMA-ES's 4 evaluations, a smoke run of the study (the gradient's
-own tests are trainer's)."""
+own tests are trainer's). direct_check_evaluations > 0: the row fmc_direct_cma, CMA-ES on the same
+score from the same PI (seed 0, once per study), the check of the gradient's ceiling that needs no
+gradient; 0 leaves it out."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
 
 
 def deterministic_rows(budget: dict) -> tuple[str, ...]:
     """DETERMINISTIC, and the direct FMC where the budget finds it by the gradient (L-BFGS-B from the
-    PI has no seed: five seeds would run the same search five times)."""
-    return DETERMINISTIC + (("fmc_direct",) if budget["direct_method"] == "adjoint" else ())
+    PI has no seed: five seeds would run the same search five times), and its CMA-ES check (one
+    search, seed 0: a check of the ceiling, not a row of the seeds' spread)."""
+    return (DETERMINISTIC + (("fmc_direct",) if budget["direct_method"] == "adjoint" else ())
+            + (("fmc_direct_cma",) if budget.get("direct_check_evaluations") else ()))
 EVALUATION_DOMAINS_VARIABLE = "FINGER_EVALUATION_DOMAINS"
 """Two comma-separated ROS domain ids in place of 71 and 72 (the tests give each session its own)."""
 
@@ -193,7 +201,7 @@ def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_se
     from .parallel import Job
 
     jobs = []
-    if "pi" in keys or "fmc_direct" in keys:
+    if "pi" in keys or "fmc_direct" in keys or "fmc_direct_cma" in keys:
         jobs.append(Job("pi", 0, job_pi, dict(grid=budget["pi_grid"], seeds=validation_seeds, floors=floors,
                                               plant=plant)))
     once = "fmc_direct" in deterministic_rows(budget)
@@ -203,6 +211,10 @@ def _jobs(keys: list[str], budget: dict, seeds: list[int], floors, validation_se
             jobs.append(Job("fmc_direct", direct_seed, job_direct, needs=("pi/s0",), kwargs=lambda done, seed=direct_seed: dict(
                 evaluations=budget["direct_evaluations"], iterations=budget["direct_iterations"], seed=seed,
                 method=budget["direct_method"], gains=done["pi/s0"]["gains"],
+                seeds=validation_seeds, floors=floors, plant=plant)))
+        if "fmc_direct_cma" in keys and budget.get("direct_check_evaluations") and seed == seeds[0]:
+            jobs.append(Job("fmc_direct_cma", 0, job_direct, needs=("pi/s0",), kwargs=lambda done: dict(
+                evaluations=budget["direct_check_evaluations"], seed=0, method="cma", gains=done["pi/s0"]["gains"],
                 seeds=validation_seeds, floors=floors, plant=plant)))
         for key in ("fmc_sac", "rl_sac", "fmc_ddpg", "rl_ddpg", "fmc_dqn", "rl_dqn"):
             if key in keys:
@@ -320,7 +332,7 @@ def _efficiency(trained: dict, keys: list[str], seeds: list[int], budget: dict, 
             result = trained.get(_job_name(key, seed, deterministic_rows(budget)))
             if not result:
                 continue
-            if key.startswith(("fmc_", "rl_")) and key != "fmc_direct":
+            if key.startswith(("fmc_", "rl_")) and not key.startswith("fmc_direct"):
                 items += [(key, int(n), seed, path) for n, path in result.get("checkpoints", {}).items()]
             elif key == "lstm_closed":
                 items.append((key, budget["lstm_samples"], seed, result["file"]))

@@ -26,7 +26,7 @@ FIGURES = (("mean_abs_deg", "test: average error [deg] (Table 5.1)"),
            ("stress_mean_abs_deg", "stress: average error [deg]"))
 PAIRS = (("fmc_ddpg", "pi"), ("fmc_ddpg", "fmc_direct"), ("fmc_dqn", "fmc_ddpg"), ("fmc_sac", "fmc_ddpg"),
          ("lstm_closed", "pi"), ("lstm_closed", "lstm_open"), ("fmc_ddpg", "rl_ddpg"), ("fmc_dqn", "rl_dqn"),
-         ("fmc_sac", "rl_sac"), ("fmc_direct", "pi"))
+         ("fmc_sac", "rl_sac"), ("fmc_direct", "pi"), ("fmc_direct_cma", "fmc_direct"))
 """The differences the paper's claims and the issue's targets turn on (a minus b)."""
 PAPER_ROWS = ("pi", "lstm_open", "lstm_closed", "fmc_sac", "fmc_dqn", "fmc_ddpg")
 

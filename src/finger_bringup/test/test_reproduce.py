@@ -113,3 +113,19 @@ def test_the_direct_fmc_by_the_gradient_is_one_job_for_every_seed_and_by_cma_es_
     assert _job_name("pi", 2) == "pi/s0" and _job_name("fmc_sac", 2) == "fmc_sac/s2"
     later = [(j.key, j.seed) for j in _jobs(["fmc_direct", "fmc_sac"], full, [3, 4], None, (1003,), "linear")]
     assert sorted(later) == [("fmc_direct", 0), ("fmc_sac", 3), ("fmc_sac", 4), ("pi", 0)]  # --seed 3: the rows keep theirs
+
+
+def test_the_gradient_ceiling_has_one_cma_es_check_in_a_full_study_and_none_in_a_quick_one():
+    from finger_bringup.reproduce import BUDGETS, _job_name, _jobs, deterministic_rows
+
+    full, quick = BUDGETS["full"], BUDGETS["quick"]
+    jobs = [j for j in _jobs(["fmc_direct", "fmc_direct_cma"], full, [0, 1, 2], None, (1003,), "linear")]
+    checks = [j for j in jobs if j.key == "fmc_direct_cma"]
+    assert [(j.key, j.seed) for j in checks] == [("fmc_direct_cma", 0)] and checks[0].needs == ("pi/s0",)
+    kwargs = checks[0].kwargs({"pi/s0": {"gains": [2e3, 6.4e5]}})
+    assert kwargs["method"] == "cma" and kwargs["evaluations"] == full["direct_check_evaluations"] > 0
+    assert kwargs["gains"] == [2e3, 6.4e5]  # from the same PI as the gradient's search
+    assert "fmc_direct_cma" in deterministic_rows(full)
+    assert _job_name("fmc_direct_cma", 2, deterministic_rows(full)) == "fmc_direct_cma/s0"
+    assert not [j for j in _jobs(["fmc_direct_cma"], quick, [0], None, (1003,), "linear") if j.key == "fmc_direct_cma"]
+    assert "fmc_direct_cma" not in deterministic_rows(quick)
