@@ -595,20 +595,26 @@ DISCUSSION = """\
   trajectory) has steps faster than the finger and a start from rest at 8.6 deg: the oracle's
   0.302 deg there is error no controller can remove, and it sets every maximum.
 - **Selection.** Every learned row (FMCs, plain RL, the PI's grid, the direct FMC) is kept by one
-  objective on fixed training-family references (seeds 1000-1005, never a test reference): the
-  average error in excess of the oracle's, geometric mean over the references
-  (trainer/objective.py). The paper keeps the best mean episode reward (`--selection episode`),
-  which on randomly drawn references mostly picks the easiest reference.
+  objective on fixed training-family references (seeds 1000-1005, never a test reference), each
+  blended in from rest over the first second as in training: the average error in excess of the
+  oracle's plus 0.1 deg per kPa of RMS pressure step after the first second (so a ringing loop does
+  not win on a hair of error), geometric mean over the references (trainer/objective.py). The paper
+  keeps the best mean episode reward (`--selection episode`), which on randomly drawn references
+  mostly picks the easiest reference.
 - **Budgets.** 60 episodes per RL training (the paper's Fig. 1.1 shows 250 for the plain RL
-  controllers), validation every 4 episodes; what fits this 2-core machine.
-- **Reward.** The agents learn from the paper's squared error clipped at -1 per step (|e| > 1.8 deg);
-  the curves show the paper's unclipped reward.
-- **FMC with DQN** scores each increment of F (11 increments, 0 to +-8 kPa) from the error memory
-  through one hidden layer of 64 sigmoid units (the paper's sigmoid) and applies the best; **FMC
-  with SAC** has the paper's linear mean, squashed by SB3's tanh into the action bound.
-- **The training family asks for more integral action than `test`**: the PI's grid picks ki 3.2e6
-  on it, while ki 1.6e6 is better on `test` (docs/training.md); a controller tuned on the family is
-  not tuned for `test`, which is the point of a test reference unlike the training data.
+  controllers), validation every 4 episodes (a validation stops once it can no longer win); what
+  fits this 2-core machine.
+- **Set-up.** Each FMC's actor starts as the tuned PI written in its class (no bias), with its own
+  learning rates, a short warm-up and several updates per sample (docs/training.md, every choice a
+  setting of trainer.rl.Settings). The agents learn from the paper's squared error clipped at -1
+  per step, normalised; the curves show the paper's unclipped reward.
+- **FMC with DQN** is the paper's single layer of sigmoid scores over 17 increments of F (0 and
+  +-20 Pa to +-2.56 kPa, a factor 2 apart), started as the PI rounded to them; **FMC with SAC** has
+  the paper's linear mean, squashed by SB3's tanh into the action bound.
+- **The direct FMC** (not in the paper) is the class's ceiling: L-BFGS-B on the exact gradient of
+  the selection score through the plant, from the PI, with CMA-ES on the same score as its check.
+- **The training family is not `test`**: a controller tuned on the family is not tuned for
+  `test`, which is the point of a test reference unlike the training data (docs/training.md).
 """
 
 
