@@ -43,7 +43,7 @@ ORDER = list(PAPER)
 BUDGETS = {
     "full": dict(pi_grid=None, lstm_samples=20000, lstm_epochs=1000, lstm_efficiency=(2000, 5000),
                  fmc_episodes=dict(ddpg=60, dqn=60, sac=60), rl_episodes=dict(ddpg=60, dqn=60, sac=60),
-                 direct_method="adjoint", direct_evaluations=64, direct_iterations=20, direct_check_evaluations=96,
+                 direct_method="adjoint", direct_evaluations=64, direct_iterations=20, direct_check_evaluations=24,
                  validation_seeds=None),
     "quick": dict(pi_grid=((2e3, 4e3, 8e3), (6.4e5, 1.28e6, 2.56e6)), lstm_samples=1200, lstm_epochs=15,
                   lstm_efficiency=(800,), fmc_episodes=dict(ddpg=2, dqn=2, sac=2), rl_episodes=dict(ddpg=2, dqn=2, sac=2),
@@ -55,7 +55,9 @@ gradient (direct_method "adjoint": direct_iterations of L-BFGS-B) or by CMA-ES (
 direct_evaluations); --quick takes CMA-ES's 4 evaluations, a smoke run of the study (the gradient's
 own tests are trainer's). direct_check_evaluations > 0: the row fmc_direct_cma, CMA-ES on the same
 score from the same PI (seed 0, once per study), the check of the gradient's ceiling that needs no
-gradient; 0 leaves it out."""
+gradient; 0 leaves it out. 24 evaluations took 1 306 s on the physical finger (0.4149 deg against the
+gradient's 0.4039, docs/reproduction.md), about the gradient's own 1 305 s beside it; 96 did not
+finish in 34 minutes."""
 DETERMINISTIC = ("oracle", "pi")
 """Rows that do not depend on a seed (a grid search, a model-based solve): trained and run once."""
 

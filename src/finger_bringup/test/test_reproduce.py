@@ -123,7 +123,7 @@ def test_the_gradient_ceiling_has_one_cma_es_check_in_a_full_study_and_none_in_a
     checks = [j for j in jobs if j.key == "fmc_direct_cma"]
     assert [(j.key, j.seed) for j in checks] == [("fmc_direct_cma", 0)] and checks[0].needs == ("pi/s0",)
     kwargs = checks[0].kwargs({"pi/s0": {"gains": [2e3, 6.4e5]}})
-    assert kwargs["method"] == "cma" and kwargs["evaluations"] == full["direct_check_evaluations"] > 0
+    assert kwargs["method"] == "cma" and kwargs["evaluations"] == full["direct_check_evaluations"] == 24
     assert kwargs["gains"] == [2e3, 6.4e5]  # from the same PI as the gradient's search
     assert "fmc_direct_cma" in deterministic_rows(full)
     assert _job_name("fmc_direct_cma", 2, deterministic_rows(full)) == "fmc_direct_cma/s0"
