@@ -44,7 +44,7 @@ def main():
     if args.plant == "physical":
         direct, _ = load_weights(ROOT / "src/fmc_controller/weights/fmc_direct.yaml")
         d = on_test(direct, config)
-        print(f"the shipped direct FMC (the class's ceiling, CMA-ES on the plant): test {d[0]:.4f} deg, {d[1]:.3f} kPa")
+        print(f"the shipped direct FMC (the class's ceiling on the selection score): test {d[0]:.4f} deg, {d[1]:.3f} kPa")
     print("\n| seed | ARX (2, 2) one-step RMS [deg] | its free run [deg] | model cost PI -> FMC [deg] | test [deg] | RMS step [kPa] | s |")
     print("|---:|---:|---:|---|---:|---:|---:|")
     errors = []

@@ -10,7 +10,8 @@ FMC of the class on the training family.
 
 With ``method = "adjoint"`` (the default) the search is L-BFGS-B on the closed loop's exact
 gradient through the plant (trainer.adjoint) of that very objective (``cost = "score"``; "smooth",
-mean e^2 plus a chatter charge, is the earlier surrogate): the class's ceiling by gradients; CMA-ES (``method = "cma"``, the ``cma`` package) stays as the check that needs no
+mean e^2 plus a chatter charge, is the earlier surrogate): the class's ceiling by gradients;
+CMA-ES (``method = "cma"``, the ``cma`` package) stays as the check that needs no
 gradient.
 
     trainer direct [--method adjoint|cma] [--cost score|smooth] [--iterations 20] [--evaluations 160] [--workers 2] [--seed 0]
@@ -171,14 +172,14 @@ def _start_gradient_worker(config, seeds) -> None:
 
 def _reference_gradient(sim, references, job):
     """One reference's gradient job (taps, scale, index, cost): its ScoreParts (cost 'score') or its
-    smooth (J, dJ/dw), as a one-item list; None where the finger refused the candidate."""
+    smooth (J, dJ/dw); None where the finger refused the candidate."""
     from .adjoint import mean_cost_and_gradient, references_score_parts
 
     taps, scale, index, cost = job
     if cost == "score":
-        return references_score_parts(sim, taps, scale, [references[index]], STEPS)
-    found = mean_cost_and_gradient(sim, taps, scale, [references[index]], STEPS)
-    return None if found is None else [found]
+        parts = references_score_parts(sim, taps, scale, [references[index]], STEPS)
+        return None if parts is None else parts[0]
+    return mean_cost_and_gradient(sim, taps, scale, [references[index]], STEPS)
 
 
 def _gradient_in_worker(job):
@@ -218,7 +219,6 @@ def optimise_by_gradient(kp: float, ki: float, iterations: int = 20, settings: S
             parts = list(mapper(one, [(taps, bound, i, cost) for i in range(n)]))
             if any(part is None for part in parts):
                 return None
-            parts = [part[0] for part in parts]
             if cost == "score":
                 return score_and_gradient(parts, objective.floors)
             return sum(c for c, _ in parts) / n, sum(g for _, g in parts) / n
