@@ -233,6 +233,12 @@ def _cell(text) -> str:
 def _provenance(meta: dict) -> str:
     lines = ["## Provenance", ""]
     for name, value in (meta or {}).items():
+        if name == "invocations" and isinstance(value, list) and all(isinstance(v, dict) for v in value):
+            lines.append(f"- **invocations** (each that trained or evaluated part of this study, "
+                         f"{sum(float(v.get('wall_time_s') or 0) for v in value):.0f} s in all):")
+            lines += [f"  - `{v.get('command')}`: {v.get('started') or '?'} to {v.get('date')}, "
+                      f"{v.get('wall_time_s')} s, commit `{v.get('git_commit')}`" for v in value]
+            continue
         if name in ("command", "command_line", "argv") and isinstance(value, (list, tuple)):
             shown = f"`{shlex.join(str(v) for v in value)}`"
         elif isinstance(value, (dict, list, tuple)):

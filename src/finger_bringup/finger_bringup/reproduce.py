@@ -392,6 +392,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         d.mkdir(parents=True, exist_ok=True)
     (runs / PLANT_FILE).write_text(json.dumps(this_plant, indent=1) + "\n")
     t0 = time.perf_counter()
+    started = datetime.datetime.now().isoformat(timespec="seconds")
     timing: dict = {}
     validation_seeds = tuple(budget["validation_seeds"] or VALIDATION_SEEDS)
     _say(f"{name}: budget {budget_name}, seeds {', '.join(map(str, seed_list))}, controllers {', '.join(keys)}")
@@ -434,10 +435,16 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         return 130
     finally:
         stop_ray()
+    command = ("finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}"
+               + (f" --seed {first_seed}" if first_seed else "") + (f" --plant {plant}" if plant != "physical" else "")
+               + (f" --name {name}" if name != ("reproduce_quick" if quick else "reproduce") else "")
+               + (" --reuse" if reuse else "") + (" --only " + " ".join(only) if only else ""))
+    date = datetime.datetime.now().isoformat(timespec="seconds")
+    this = dict(command=command, started=started, date=date, git_commit=_git_commit(),
+                wall_time_s=round(time.perf_counter() - t0, 1))
     meta = dict(run=name, budget=budget_name, seed=seed_list[0], seeds=seed_list, plant=plant,
-                command="finger reproduce" + (" --quick" if quick else "") + f" --seeds {seeds}"
-                        + (f" --plant {plant}" if plant != "physical" else ""),
-                date=datetime.datetime.now().isoformat(timespec="seconds"), git_commit=_git_commit(),
+                command=command, invocations=_invocations(runs, reuse) + [this],
+                date=date, git_commit=this["git_commit"],
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
                 wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags),
@@ -453,6 +460,20 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
         _say(f"{len(missing)} trainings missing (the report lists them): " + "; ".join(f"{k}: {v}" for k, v in missing.items()))
         return 1
     return 0
+
+
+def _invocations(runs: Path, reuse: bool) -> list[dict]:
+    """The earlier invocations of a study resumed with --reuse (its provenance lists each, since
+    each trained or evaluated part of it); a study written before they were kept counts as one."""
+    try:
+        meta = json.loads((runs / "study_inputs.json").read_text())["meta"] if reuse else {}
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    if not isinstance(meta, dict) or not meta:
+        return []
+    if isinstance(meta.get("invocations"), list):
+        return list(meta["invocations"])
+    return [{k: meta.get(k) for k in ("command", "date", "git_commit", "wall_time_s")}]
 
 
 def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import read_run
+from finger_common.checksum import sha256_of
+
+from .evaluate import _mcap_file, read_run
 from .metrics import tracking_metrics
 from .statistics import MIN_SEEDS, band, difference, mean_ci
 
@@ -37,7 +39,7 @@ def per_seed_figures(study: dict) -> dict:
     for key in study["keys"]:
         seeds = [study["seeds"][0]] if key in study["deterministic"] else study["seeds"]
         rows = {name: [] for name, _ in FIGURES}
-        rows["max_abs_deg"], rows["seeds"] = [], []
+        rows["max_abs_deg"], rows["pressure_step_rms_kpa"], rows["seeds"] = [], [], []
         for seed in seeds:
             test, stress = study["bags"].get(f"{key}/s{seed}/test"), study["bags"].get(f"{key}/s{seed}/stress")
             if not test or not stress:
@@ -46,6 +48,7 @@ def per_seed_figures(study: dict) -> dict:
             rows["mean_abs_deg"].append(m["mean_abs_deg"])
             rows["mean_abs_after_1s_deg"].append(m["mean_abs_after_1s_deg"])
             rows["max_abs_deg"].append(m["max_abs_deg"])
+            rows["pressure_step_rms_kpa"].append(m["pressure_step_rms_kpa"])
             rows["stress_mean_abs_deg"].append(_metrics(stress)["mean_abs_deg"])
             rows["seeds"].append(seed)
         out[key] = rows
@@ -60,7 +63,18 @@ def read_rewards(curve) -> list[float]:
 
 def _metrics(bag) -> dict:
     run = read_run(Path(bag))
-    return tracking_metrics(run.t, run.theta, run.theta_ref)
+    return tracking_metrics(run.t, run.theta, run.theta_ref, run.pressure)
+
+
+def bag_files(study: dict) -> dict:
+    """{row/seed/reference: {bag, mcap, mcap_sha256}} of every evaluation bag of the study: the
+    first seed's bags are committed with a report, the others stay on the machine that ran them,
+    and these hashes say which recordings the figures were read from."""
+    out = {}
+    for name, bag in sorted(study["bags"].items()):
+        mcap = _mcap_file(Path(bag))
+        out[name] = dict(bag=str(bag), mcap=mcap.name, mcap_sha256=sha256_of(mcap, limit=1 << 62))
+    return out
 
 
 def write_study(report: Path, study: dict, timing: dict) -> dict:
@@ -74,12 +88,14 @@ def write_study(report: Path, study: dict, timing: dict) -> dict:
     estimates = {k: {name: mean_ci(v[name]) for name, _ in FIGURES} for k, v in figures.items()}
     diffs = [(a, b, name, difference(a, figures[a][name], b, figures[b][name]))
              for a, b in PAIRS if a in figures and b in figures for name, _ in FIGURES if name != "mean_abs_after_1s_deg"]
+    files = bag_files(study)
     sections = [_table(study, figures, estimates), _differences(study, diffs), _curves(out, study),
-                _efficiency(out, study), _claims(study, figures, estimates), _timing(timing, study)]
+                _efficiency(out, study), _claims(study, figures, estimates), _timing(timing, study),
+                _seed_bags(study, files)]
     with report.open("a") as f:
         f.write("\n" + "\n".join(s for s in sections if s))
     data = dict(seeds=study["seeds"], figures=figures, missing=study["missing"], efficiency=study["efficiency"],
-                timing=timing,
+                timing=timing, bags=files,
                 estimates={k: {n: vars(e) for n, e in v.items()} for k, v in estimates.items()},
                 differences=[dict(a=a, b=b, figure=n, **vars(d.estimate), significant=d.significant)
                              for a, b, n, d in diffs])
@@ -93,20 +109,22 @@ def _label(study: dict, key: str) -> str:
 
 def _table(study: dict, figures: dict, estimates: dict) -> str:
     n = len(study["seeds"])
-    lines = [f"## Over {n} seeds", "",
+    lines = [f"## Over {n} seed{'s' if n != 1 else ''}", "",
              f"Seeds {', '.join(map(str, study['seeds']))}: every learned row trained once per seed (Ray, side by "
              "side) and run on both references in the ROS graph; the oracle and the PI (a grid search) do not "
              "depend on a seed and ran once. Each cell is the mean over seeds with its 95 % bootstrap interval "
              "(scipy.stats.bootstrap, percentile, 4 999 resamples), recomputed from the bags "
              "(`study.json` holds every seed's value).", "",
-             "| controller | paper [deg] | seeds | " + " | ".join(t for _, t in FIGURES) + " | max error, test [deg] |",
-             "|---|---:|---:|" + "---:|" * len(FIGURES) + "---:|"]
+             "| controller | paper [deg] | seeds | " + " | ".join(t for _, t in FIGURES)
+             + " | max error, test [deg] | RMS pressure step, test [kPa] |",
+             "|---|---:|---:|" + "---:|" * len(FIGURES) + "---:|---:|"]
     for key in study["keys"]:
         f = figures[key]
         paper = study["paper"].get(key)
         cells = [estimates[key][name].text(3 if name != "mean_abs_after_1s_deg" else 4) for name, _ in FIGURES]
         lines.append(f"| {_label(study, key)} | {'—' if paper is None else f'{paper:.5f}'} | {len(f['seeds'])} | "
-                     + " | ".join(cells) + f" | {mean_ci(f['max_abs_deg']).text(2)} |")
+                     + " | ".join(cells) + f" | {mean_ci(f['max_abs_deg']).text(2)} | "
+                     f"{mean_ci(f['pressure_step_rms_kpa']).text(3)} |")
     if study["missing"]:
         lines += ["", "**Missing trainings** (not in the statistics above; the row's seed count says how many remain):", ""]
         lines += [f"- `{name}`: {why}" for name, why in sorted(study["missing"].items())]
@@ -350,4 +368,24 @@ def _timing(timing: dict, study: dict) -> str:
         for key, v in sorted(by_row.items(), key=lambda kv: -sum(kv[1])):
             lines.append(f"| {key} | {len(v)} | {np.mean(v):.0f} | {sum(v):.0f} | {100 * sum(v) / total:.0f} % |")
         lines.append(f"| all | {sum(len(v) for v in by_row.values())} | | {total:.0f} | 100 % |")
+    return "\n".join(lines) + "\n"
+
+
+def _seed_bags(study: dict, files: dict) -> str:
+    """Every seed's bags but the first's (those are the report's "Bags" section) with their hashes."""
+    first = study["seeds"][0]
+    others = {name: f for name, f in files.items() if name.split("/")[1] != f"s{first}"}
+    if not others:
+        return ""
+    lines = ["### The other seeds' bags", "",
+             f"The statistics above also read these bags. A committed report keeps seed {first}'s bags alone "
+             "(under “Bags”), so these hashes say which recordings the other seeds' figures came from; "
+             "`study.json` holds every bag's hash.", "",
+             "| controller | seed | reference | bag | sha256 of its .mcap file |", "|---|---:|---|---|---|"]
+    for seed in study["seeds"][1:]:
+        for key in study["keys"]:
+            for ref in ("test", "stress"):
+                f = others.get(f"{key}/s{seed}/{ref}")
+                if f:
+                    lines.append(f"| {_label(study, key)} | {seed} | {ref} | `{f['bag']}` | `{f['mcap_sha256']}` |")
     return "\n".join(lines) + "\n"

@@ -55,6 +55,16 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
         assert (tmp_path / "runs" / "r" / "s1" / key / "checkpoints" / "800.yaml").is_file()
     assert (tmp_path / "runs" / "r" / "s1" / "fmc_dqn" / "fmc_dqn.yaml").is_file()
     assert "cannot tell (too few seeds)" in report  # two seeds decide no claim
+    import hashlib
+
+    for key in ROWS:  # every seed's bags with the hash of its recording; the other seeds' also in the report
+        for seed in ([0] if key in ("oracle", "pi") else [0, 1]):
+            for ref, folder in (("test", f"s{seed}/{key}"), ("stress", f"s{seed}/stress/{key}")):
+                entry = study["bags"][f"{key}/s{seed}/{ref}"]
+                mcap = next((tmp_path / "bags" / "r" / folder).glob("*.mcap"))
+                assert entry["mcap_sha256"] == hashlib.sha256(mcap.read_bytes()).hexdigest()
+                assert (entry["mcap_sha256"] in report.split("### The other seeds' bags", 1)[1]) == (seed == 1)
+    assert study["figures"]["pi"]["pressure_step_rms_kpa"][0] > 0 and "RMS pressure step, test [kPa]" in report
     again = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", "--report-only", "--name", "r",
                             "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags" / "r"),
                             "--results", str(tmp_path / "again")], capture_output=True, text=True, timeout=300)
@@ -94,6 +104,25 @@ def test_a_study_resumed_on_another_plant_is_one_line_and_writes_nothing(tmp_pat
     (runs / PLANT_FILE).unlink()  # a study that does not record its plant is not resumed either
     done = _reproduce(tmp_path, "--quick", "--reuse", "--plant", "linear", timeout=120)
     assert done.returncode == 2 and "do not record their plant" in done.stderr, done.stderr
+
+
+def test_a_resumed_study_keeps_every_invocation_in_its_provenance(tmp_path):
+    from finger_bringup.reproduce import _invocations
+    from finger_bringup.report import _provenance
+
+    assert _invocations(tmp_path, reuse=True) == []  # nothing to resume
+    old = dict(command="finger reproduce --seeds 1", date="2026-12-25T01:11:43", git_commit="eaa0b6a", wall_time_s=255.4)
+    (tmp_path / "study_inputs.json").write_text(json.dumps({"meta": old}))
+    assert _invocations(tmp_path, reuse=True) == [old]  # a study written before invocations were kept: one
+    assert _invocations(tmp_path, reuse=False) == []  # a fresh study does not inherit the folder's last one
+    later = dict(command="finger reproduce --seeds 3 --reuse", started="2026-12-25T02:39:44", date="2026-12-25T04:00:00",
+                 git_commit="4a280f5", wall_time_s=4800.0)
+    (tmp_path / "study_inputs.json").write_text(json.dumps({"meta": dict(later, invocations=[old, later])}))
+    assert _invocations(tmp_path, reuse=True) == [old, later]
+    (tmp_path / "study_inputs.json").write_text("{not json")
+    assert _invocations(tmp_path, reuse=True) == []
+    text = _provenance(dict(run="r", invocations=[old, later]))
+    assert "5055 s in all" in text and "`finger reproduce --seeds 1`" in text and "`finger reproduce --seeds 3 --reuse`" in text
 
 
 def test_the_direct_fmc_by_the_gradient_is_one_job_for_every_seed_and_by_cma_es_one_a_seed():
