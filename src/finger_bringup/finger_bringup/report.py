@@ -47,7 +47,7 @@ CSV_COLUMNS = ["key", "controller", "paper_avg_error_deg", "avg_error_deg", "max
                "avg_error_after_1s_deg", "samples_n_plus_1", "duration_s", "trajectory", "training_samples",
                "episodes", "training_wall_time_s", "algorithm", "bag", "mcap_sha256", "stress_avg_error_deg",
                "stress_max_error_deg", "stress_avg_error_after_1s_deg", "stress_bag", "stress_mcap_sha256",
-               "pressure_step_rms_kpa"]
+               "pressure_step_rms_kpa", "samples_with_validation"]
 
 
 class ReportError(ValueError):
@@ -265,8 +265,9 @@ def _table_section(evaluated: list[Evaluated]) -> str:
         sentence += (" The stress columns are the same controllers on the `stress` reference, whose two fast "
                      "steps and start no pressure can follow (the oracle's row shows what is left there).")
     lines = ["## Table 5.1", "", sentence, "",
-             head + "training samples | episodes | training wall time [s] | ours RMS pressure step [kPa] |",
-             rule + "---:|---:|---:|---:|"]
+             head + "training samples | samples with validation | episodes | training wall time [s] | "
+             "ours RMS pressure step [kPa] |",
+             rule + "---:|---:|---:|---:|---:|"]
     for e in evaluated:
         t = e.training
         row = f"| {_cell(e.label)} | {_deg(e.paper)} | {_deg(e.metrics['mean_abs_deg'])} | {_deg(e.metrics['max_abs_deg'])} | "
@@ -274,7 +275,8 @@ def _table_section(evaluated: list[Evaluated]) -> str:
             m = e.stress.metrics if e.stress is not None else {}
             row += (f"{_deg(e.metrics['mean_abs_after_1s_deg'])} | {_deg(m.get('mean_abs_deg'))} | "
                     f"{_deg(m.get('mean_abs_after_1s_deg'))} | {_deg(m.get('max_abs_deg'))} | ")
-        lines.append(row + f"{_count(t.get('samples'))} | {_count(t.get('episodes'))} | {_seconds(t.get('wall_time_s'))} | "
+        lines.append(row + f"{_count(t.get('samples'))} | {_count(_with_validation(t))} | {_count(t.get('episodes'))} | "
+                     f"{_seconds(t.get('wall_time_s'))} | "
                      f"{_kpa(e.metrics.get('pressure_step_rms_kpa'))} |")
     if not evaluated:
         lines.append("| (no controllers) | | | | | | |")
@@ -283,11 +285,19 @@ def _table_section(evaluated: list[Evaluated]) -> str:
         lines += ["", "**Warning: in these runs the simulator gave up waiting for commands (how many times) and "
                   "held the last pressure, so their figures are not the controllers' alone**: " + ", ".join(held) + "."]
     lines += ["", "“—”: the paper does not list the row (plain RL controllers) or nothing was trained. "
+              "Samples with validation also count every plant step the selection ran up to the kept controller "
+              "(the PI's grid and the direct FMC learn from validation runs alone). "
               "The RMS pressure step (the RMS change of the command per step, on `test`) shows a loop that "
               "rings: the paper reports error only. "
               "All columns, with the RMS error and the error after the first second, are in "
               "[table_5_1.csv](table_5_1.csv).", ""]
     return "\n".join(lines)
+
+
+def _with_validation(training: dict):
+    """The samples up to the kept controller with every validation sample counted (a training that
+    records none validated on nothing but its samples)."""
+    return training.get("samples_with_validation", training.get("samples"))
 
 
 def _test_set_sentence(evaluated: list[Evaluated]) -> str:
@@ -358,7 +368,8 @@ def _write_csv(path: Path, evaluated: list[Evaluated]) -> None:
                         repr(m["max_abs_deg"]), repr(m["rms_deg"]), repr(m["mean_abs_after_1s_deg"]),
                         int(m["samples"]), repr(m["duration_s"]), e.trajectory, _blank(t.get("samples")),
                         _blank(t.get("episodes")), _blank(t.get("wall_time_s")), _blank(t.get("algorithm")),
-                        str(e.bag), e.sha256, *_stress_cells(e.stress), _blank(m.get("pressure_step_rms_kpa"))])
+                        str(e.bag), e.sha256, *_stress_cells(e.stress), _blank(m.get("pressure_step_rms_kpa")),
+                        _blank(_with_validation(t))])
 
 
 def _stress_cells(stress: "Evaluated | None") -> list[str]:

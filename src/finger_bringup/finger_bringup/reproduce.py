@@ -188,7 +188,8 @@ def job_rl(folder: Path, kind: str, algorithm: str, episodes: int, seed: int, se
     if summary["interrupted"]:
         raise RuntimeError("the training was interrupted")
     best = summary["best"]
-    training = dict(samples=best["env_steps"], episodes=best["episode"], wall_time_s=best["wall_time_s"],
+    training = dict(samples=best["env_steps"], samples_with_validation=best["samples"], episodes=best["episode"],
+                    wall_time_s=best["wall_time_s"],
                     algorithm=summary["provenance"]["algorithm"], total_wall_time_s=summary["wall_time_s"],
                     timing=summary["timing"],
                     note=f"best of {summary['episodes_run']} episodes ({summary['env_steps']} samples, "
@@ -500,7 +501,7 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
         job = trained.get(_job_name(key, first, deterministic_rows(budget)), {})
         controllers.append(dict(key=key, label=label, bag=evaluated[(key, first, "test")],
                                 stress_bag=evaluated[(key, first, "stress")], paper=paper,
-                                training=job.get("training", {})))
+                                training=_with_validation_samples(job)))
         if job.get("curve"):
             curves[_curve_label(key)] = read_rewards(job["curve"])
     meta = dict(inputs["meta"], bags=str(bags))
@@ -511,7 +512,7 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
                  bags={f"{k}/s{s}/{t}": str(b) for (k, s, t), b in evaluated.items()},
                  curves={f"{k}/s{s}": trained[f"{k}/s{s}"]["curve"] for k in keys for s in seed_list
                          if trained.get(f"{k}/s{s}", {}).get("curve")},
-                 training={f"{k}/s{s}": trained[f"{_row_job(k)}/s{s}"]["training"] for k in keys for s in seed_list
+                 training={f"{k}/s{s}": _with_validation_samples(trained[f"{_row_job(k)}/s{s}"]) for k in keys for s in seed_list
                            if f"{_row_job(k)}/s{s}" in trained},
                  efficiency=inputs["efficiency"], missing=inputs["missing"], deterministic=list(deterministic_rows(budget)),
                  job_seconds={name: r.get("job_seconds") or r.get("training", {}).get("total_wall_time_s")
@@ -520,6 +521,19 @@ def write_reproduction(runs: Path, bags: Path, results: Path) -> Path:
     write_study(report, study, inputs["timing"])
     _append_animation(report, bags / f"s{first}", [c["key"] for c in controllers])
     return report
+
+
+def _with_validation_samples(job: dict) -> dict:
+    """A training's record with ``samples_with_validation``: an RL training written before it was
+    recorded has it in the summary.json beside its curve (its best controller's ``samples``)."""
+    training = dict(job.get("training") or {})
+    if "samples_with_validation" not in training and job.get("curve"):
+        try:
+            best = json.loads(Path(job["curve"]).with_name("summary.json").read_text())["best"]
+            training["samples_with_validation"] = int(best["samples"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    return training
 
 
 def _curve_label(key: str) -> str:

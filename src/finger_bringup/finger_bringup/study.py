@@ -186,11 +186,36 @@ def _curves(out: Path, study: dict) -> str:
             "95 % bootstrap band.*\n")
 
 
+def checkpoint_samples(study: dict) -> dict:
+    """{row: {checkpoint: [samples with validation, per seed]}}: what each training had run on the
+    plant when it passed that checkpoint, its validation runs counted (curve.csv's ``samples`` at
+    the first episode that reached it; a row without a curve, the LSTM, ran nothing else)."""
+    out: dict = {}
+    for key, by_n in study["efficiency"].items():
+        seeds = [s for s in study["seeds"] if f"{key}/s{s}" in study["curves"]]
+        rows = {}
+        for seed in seeds:
+            try:
+                with Path(study["curves"][f"{key}/s{seed}"]).open() as f:
+                    rows[seed] = [(int(r["env_steps"]), int(r["samples"])) for r in csv.DictReader(f)]
+            except (OSError, KeyError, ValueError):
+                rows[seed] = None
+        out[key] = {}
+        for n in by_n:
+            if not seeds:
+                out[key][n] = [float(n)] * len(by_n[n])
+                continue
+            totals = [next((total for steps, total in rows[s] if steps >= n), None) if rows[s] else None for s in seeds]
+            out[key][n] = [float(t) for t in totals if t is not None]
+    return out
+
+
 def _efficiency(out: Path, study: dict) -> str:
     eff = study["efficiency"]
     if not eff:
         return ""
     counts = sorted({int(n) for v in eff.values() for n in v})
+    with_validation = checkpoint_samples(study)
     with (out / "sample_efficiency.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["key", "samples", "seed_errors_deg", "mean_deg", "low_deg", "high_deg"])
@@ -209,6 +234,14 @@ def _efficiency(out: Path, study: dict) -> str:
     for key, by_n in eff.items():
         cells = [mean_ci(by_n[n]).text(3) if n in by_n else "" for n in counts]
         lines.append(f"| {_label(study, key)} | " + " | ".join(cells) + " |")
+    lines += ["", "The same checkpoints in **samples with validation**: the plant steps each training had run "
+              "when it passed the checkpoint, its validation runs included (mean over seeds; the LSTM validates "
+              "on nothing but its own samples). The figure's x axis is these.", "",
+              "| controller | " + " | ".join(f"{n:,}".replace(",", " ") for n in counts) + " |",
+              "|---|" + "---:|" * len(counts)]
+    for key, by_n in with_validation.items():
+        cells = [f"{np.mean(by_n[n]):,.0f}".replace(",", " ") if by_n.get(n) else "" for n in counts]
+        lines.append(f"| {_label(study, key)} | " + " | ".join(cells) + " |")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -216,16 +249,17 @@ def _efficiency(out: Path, study: dict) -> str:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for key, by_n in eff.items():
-        ns = sorted(by_n)
+        ns = [n for n in sorted(by_n) if with_validation[key].get(n)]
         stats = [mean_ci(by_n[n]) for n in ns]
-        (line,) = ax.plot(ns, [s.mean for s in stats], marker="o", ms=3, label=_label(study, key),
+        xs = [float(np.mean(with_validation[key][n])) for n in ns]
+        (line,) = ax.plot(xs, [s.mean for s in stats], marker="o", ms=3, label=_label(study, key),
                           ls="--" if key.startswith(("rl_", "lstm")) else "-")
         lows = [s.low if math.isfinite(s.low) else s.mean for s in stats]
         highs = [s.high if math.isfinite(s.high) else s.mean for s in stats]
-        ax.fill_between(ns, lows, highs, color=line.get_color(), alpha=0.15)
+        ax.fill_between(xs, lows, highs, color=line.get_color(), alpha=0.15)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("training samples")
+    ax.set_xlabel("samples with validation (plant steps)")
     ax.set_ylabel("test average error [deg]")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
@@ -307,6 +341,12 @@ def _claims_on(study: dict, figures: dict, estimates: dict, name: str):
                                    f"{d.estimate.mean:+.3f} [{d.estimate.low:+.3f}, {d.estimate.high:+.3f}]")
 
 
+def _validated(study: dict, key: str, n: int) -> str:
+    """'k samples with validation' at a row's checkpoint n, mean over seeds."""
+    totals = checkpoint_samples(study).get(key, {}).get(n)
+    return f"{np.mean(totals):.0f} with validation" if totals else "validation not recorded"
+
+
 def _efficiency_claims(study: dict):
     eff, training = study["efficiency"], study["training"]
 
@@ -318,17 +358,22 @@ def _efficiency_claims(study: dict):
         verdict = ("cannot tell (too few seeds)" if d.significant is None else
                    "reproduced" if not d.significant or d.estimate.mean < 0 else "not reproduced")
         yield ("the FMC needs 400 samples where the LSTM needs 20 000", verdict,
-               f"FMC-DDPG after 400 samples {np.mean(at('fmc_ddpg', 400)):.3f} deg, closed-loop LSTM on "
+               f"FMC-DDPG after 400 samples ({_validated(study, 'fmc_ddpg', 400)}) "
+               f"{np.mean(at('fmc_ddpg', 400)):.3f} deg, closed-loop LSTM on "
                f"{study['lstm_samples']} samples {np.mean(at('lstm_closed', study['lstm_samples'])):.3f} deg "
                f"(difference {d.estimate.mean:+.3f} [{d.estimate.low:+.3f}, {d.estimate.high:+.3f}])")
     for algorithm in ("ddpg", "dqn", "sac"):
         a, b = f"fmc_{algorithm}", f"rl_{algorithm}"
-        sa = [training[f"{a}/s{s}"]["samples"] for s in study["seeds"] if f"{a}/s{s}" in training]
-        sb = [training[f"{b}/s{s}"]["samples"] for s in study["seeds"] if f"{b}/s{s}" in training]
+        def kept(t):  # the samples to the kept weights, validation counted where recorded
+            return t.get("samples_with_validation", t["samples"])
+
+        sa = [kept(training[f"{a}/s{s}"]) for s in study["seeds"] if f"{a}/s{s}" in training]
+        sb = [kept(training[f"{b}/s{s}"]) for s in study["seeds"] if f"{b}/s{s}" in training]
         ea, eb = at(a, 4000), at(b, 4000)
         if ea and eb:
             d = difference(a, ea, b, eb)
-            samples = f"; samples to the kept weights {np.mean(sa):.0f} vs {np.mean(sb):.0f}" if sa and sb else ""
+            samples = (f"; samples to the kept weights, validation counted, {np.mean(sa):.0f} vs {np.mean(sb):.0f}"
+                       if sa and sb else "")
             yield (f"FMC-{algorithm.upper()} learns faster than plain {algorithm.upper()}", _verdict(d),
                    f"test error after 4 000 samples {np.mean(ea):.3f} vs {np.mean(eb):.3f} deg "
                    f"(difference {d.estimate.mean:+.3f} [{d.estimate.low:+.3f}, {d.estimate.high:+.3f}]){samples}")

@@ -65,6 +65,8 @@ def _controllers(bags: dict[str, Path]) -> list[dict]:
     for key, label, paper in reversed(PAPER):
         training = {} if key == "pi" else dict(samples=400 * (len(key)), episodes=len(label), wall_time_s=12.5,
                                                algorithm=key.split("_")[-1].upper(), note=f"note of {key}")
+        if key.startswith("fmc_"):  # an RL training's validation samples (an LSTM's: none recorded)
+            training["samples_with_validation"] = 400 * len(key) + 2400
         out.append(dict(key=key, label=label, bag=bags.get(key, PI_BAG), paper=paper, training=training))
     return out
 
@@ -109,14 +111,18 @@ def _metrics(bag: Path) -> dict:
 def test_table_numbers_come_from_each_bag(full_report, synthetic_bag):
     _out, _path, text = full_report
     assert "| Controller | paper avg error [deg] | ours avg error [deg] | ours max error [deg] | training samples " \
-           "| episodes | training wall time [s] | ours RMS pressure step [kPa] |" in text
+           "| samples with validation | episodes | training wall time [s] | ours RMS pressure step [kPa] |" in text
     rows = _table_rows(text)
     assert list(rows) == [label for _, label, _ in PAPER]  # the paper's order, then the plain RL rows
     reference, synthetic = _metrics(PI_BAG), _metrics(synthetic_bag)
     assert synthetic["mean_abs_deg"] == pytest.approx(np.degrees(SYNTHETIC_ERROR_RAD))
     for key, label, paper in PAPER:
         m = synthetic if key == "fmc_ddpg" else reference
-        paper_cell, avg, worst, samples, episodes, wall, step = rows[label]
+        paper_cell, avg, worst, samples, validated, episodes, wall, step = rows[label]
+        if key == "pi":
+            assert validated == "—"
+        else:  # every validation sample counted where the training recorded them, else its samples alone
+            assert validated == str(400 * len(key) + (2400 if key.startswith("fmc_") else 0))
         assert step == f"{m['pressure_step_rms_kpa']:.3f}"  # the command's RMS change per step, from the bag
         assert paper_cell == ("—" if paper is None else f"{paper:.5f}")
         assert avg == f"{m['mean_abs_deg']:.5f}" and worst == f"{m['max_abs_deg']:.5f}"
@@ -153,6 +159,7 @@ def test_csv_holds_full_precision(full_report, synthetic_bag):
     assert float(by_key["fmc_ddpg"]["avg_error_deg"]) == pytest.approx(np.degrees(SYNTHETIC_ERROR_RAD))
     assert by_key["fmc_ddpg"]["bag"] == str(synthetic_bag) and by_key["fmc_ddpg"]["paper_avg_error_deg"] == "0.00154"
     assert by_key["rl_sac"]["paper_avg_error_deg"] == ""
+    assert by_key["fmc_sac"]["samples_with_validation"] == str(400 * len("fmc_sac") + 2400)
 
 
 def test_every_figure_is_a_png_embedded_with_its_paper_caption(full_report):

@@ -65,6 +65,19 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
                 assert entry["mcap_sha256"] == hashlib.sha256(mcap.read_bytes()).hexdigest()
                 assert (entry["mcap_sha256"] in report.split("### The other seeds' bags", 1)[1]) == (seed == 1)
     assert study["figures"]["pi"]["pressure_step_rms_kpa"][0] > 0 and "RMS pressure step, test [kPa]" in report
+    import csv
+
+    from finger_bringup.study import checkpoint_samples
+
+    counted = checkpoint_samples(dict(study, curves={f"{k}/s{s}": str(tmp_path / "runs" / "r" / f"s{s}" / k / "curve.csv")
+                                                     for k in ("fmc_ddpg", "fmc_dqn") for s in (0, 1)}))
+    for key in ("fmc_ddpg", "fmc_dqn"):  # every validation sample counted at each checkpoint
+        for seed in (0, 1):
+            with (tmp_path / "runs" / "r" / f"s{seed}" / key / "curve.csv").open() as f:
+                rows = list(csv.DictReader(f))
+            first = next(r for r in rows if int(r["env_steps"]) >= 800)
+            assert counted[key][800][seed] == int(first["samples"]) == 800 + int(first["validation_samples"]) > 800
+    assert "samples with validation" in report
     again = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", "--report-only", "--name", "r",
                             "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags" / "r"),
                             "--results", str(tmp_path / "again")], capture_output=True, text=True, timeout=300)
