@@ -203,9 +203,9 @@ def checkpoint_samples(study: dict) -> dict:
         out[key] = {}
         for n in by_n:
             if not seeds:
-                out[key][n] = [float(n)] * len(by_n[n])
+                out[key][n] = [float(int(n))] * len(by_n[n])
                 continue
-            totals = [next((total for steps, total in rows[s] if steps >= n), None) if rows[s] else None for s in seeds]
+            totals = [next((total for steps, total in rows[s] if steps >= int(n)), None) if rows[s] else None for s in seeds]
             out[key][n] = [float(t) for t in totals if t is not None]
     return out
 

@@ -76,7 +76,7 @@ def test_reproduce_quick_with_two_seeds_trains_evaluates_from_bags_and_reports(t
             with (tmp_path / "runs" / "r" / f"s{seed}" / key / "curve.csv").open() as f:
                 rows = list(csv.DictReader(f))
             first = next(r for r in rows if int(r["env_steps"]) >= 800)
-            assert counted[key][800][seed] == int(first["samples"]) == 800 + int(first["validation_samples"]) > 800
+            assert counted[key]["800"][seed] == int(first["samples"]) == 800 + int(first["validation_samples"]) > 800
     assert "samples with validation" in report
     again = subprocess.run([sys.executable, "-m", "finger_bringup.cli", "reproduce", "--report-only", "--name", "r",
                             "--out", str(tmp_path / "runs"), "--bags", str(tmp_path / "bags" / "r"),
