@@ -275,7 +275,7 @@ def _table_section(evaluated: list[Evaluated]) -> str:
             m = e.stress.metrics if e.stress is not None else {}
             row += (f"{_deg(e.metrics['mean_abs_after_1s_deg'])} | {_deg(m.get('mean_abs_deg'))} | "
                     f"{_deg(m.get('mean_abs_after_1s_deg'))} | {_deg(m.get('max_abs_deg'))} | ")
-        lines.append(row + f"{_count(t.get('samples'))} | {_count(_with_validation(t))} | {_count(t.get('episodes'))} | "
+        lines.append(row + f"{_count(t.get('samples'))} | {_count(samples_with_validation(t))} | {_count(t.get('episodes'))} | "
                      f"{_seconds(t.get('wall_time_s'))} | "
                      f"{_kpa(e.metrics.get('pressure_step_rms_kpa'))} |")
     if not evaluated:
@@ -294,7 +294,7 @@ def _table_section(evaluated: list[Evaluated]) -> str:
     return "\n".join(lines)
 
 
-def _with_validation(training: dict):
+def samples_with_validation(training: dict):
     """The samples up to the kept controller with every validation sample counted (a training that
     records none validated on nothing but its samples)."""
     return training.get("samples_with_validation", training.get("samples"))
@@ -369,7 +369,7 @@ def _write_csv(path: Path, evaluated: list[Evaluated]) -> None:
                         int(m["samples"]), repr(m["duration_s"]), e.trajectory, _blank(t.get("samples")),
                         _blank(t.get("episodes")), _blank(t.get("wall_time_s")), _blank(t.get("algorithm")),
                         str(e.bag), e.sha256, *_stress_cells(e.stress), _blank(m.get("pressure_step_rms_kpa")),
-                        _blank(_with_validation(t))])
+                        _blank(samples_with_validation(t))])
 
 
 def _stress_cells(stress: "Evaluated | None") -> list[str]:

@@ -448,7 +448,7 @@ def reproduce(name: str | None = None, quick: bool = False, runs: Path = Path("r
                 date=date, git_commit=this["git_commit"],
                 machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                         f"python {platform.python_version()}",
-                wall_time_s=round(time.perf_counter() - t0, 1), runs=str(runs), bags=str(bags),
+                wall_time_s=this["wall_time_s"], runs=str(runs), bags=str(bags),
                 validation_seeds=list(validation_seeds), oracle_floors_deg=floors)
     timing["total_s"] = round(time.perf_counter() - t0, 1)
     inputs = dict(meta=meta, keys=keys, seeds=seed_list, budget=budget_name, efficiency=efficiency,

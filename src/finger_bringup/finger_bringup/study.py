@@ -21,6 +21,7 @@ from finger_common.checksum import sha256_of
 
 from .evaluate import _mcap_file, read_run
 from .metrics import tracking_metrics
+from .report import samples_with_validation
 from .statistics import MIN_SEEDS, band, difference, mean_ci
 
 FIGURES = (("mean_abs_deg", "test: average error [deg] (Table 5.1)"),
@@ -84,6 +85,7 @@ def write_study(report: Path, study: dict, timing: dict) -> dict:
     out = report.parent
     study = dict(study, efficiency={k: {int(n): v for n, v in by_n.items()}  # JSON made the counts strings
                                     for k, by_n in (study.get("efficiency") or {}).items()})
+    study["checkpoint_samples"] = checkpoint_samples(study)  # read once: the table, the figure and a claim use it
     figures = per_seed_figures(study)
     estimates = {k: {name: mean_ci(v[name]) for name, _ in FIGURES} for k, v in figures.items()}
     diffs = [(a, b, name, difference(a, figures[a][name], b, figures[b][name]))
@@ -215,7 +217,7 @@ def _efficiency(out: Path, study: dict) -> str:
     if not eff:
         return ""
     counts = sorted({int(n) for v in eff.values() for n in v})
-    with_validation = checkpoint_samples(study)
+    with_validation = study["checkpoint_samples"]
     with (out / "sample_efficiency.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["key", "samples", "seed_errors_deg", "mean_deg", "low_deg", "high_deg"])
@@ -343,7 +345,7 @@ def _claims_on(study: dict, figures: dict, estimates: dict, name: str):
 
 def _validated(study: dict, key: str, n: int) -> str:
     """'k samples with validation' at a row's checkpoint n, mean over seeds."""
-    totals = checkpoint_samples(study).get(key, {}).get(n)
+    totals = study["checkpoint_samples"].get(key, {}).get(n)
     return f"{np.mean(totals):.0f} with validation" if totals else "validation not recorded"
 
 
@@ -364,11 +366,8 @@ def _efficiency_claims(study: dict):
                f"(difference {d.estimate.mean:+.3f} [{d.estimate.low:+.3f}, {d.estimate.high:+.3f}])")
     for algorithm in ("ddpg", "dqn", "sac"):
         a, b = f"fmc_{algorithm}", f"rl_{algorithm}"
-        def kept(t):  # the samples to the kept weights, validation counted where recorded
-            return t.get("samples_with_validation", t["samples"])
-
-        sa = [kept(training[f"{a}/s{s}"]) for s in study["seeds"] if f"{a}/s{s}" in training]
-        sb = [kept(training[f"{b}/s{s}"]) for s in study["seeds"] if f"{b}/s{s}" in training]
+        sa = [samples_with_validation(training[f"{a}/s{s}"]) for s in study["seeds"] if f"{a}/s{s}" in training]
+        sb = [samples_with_validation(training[f"{b}/s{s}"]) for s in study["seeds"] if f"{b}/s{s}" in training]
         ea, eb = at(a, 4000), at(b, 4000)
         if ea and eb:
             d = difference(a, ea, b, eb)
