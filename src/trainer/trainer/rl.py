@@ -133,7 +133,10 @@ class Settings:
     action_bound), and there are gradient_steps of them a sample, so it must be small against the
     PI's taps (about 0.08 in these units on the physical finger). Measured there (seed 0, 2026-12-24):
     FMC-DDPG at 1e-4 went from the PI's 0.46 deg on validation to 40 deg within three episodes of
-    the actor's first update (docs/training.md)."""
+    the actor's first update (docs/training.md). Measured there too (seed 0, 2026-12-25,
+    benchmarks/ddpg_critic_gradient.py): at 1e-5 the actor beats the PI on its own objective for
+    the first 400 samples it learns and then overshoots; at 2e-6 it is 15 % better after 400 and
+    falls back below the PI by 2 000 samples of learning."""
     actor_delay: int = field(default=2000, metadata=dict(range=(0, 10**7), unit="samples"))
     """FMC actors (DDPG, SAC): samples before the actor learns at all (the critic learns from the first
     batch): until the critic knows the initial actor's values its gradient undoes the PI the actor
