@@ -42,7 +42,7 @@ from ablate_fmc import own_objective  # noqa: E402
 from finger_sim import FingerSim  # noqa: E402
 from fmc_controller import FiniteMemoryController  # noqa: E402
 from trainer.fmc_policies import actor_layer  # noqa: E402
-from trainer.rl import Settings, make_env, make_model  # noqa: E402
+from trainer.rl import Settings, initial_taps, make_env, make_model, sb3_arguments  # noqa: E402
 
 
 CRITICS = {
@@ -64,6 +64,12 @@ def objective_at(taps, settings, env, sim) -> float:
     controller = FiniteMemoryController(tuple(float(t) / env.error_unit for t in taps), 0.0, "tanh",
                                         env.action_bound, env.p_max)
     return own_objective(controller, settings, sim)
+
+
+def change_along(direction, share, taps, j0, settings, env, sim) -> float:
+    """The objective's change after a move of ``share`` of the taps' size along ``direction``."""
+    step = share * np.linalg.norm(taps) * np.asarray(direction) / np.linalg.norm(direction)
+    return objective_at(taps + step, settings, env, sim) - j0
 
 
 def true_gradient(taps, radius, directions, settings, env, sim, rng) -> tuple[np.ndarray, float]:
@@ -139,7 +145,7 @@ def main():
         compare_critics(settings, args)
         return
     print(f"{platform.machine()}, {os.cpu_count()} cores, one thread; plant {args.plant}, seed {args.seed}; "
-          f"FMC-DDPG as trained (actor rate {1e-5 if settings.actor_learning_rate is None else settings.actor_learning_rate:g}, "
+          f"FMC-DDPG as trained (actor rate {sb3_arguments(settings)['actor_learning_rate']:g}, "
           f"actor delay {settings.actor_delay}, sigma {settings.exploration_sigma}, {settings.gradient_steps} updates a sample)",
           flush=True)
     torch.manual_seed(args.seed)
@@ -171,11 +177,8 @@ def main():
             idx = rng.integers(0, size, 256)
             batch_cos.append(cosine(policy_gradient(model, obs[idx]), g_true))
         batch_cos = np.array(batch_cos)
-        moves = {share: (objective_at(taps + share * np.linalg.norm(taps) * g_dpg / np.linalg.norm(g_dpg), settings, env,
-                                      sim) - j0,
-                         objective_at(taps + share * np.linalg.norm(taps) * g_true / np.linalg.norm(g_true), settings,
-                                      env, sim) - j0)
-                 for share in (0.005, 0.01, 0.02)}
+        moves = {share: (change_along(g_dpg, share, taps, j0, settings, env, sim),
+                         change_along(g_true, share, taps, j0, settings, env, sim)) for share in (0.005, 0.01, 0.02)}
         print(f"\n## after {stop} samples ({train_s:.0f} s of training, {time.perf_counter() - t1:.0f} s of "
               f"finite differences)")
         print(f"taps (actor units)       {fmt(taps)}")
@@ -205,12 +208,12 @@ def compare_critics(base: Settings, args) -> None:
     sim = FingerSim(base.config())
     env = make_env(base, sim=sim)
     rng = np.random.default_rng(args.seed)
-    taps = np.asarray(actor_layer(make_model(base, env)).weight.detach().numpy().ravel(), float)
+    taps = np.asarray(initial_taps(base), np.float32).astype(float)  # as the actor holds them
     t0 = time.perf_counter()
     j0 = objective_at(taps, base, env, sim)
     radius = 0.01 * float(np.linalg.norm(taps))
     g_true, r2 = true_gradient(taps, radius, args.directions, base, env, sim, rng)
-    j_true = objective_at(taps + 0.01 * np.linalg.norm(taps) * g_true / np.linalg.norm(g_true), base, env, sim) - j0
+    j_true = change_along(g_true, 0.01, taps, j0, base, env, sim)
     print(f"the PI's taps {np.round(taps, 5).tolist()}; own objective {j0:+.6f}; true gradient "
           f"{np.round(g_true, 4).tolist()} (radius {radius:.1e}, R^2 {r2:.3f}; {time.perf_counter() - t0:.0f} s); "
           f"a 1 % move along it: {j_true:+.3e}", flush=True)
@@ -231,7 +234,7 @@ def compare_critics(base: Settings, args) -> None:
         g_const, slope = constant_slope_gradient(model, obs)
         batches = np.array([cosine(policy_gradient(model, obs[rng.integers(0, size, 256)]), g_true)
                             for _ in range(args.batches)])
-        move = objective_at(taps + 0.01 * np.linalg.norm(taps) * g / np.linalg.norm(g), base, env, sim) - j0
+        move = change_along(g, 0.01, taps, j0, base, env, sim)
         print(f"| {name} | {seed} | {samples} | {cosine(g, g_true):+.3f} | {cosine(np.sign(g), g_true):+.3f} | "
               f"{np.mean(batches > 0) * 100:.0f} % | {move:+.3e} | {slope:+.2e}; {cosine(g, g_const):+.2f} | "
               f"{time.perf_counter() - t0:.0f} |", flush=True)
