@@ -25,7 +25,7 @@ from pathlib import Path  # noqa: E402
 from ablate_fmc import own_objective, test_figures  # noqa: E402
 from finger_sim import FingerSim  # noqa: E402
 from finger_sim.config import plant_config  # noqa: E402
-from fmc_controller import load_weights, pi_controller  # noqa: E402
+from fmc_controller import WeightsFileError, load_weights, pi_controller  # noqa: E402
 from trainer.direct import shipped_pi_gains  # noqa: E402
 from trainer.objective import ValidationObjective  # noqa: E402
 from trainer.rl import Settings  # noqa: E402
@@ -38,6 +38,10 @@ def main():
     ap.add_argument("--pi", nargs=2, type=float, metavar=("KP", "KI"), help="the PI's gains (default: the shipped PI's)")
     ap.add_argument("--cache", type=Path, default=Path("runs"), help="folder of oracle_floors.json")
     args = ap.parse_args()
+    try:  # an unsigned, edited or missing file: one line, before any solve
+        files = [(str(f), load_weights(f)[0]) for f in args.files]
+    except (OSError, WeightsFileError) as e:
+        raise SystemExit(f"fmc_scores: {e}")
     config = plant_config(args.plant)
     settings = Settings(kind="fmc", algorithm="ddpg", plant=args.plant)
     kp, ki = args.pi or shipped_pi_gains()
@@ -46,7 +50,7 @@ def main():
     objective = ValidationObjective(config, settings.validation_seeds, cache=args.cache)
     sim = FingerSim(config)
     rows = [(f"PI (kp {kp:g}, ki {ki:g})", pi_controller(kp, ki, config.solver.dt, config.limits.p_max))]
-    rows += [(str(f), load_weights(f)[0]) for f in args.files]
+    rows += files
     print("\n| controller | own objective | selection [deg] | `test` [deg] | RMS step [kPa] | s |")
     print("|---|---:|---:|---:|---:|---:|")
     for label, controller in rows:
