@@ -138,7 +138,7 @@ def _ros_parameter_sections(data) -> list[dict]:
 
 
 def with_simulator_plant(spec: RunSpec) -> RunSpec:
-    """Every controller node told the simulator's dt and p_max (finger_common.plant_check refuses a
+    """Every controller node told the simulator's dt and p_max (finger_common.ros.plant_check refuses a
     controller file made for others; the PI takes them as its own); the reference publisher told
     the dt (its preview points are the simulator's steps) and the angles the plant can hold."""
     config = simulator_config(spec)

@@ -8,7 +8,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from finger_common.controller_node import run
 from finger_common.paths import installed_share
-from finger_common.plant_check import check
+from finger_common.ros.plant_check import check
 
 from .weights import implausible, load_weights
 

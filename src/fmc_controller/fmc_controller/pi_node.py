@@ -6,7 +6,7 @@ import sys
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from finger_common.controller_node import run
-from finger_common.plant_check import simulator_plant
+from finger_common.ros.plant_check import simulator_plant
 
 from .fmc import pi_controller, pid_controller
 

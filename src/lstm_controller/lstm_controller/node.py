@@ -14,7 +14,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from finger_common.controller_node import run
 from finger_common.paths import installed_share
-from finger_common.plant_check import check, simulator_plant
+from finger_common.ros.plant_check import check, simulator_plant
 
 from .model import MODES
 

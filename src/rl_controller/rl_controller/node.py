@@ -12,7 +12,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from finger_common.controller_node import run
 from finger_common.paths import installed_share
-from finger_common.plant_check import check
+from finger_common.ros.plant_check import check
 
 
 def default_policy(algorithm: str = "ddpg") -> Path:
