@@ -606,11 +606,15 @@ def _ranking(controllers: list[dict]) -> str:
 
 
 def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    """The commit of the code that runs (its own checkout first: a worktree's code run from another
+    checkout is that worktree's commit), else of the working directory, else 'unknown'."""
+    for where in (Path(__file__).resolve().parent, None):
+        try:
+            return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                  check=True, cwd=where).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            continue
+    return "unknown"
 
 
 def _discussion(budget: str) -> str:

@@ -399,7 +399,9 @@ def _timing(timing: dict, study: dict) -> str:
     names = dict(oracle_floors_s="the oracle's floors on the validation references",
                  training_s="trainings (Ray, side by side)", evaluation_s="evaluation runs in the ROS graph (bags)",
                  sample_efficiency_s="sample-efficiency runs (in process)", total_s="in all")
-    lines = ["## Where the time went", "", "| part | wall time [s] |", "|---|---:|"]
+    lines = ["## Where the time went", "",
+             "The last invocation's parts; a training it reused ran in an earlier one (the provenance lists every "
+             "invocation with its wall time).", "", "| part | wall time [s] |", "|---|---:|"]
     lines += [f"| {names.get(k, k)} | {v:.0f} |" for k, v in timing.items()]
     by_row: dict = {}
     for name, seconds in (study.get("job_seconds") or {}).items():

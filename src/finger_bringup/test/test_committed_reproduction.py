@@ -16,7 +16,7 @@ PAPER_ROWS = ["oracle", "pi", "lstm_open", "lstm_closed", "fmc_sac", "fmc_dqn", 
 PLAIN_RL = ["rl_ddpg", "rl_dqn", "rl_sac"]
 STUDIES = {  # folder: (its rows, the fewest seeds it has)
     "reproduction": (PAPER_ROWS + PLAIN_RL, 3),
-    "reproduction/physical": (PAPER_ROWS + PLAIN_RL, 4),  # four seeds so far (docs/reproduction.md)
+    "reproduction/physical": (PAPER_ROWS + PLAIN_RL, 5),  # the five seeds issue 26 asks for (docs/reproduction.md)
 }
 
 

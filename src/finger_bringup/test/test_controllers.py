@@ -184,7 +184,7 @@ def test_a_controller_file_made_for_another_plant_is_refused_with_one_line(tmp_p
 
 
 def test_the_plant_check_names_the_file_the_setting_and_both_values():
-    from finger_common.plant_check import mismatch
+    from finger_common.ros.plant_check import mismatch
 
     assert mismatch("w.yaml", 0.05, 10e3, 0.05, 10e3) is None
     assert mismatch("w.yaml", 0.05, 10e3, 0.0, 0.0) is None, "0: a node started alone, nothing to check"

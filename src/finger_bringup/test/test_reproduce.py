@@ -138,6 +138,20 @@ def test_a_resumed_study_keeps_every_invocation_in_its_provenance(tmp_path):
     assert "5055 s in all" in text and "`finger reproduce --seeds 1`" in text and "`finger reproduce --seeds 3 --reuse`" in text
 
 
+def test_the_recorded_commit_is_the_running_codes_not_the_working_directorys(tmp_path, monkeypatch):
+    """A study run from one checkout with another's code (a worktree on PYTHONPATH) records the code's commit."""
+    from pathlib import Path
+
+    from finger_bringup import reproduce
+
+    code = Path(reproduce.__file__).resolve().parent
+    own = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=code)
+    if own.returncode != 0:
+        pytest.skip("the package is not in a git checkout here")
+    monkeypatch.chdir(tmp_path)  # not a repository
+    assert reproduce._git_commit() == own.stdout.strip()
+
+
 def test_the_direct_fmc_by_the_gradient_is_one_job_for_every_seed_and_by_cma_es_one_a_seed():
     from finger_bringup.reproduce import BUDGETS, _job_name, _jobs, deterministic_rows
 
