@@ -44,6 +44,8 @@ VARIANTS = {
     "uniform warm-up of 400": dict(warmup="uniform", learning_starts=400),
     "1 update per sample": dict(gradient_steps=1),
     "one rate 3e-3": dict(actor_learning_rate=3e-3, critic_learning_rate=3e-3),
+    "actor rate 1e-5": dict(actor_learning_rate=1e-5),
+    "actor rate 2e-6": dict(actor_learning_rate=2e-6),
     "sigma 0.05": dict(exploration_sigma=0.05),
     "no reward normalisation": dict(reward_normalisation=False),
     "critic sees errors only": dict(critic_inputs="errors"),

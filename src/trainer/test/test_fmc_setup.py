@@ -50,7 +50,7 @@ def test_the_actor_starts_as_the_pi_without_a_bias_and_keeps_no_bias(sim, algori
     trained = fmc_of(model, env)
     assert trained.bias == 0.0 and trained.weights != start.weights  # trained, and the bias stayed out
     # two rates: the actor's own, the critic's from the schedule
-    assert model.actor.optimizer.param_groups[0]["lr"] == ACTOR_LEARNING_RATE[algorithm]
+    assert model.actor.optimizer.param_groups[0]["lr"] == ACTOR_LEARNING_RATE[algorithm, settings.plant]
     assert model.critic.optimizer.param_groups[0]["lr"] == settings.critic_learning_rate
 
 

@@ -128,10 +128,10 @@ class Settings:
     gradient_steps: int = field(default=4, metadata=dict(range=(1, 100)))
     """Updates per sample (every algorithm's train_freq is 1 step)."""
     actor_learning_rate: float | None = field(default=None, metadata=dict(range=(1e-8, 1.0)))
-    """Adam's rate for the FMC actor (DDPG, SAC); None: the algorithm's own, ACTOR_LEARNING_RATE
-    (DDPG 1e-5, SAC 1e-4). Each step moves the taps by about this much (per degree, in units of
-    action_bound), and there are gradient_steps of them a sample, so it must be small against the
-    PI's taps (about 0.08 in these units on the physical finger). Measured there (seed 0, 2026-12-24):
+    """Adam's rate for the FMC actor (DDPG, SAC); None: the algorithm's own on the plant,
+    ACTOR_LEARNING_RATE (DDPG 2e-6 on the physical finger and 1e-5 on the toy, SAC 1e-4). Each step
+    moves the taps by about this much (per degree, in units of action_bound), and there are
+    gradient_steps of them a sample, so it must be small against the PI's taps (about 0.08 in these units on the physical finger). Measured there (seed 0, 2026-12-24):
     FMC-DDPG at 1e-4 went from the PI's 0.46 deg on validation to 40 deg within three episodes of
     the actor's first update (docs/training.md). Measured there too (seed 0, 2026-12-25,
     benchmarks/ddpg_critic_gradient.py): at 1e-5 the actor beats the PI on its own objective for
@@ -248,10 +248,17 @@ DDPG, SAC's initial std exp(-3) and target entropy -3 (its default, -1, keeps ab
 noise), and a short horizon (gamma 0.9, about the finger's rise time of 10-15 steps)."""
 
 
-ACTOR_LEARNING_RATE = {"ddpg": 1e-5, "sac": 1e-4}
-"""The FMC actor's Adam rate where ``Settings.actor_learning_rate`` is None. SAC's stochastic actor
-improved on the PI at 1e-4 (validation excess 0.491 -> 0.454 deg in 60 episodes); DDPG's
-deterministic one followed its critic's slope off the PI at 1e-4 (docs/training.md)."""
+ACTOR_LEARNING_RATE = {("ddpg", "physical"): 2e-6, ("ddpg", "linear"): 1e-5,
+                       ("sac", "physical"): 1e-4, ("sac", "linear"): 1e-4}
+"""The FMC actor's Adam rate where ``Settings.actor_learning_rate`` is None, by (algorithm, plant):
+Adam moves each tap by about the rate an update, so the rate goes with the size of the PI's taps
+it starts from (-0.074 and 0.0044 per degree on the physical finger, 5-10 times those on the toy).
+SAC's stochastic actor improved on the PI at 1e-4 (validation excess 0.491 -> 0.454 deg in 60
+episodes). Measured for DDPG (docs/training.md): on the physical finger at 1e-5 the actor
+overshoots the optimum its critic points to and the selection keeps the start (the PI) on four
+of five seeds; at 2e-6 it beats the PI on its own objective and on the selection score on all
+five (seeds 0-4, 2026-12-25); on the linear toy 2e-6 keeps the start in 20 episodes and 1e-5
+improves on the PI's `test` error (benchmarks/ablate_fmc.py)."""
 
 
 def sb3_arguments(settings: Settings) -> dict:
@@ -264,7 +271,8 @@ def sb3_arguments(settings: Settings) -> dict:
         if settings.algorithm == "ddpg":
             hp["noise"] = settings.exploration_sigma
         if settings.algorithm in ("ddpg", "sac"):
-            hp["actor_learning_rate"] = (ACTOR_LEARNING_RATE[settings.algorithm] if settings.actor_learning_rate is None
+            hp["actor_learning_rate"] = (ACTOR_LEARNING_RATE[settings.algorithm, settings.plant]
+                                         if settings.actor_learning_rate is None
                                          else settings.actor_learning_rate)
         if settings.algorithm == "dqn":
             hp["exploration_initial_eps"] = settings.dqn_epsilon_start
