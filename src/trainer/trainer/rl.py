@@ -131,9 +131,10 @@ class Settings:
     """Adam's rate for the FMC actor (DDPG, SAC); None: the algorithm's own on the plant,
     ACTOR_LEARNING_RATE (DDPG 2e-6 on the physical finger and 1e-5 on the toy, SAC 1e-4). Each step
     moves the taps by about this much (per degree, in units of action_bound), and there are
-    gradient_steps of them a sample, so it must be small against the PI's taps (about 0.08 in these units on the physical finger). Measured there (seed 0, 2026-12-24):
-    FMC-DDPG at 1e-4 went from the PI's 0.46 deg on validation to 40 deg within three episodes of
-    the actor's first update (docs/training.md). Measured there too (seed 0, 2026-12-25,
+    gradient_steps of them a sample, so it must be small against the PI's taps (-0.074 and 0.0044
+    in these units on the physical finger). Measured there (seed 0, 2026-12-24): FMC-DDPG at 1e-4
+    went from the PI's 0.46 deg on validation to 40 deg within three episodes of the actor's first
+    update (docs/training.md). Measured there too (seed 0, 2026-12-25,
     benchmarks/ddpg_critic_gradient.py): at 1e-5 the actor beats the PI on its own objective for
     the first 400 samples it learns and then overshoots; at 2e-6 it is 15 % better after 400 and
     falls back below the PI by 2 000 samples of learning."""
