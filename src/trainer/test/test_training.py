@@ -18,7 +18,7 @@ from finger_sim.config import linear_finger
 from fmc_controller import DiscreteFiniteMemoryController, FiniteMemoryController, FmcState, load_weights
 from rl_controller.policy import PolicyFileError, load_policy, save_policy
 from trainer.objective import CHATTER_DEG_PER_KPA, EXCESS_FLOOR_DEG
-from trainer.rl import Settings, fmc_of, make_env, make_model, train
+from trainer.rl import Settings, fmc_of, make_env, make_model, train, validates_after_delay
 
 COARSE = 150
 CASES = [(kind, algorithm) for kind in ("fmc", "rl") for algorithm in ("ddpg", "dqn", "sac")]
@@ -74,6 +74,26 @@ def test_each_algorithm_trains_and_exports_a_loadable_controller(tmp_path, kind,
         assert controller.provenance["complete"]
     u, _ = controller.act(controller.initial_state(), 0.1, [0.3, 0.3])
     assert 0.0 <= u <= 25e3
+
+
+@pytest.mark.slow  # two FMC-DDPG trainings of four short episodes
+def test_the_episodes_after_the_actor_delay_are_each_validated(tmp_path):
+    """validate_after_delay: the first episodes the actor learns in are validated even between
+    validate_every's; the provenance records the schedule; DDPG's default is 4, SAC's 0."""
+    base = Settings(kind="fmc", algorithm="ddpg", episodes=4, mesh_nodes=COARSE, plant="linear",
+                    validation_seeds=(1000,), validate_every=100, actor_delay=400, gradient_steps=1,
+                    learning_starts=100)
+    validated = {}
+    for window in (1, 2):
+        summary = train(dataclasses.replace(base, validate_after_delay=window), tmp_path, f"w{window}", progress=False)
+        rows = list(csv.DictReader((tmp_path / f"w{window}" / "curve.csv").read_text().splitlines()))
+        validated[window] = [r["validation_excess_deg"] != "nan" for r in rows]
+        assert summary["provenance"]["validate_after_delay"] == window
+    # episode 1: the first; 2: the 800-sample checkpoint and the first after the delay; 4: the last
+    assert validated == {1: [True, True, False, True], 2: [True, True, True, True]}
+    assert validates_after_delay(Settings(algorithm="ddpg")) == 4
+    assert validates_after_delay(Settings(algorithm="sac")) == 0
+    assert validates_after_delay(Settings(algorithm="dqn")) == validates_after_delay(Settings(kind="rl")) == 0
 
 
 @pytest.mark.parametrize("algorithm", ["ddpg", "dqn", "sac"])

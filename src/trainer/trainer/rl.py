@@ -21,7 +21,8 @@ Two kinds, three algorithms each (``train(Settings(kind, algorithm, ...))``):
 Selection. The paper keeps the weights of the best mean episode reward (``selection="episode"``).
 Training episodes draw different references, some far harder than others, so that rule mostly
 picks the episode with the easiest reference; the default ``selection="validation"`` instead
-runs the noise-free policy every ``validate_every`` episodes on fixed references of the training
+runs the noise-free policy every ``validate_every`` episodes (and, for FMC-DDPG, after each of
+the first episodes its actor learns: ``validate_after_delay``) on fixed references of the training
 family (never the test trajectory) and keeps the lowest score of ``objective.py`` (the error in
 excess of the feasibility oracle's), the objective the PI and the direct FMC are tuned by too.
 At 400, 800, 2 000, 4 000, 8 000 and 20 000 samples the best so far is copied to
@@ -108,6 +109,13 @@ class Settings:
     validate_every: int = field(default=4, metadata=dict(range=(1, 10**6), unit="episodes"))
     """Episodes between validations (also after the first and the last, and at every checkpoint):
     validation runs 6 references of 400 steps, six times an episode's simulation."""
+    validate_after_delay: int | None = field(default=None, metadata=dict(range=(0, 10**6), unit="episodes"))
+    """FMC actors (DDPG, SAC): the first this many episodes after ``actor_delay`` are each validated,
+    since an actor that starts from the PI moves fastest, and may pass its best, when it starts
+    learning; None: the algorithm's own, VALIDATE_AFTER_DELAY (DDPG 4, SAC 0). Measured for DDPG on
+    the physical finger (seeds 0-4, 2026-12-25, docs/training.md): validated every episode it keeps
+    episodes 6, 6, 6, 22 and 7, each better than the PI on the selection score; validated every 4
+    episodes it kept its start on seeds 1 and 2."""
     hyperparameters: dict = field(default_factory=dict)
     """Overrides of the SB3 constructor arguments in DEFAULTS (e.g. learning_rate, gamma)."""
     actor_init: str = field(default="pi", metadata=dict(choices=ACTOR_INITS))
@@ -260,6 +268,20 @@ overshoots the optimum its critic points to and the selection keeps the start (t
 of five seeds; at 2e-6 it beats the PI on its own objective and on the selection score on all
 five (seeds 0-4, 2026-12-25); on the linear toy 2e-6 keeps the start in 20 episodes and 1e-5
 improves on the PI's `test` error (benchmarks/ablate_fmc.py)."""
+
+
+VALIDATE_AFTER_DELAY = {"ddpg": 4, "sac": 0}
+"""``Settings.validate_after_delay`` where it is None, by algorithm (FMC kind). DDPG's actor gains
+on the PI in the 400-800 samples after its delay and then overshoots (docs/training.md); SAC's
+stays near its best, and its validations run almost whole, so it keeps the every-4 schedule."""
+
+
+def validates_after_delay(settings: Settings) -> int:
+    """Episodes after actor_delay that are each validated (0 for a kind or algorithm without a delay)."""
+    if settings.kind != "fmc" or settings.algorithm not in VALIDATE_AFTER_DELAY:
+        return 0
+    n = settings.validate_after_delay
+    return VALIDATE_AFTER_DELAY[settings.algorithm] if n is None else n
 
 
 def sb3_arguments(settings: Settings) -> dict:
@@ -475,6 +497,8 @@ class TrainingRun:
     checkpoints: dict = field(default_factory=dict)
     last_env_steps: int = 0
     """The environment steps at the previous episode's end (which checkpoints it passed)."""
+    episodes_after_delay: int = 0
+    """Episodes ended since the actor started learning (validates_after_delay)."""
     validated: dict = field(default_factory=dict)
     """Evaluations by acting_parameters: an actor validated before, bit for bit, is not run again."""
 
@@ -485,8 +509,10 @@ class TrainingRun:
         n = len(self.episode_rewards)
         checkpoints = [c for c in CHECKPOINT_SAMPLES if self.last_env_steps < c <= env_steps]
         self.last_env_steps = env_steps
+        just_started = env_steps > self.settings.actor_delay and self.episodes_after_delay < validates_after_delay(self.settings)
+        self.episodes_after_delay += env_steps > self.settings.actor_delay
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
-                    or n == 1 or n == self.settings.episodes)
+                    or n == 1 or n == self.settings.episodes or just_started)
         val = excess = chatter = math.nan
         stopped_after = None
         if validate:
@@ -567,6 +593,7 @@ class TrainingRun:
             samples_with_validation=self.best_at.get("samples", 0),
             episodes=self.best_at.get("episode", 0), episodes_run=len(self.episode_rewards),
             selection=s.selection, validation_seeds=list(s.validation_seeds), validate_every=s.validate_every,
+            validate_after_delay=validates_after_delay(s),
             best=dict(self.best_at), date=datetime.date.today().isoformat(),
             complete=final and not interrupted, interrupted=interrupted,
             config=dict(memory_units=s.memory_units, action_bound=s.action_bound, increments=list(s.increments),
