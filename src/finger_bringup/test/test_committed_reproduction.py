@@ -1,6 +1,7 @@
 """The committed reproduction reports say what their committed bags say: Table 5.1 of the first seed
-on both references, and that seed's values in the statistics over seeds. Two are committed: the
-linear plant's three-seed study (docs/reproduction/) and the physical finger's (docs/reproduction/physical/)."""
+on both references, and that seed's values in the statistics over seeds. Three are committed: the
+linear plant's three-seed study (docs/reproduction/), the physical finger's (docs/reproduction/physical/),
+and FMC-DDPG's five seeds at its later set-up beside the PI (docs/reproduction/physical_ddpg/)."""
 import csv
 import hashlib
 import json
@@ -17,6 +18,7 @@ PLAIN_RL = ["rl_ddpg", "rl_dqn", "rl_sac"]
 STUDIES = {  # folder: (its rows, the fewest seeds it has)
     "reproduction": (PAPER_ROWS + PLAIN_RL, 3),
     "reproduction/physical": (PAPER_ROWS + PLAIN_RL, 5),  # the five seeds issue 26 asks for (docs/reproduction.md)
+    "reproduction/physical_ddpg": (["pi", "fmc_ddpg"], 5),  # FMC-DDPG at its set-up since 2026-12-25, beside the PI
 }
 
 

@@ -265,8 +265,8 @@ it starts from (-0.074 and 0.0044 per degree on the physical finger, 5-10 times 
 SAC's stochastic actor improved on the PI at 1e-4 (validation excess 0.491 -> 0.454 deg in 60
 episodes). Measured for DDPG (docs/training.md): on the physical finger at 1e-5 the actor
 overshoots the optimum its critic points to and the selection keeps the start (the PI) on four
-of five seeds; at 2e-6 it beats the PI on its own objective and on the selection score on all
-five (seeds 0-4, 2026-12-25); on the linear toy 2e-6 keeps the start in 20 episodes and 1e-5
+of five seeds; at 2e-6, validated every episode, it beats the PI on its own objective and on the
+selection score on all five (seeds 0-4, 2026-12-25; validate_after_delay); on the linear toy 2e-6 keeps the start in 20 episodes and 1e-5
 improves on the PI's `test` error (benchmarks/ablate_fmc.py)."""
 
 
