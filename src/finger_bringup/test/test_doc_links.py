@@ -39,5 +39,5 @@ def test_every_relative_link_resolves(page):
 
 def test_the_link_check_sees_links_and_anchors():
     page = ROOT / "docs" / "controllers.md"
-    assert "reproduction/report.md" in list(links(page))
+    assert "reproduction/physical/report.md" in list(links(page))
     assert "on-the-physical-finger-the-committed-study-five-seeds-the-current-set-up-the-shipped-controllers" in anchors(ROOT / "docs" / "reproduction.md")
