@@ -266,8 +266,8 @@ SAC's stochastic actor improved on the PI at 1e-4 (validation excess 0.491 -> 0.
 episodes). Measured for DDPG (docs/training.md): on the physical finger at 1e-5 the actor
 overshoots the optimum its critic points to and the selection keeps the start (the PI) on four
 of five seeds; at 2e-6, validated every episode, it beats the PI on its own objective and on the
-selection score on all five (seeds 0-4, 2026-12-25; validate_after_delay); on the linear toy 2e-6 keeps the start in 20 episodes and 1e-5
-improves on the PI's `test` error (benchmarks/ablate_fmc.py)."""
+selection score on all five (seeds 0-4, 2026-12-25; validate_after_delay); on the linear toy 2e-6
+keeps the start in 20 episodes and 1e-5 improves on the PI's `test` error (benchmarks/ablate_fmc.py)."""
 
 
 VALIDATE_AFTER_DELAY = {"ddpg": 4, "sac": 0}
@@ -509,8 +509,9 @@ class TrainingRun:
         n = len(self.episode_rewards)
         checkpoints = [c for c in CHECKPOINT_SAMPLES if self.last_env_steps < c <= env_steps]
         self.last_env_steps = env_steps
-        just_started = env_steps > self.settings.actor_delay and self.episodes_after_delay < validates_after_delay(self.settings)
-        self.episodes_after_delay += env_steps > self.settings.actor_delay
+        learning = env_steps > self.settings.actor_delay
+        just_started = learning and self.episodes_after_delay < validates_after_delay(self.settings)
+        self.episodes_after_delay += learning
         validate = (self.settings.selection == "episode" or checkpoints or n % self.settings.validate_every == 0
                     or n == 1 or n == self.settings.episodes or just_started)
         val = excess = chatter = math.nan
